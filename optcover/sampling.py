@@ -1,0 +1,332 @@
+"""Candidate viewpoints: sampling the clipped view cone of each surface point (report section 2.1).
+
+For a surface point with normal ``n`` the camera may stand anywhere in the clipped cone
+``{p + r w : d_min <= r <= d_max, angle(w, n) <= incidence}``. Samples are drawn uniformly in that
+volume, kept only inside the allowed height band, within arm reach of a free floor sample (the 3-D
+distance from the floor sample raised to the arm's base height is at most the arm reach), outside every
+closed body of the structure and at least ``clearance`` from its surface. Each candidate looks at the
+point that generated it.
+
+The candidate pool grows with need, as the report's loop does: a random point that no pooled candidate
+sees yet seeds ``samples`` candidates; the ones that see it are ranked by how many uncovered points they
+see (lazily: exact counts by ray casting only while a geometric upper bound could still beat the best
+kept), and the best ``keep_per_seed`` join the pool with their full visibility rows. Every point is seeded
+at most once, so the loop ends; points still unseen at the end are uncoverable, with the reason their
+own seeding failed.
+"""
+
+from __future__ import annotations
+
+import heapq
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .config import PlannerOptions, SensorModel
+from .visibility import RayCaster, geometric_mask, to_csr
+
+log = logging.getLogger(__name__)
+
+#: Why a point is uncoverable, keyed by the filter that removed its last sampled candidate.
+REASONS = {
+    "height": "no camera position in its view cone lies in the allowed height band",
+    "reach": "no camera position in its view cone is within arm reach of free floor",
+    "inside": "every camera position sampled in its view cone is inside or too close to the structure",
+    "occluded": "occluded from every camera position sampled in its view cone",
+}
+
+#: Candidates ray cast at once while ranking a seed's samples.
+BATCH = 16
+
+
+def sample_cone(point, normal, n: int, sensor: SensorModel, rng: np.random.Generator) -> np.ndarray:
+    """Uniform samples in the clipped cone of a surface point.
+
+    Parameters
+    ----------
+    point : (3,) float, metres
+    normal : (3,) float
+        Unit outward normal.
+    n : int
+        Number of samples.
+    sensor : SensorModel
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    (n, 3) float, metres
+    """
+    cos_max = np.cos(np.radians(sensor.incidence_deg))
+    u = rng.random((n, 3))
+    cos_t = 1.0 - u[:, 0] * (1.0 - cos_max)  # uniform on the spherical cap
+    sin_t = np.sqrt(np.maximum(0.0, 1.0 - cos_t**2))
+    phi = 2.0 * np.pi * u[:, 1]
+    r3 = sensor.d_min**3 + u[:, 2] * (sensor.d_max**3 - sensor.d_min**3)  # uniform in volume
+    r = np.cbrt(r3)
+    local = np.column_stack([sin_t * np.cos(phi), sin_t * np.sin(phi), cos_t]) * r[:, None]
+    return np.asarray(point, float) + local @ _frame(np.asarray(normal, float))
+
+
+def _frame(normal) -> np.ndarray:
+    """Rows: two unit vectors orthogonal to ``normal``, then ``normal``."""
+    z = normal / np.linalg.norm(normal)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    return np.vstack([x, np.cross(z, x), z])
+
+
+@dataclass(frozen=True)
+class CandidatePool:
+    """Candidate viewpoints and what each sees.
+
+    Attributes
+    ----------
+    positions : (m, 3) float, metres
+    directions : (m, 3) float
+        Unit viewing directions (towards each candidate's seed point).
+    seed_points : (m,) int
+        The point that generated each candidate.
+    matrix : scipy.sparse.csr_matrix of bool, (m, n_points)
+        Visibility: ``matrix[j, i]`` iff candidate j sees point i.
+    uncoverable : (u,) int
+        Points no candidate sees.
+    reasons : tuple of str
+        Why, for each of ``uncoverable``.
+    n_seeds : int
+        Points that seeded candidates.
+    n_sampled : int
+        Cone samples drawn in all.
+    n_evaluated : int
+        Candidates whose full visibility was ray cast.
+    capped : bool
+        The pool reached ``max_candidates`` and then kept one candidate per seed.
+    """
+
+    positions: np.ndarray
+    directions: np.ndarray
+    seed_points: np.ndarray
+    matrix: object
+    uncoverable: np.ndarray
+    reasons: tuple
+    n_seeds: int
+    n_sampled: int
+    n_evaluated: int
+    capped: bool
+
+
+class _Feasibility:
+    """The filters a sampled camera position must pass, with counts of what each removed."""
+
+    def __init__(self, surface, roadmap, options: PlannerOptions):
+        robot = options.robot
+        self.options = options
+        self.reach = robot.arm_reach
+        nodes = roadmap.nodes
+        self.floor = cKDTree(np.column_stack([nodes, np.full(len(nodes), robot.arm_base_height)]))
+        self.bodies = [(b, b.bounds) for b in surface.closed_bodies]
+        self.mesh = surface.mesh
+
+    def __call__(self, positions) -> tuple[np.ndarray, str | None]:
+        """Keep the feasible positions; also return the filter that removed the last ones."""
+        o = self.options
+        z = positions[:, 2]
+        positions = positions[(z >= o.min_height) & (z <= o.max_height)]
+        if len(positions) == 0:
+            return positions, "height"
+        if self.floor.n == 0:
+            return positions[:0], "reach"
+        d, _ = self.floor.query(positions, distance_upper_bound=self.reach * (1 + 1e-12))
+        positions = positions[d <= self.reach]
+        if len(positions) == 0:
+            return positions, "reach"
+        inside = np.zeros(len(positions), dtype=bool)
+        for body, (lo, hi) in self.bodies:
+            box = ((positions >= lo) & (positions <= hi)).all(axis=1) & ~inside
+            if box.any():
+                inside[np.flatnonzero(box)[body.contains(positions[box])]] = True
+        positions = positions[~inside]
+        if len(positions) == 0:
+            return positions, "inside"
+        return positions, None
+
+    def clear(self, positions) -> np.ndarray:
+        """Whether each position is at least ``clearance`` from the surface."""
+        if self.options.clearance <= 0 or len(positions) == 0:
+            return np.ones(len(positions), dtype=bool)
+        _, dist, _ = self.mesh.nearest.on_surface(positions)
+        return dist >= self.options.clearance
+
+
+def build_pool(surface, roadmap, options: PlannerOptions, rng, caster=None, progress=None):
+    """Grow the candidate pool until every point is seen or has been tried as a seed.
+
+    Parameters
+    ----------
+    surface : optcover.surface.Surface
+    roadmap : optcover.workspace.Roadmap
+    options : PlannerOptions
+    rng : numpy.random.Generator
+    caster : RayCaster, optional
+    progress : callable, optional
+        ``progress(done, total)`` with the number of points settled (seen or tried) so far.
+
+    Returns
+    -------
+    CandidatePool
+    """
+    points, normals = surface.points, surface.normals
+    n = len(points)
+    sensor = options.sensor
+    caster = caster or RayCaster(surface.mesh)
+    feasible = _Feasibility(surface, roadmap, options)
+    tree = cKDTree(points)
+    covered = np.zeros(n, dtype=bool)
+    seeded = np.zeros(n, dtype=bool)
+    failure: dict[int, str] = {}
+    positions, directions, seeds, rows, cols = [], [], [], [], []
+    n_sampled = n_evaluated = 0
+    keep = options.keep_per_seed
+    capped = False
+    while True:
+        remaining = np.flatnonzero(~covered & ~seeded)
+        if progress is not None:
+            progress(n - len(remaining), n)
+        if len(remaining) == 0:
+            break
+        s = int(remaining[rng.integers(len(remaining))])
+        seeded[s] = True
+        cands, why, drawn = _draw(points[s], normals[s], sensor, options, feasible, rng)
+        n_sampled += drawn
+        if len(cands):
+            # each candidate looks at its seed point and must see it
+            cands = cands[caster.unoccluded(cands, np.repeat(points[s][None], len(cands), 0))]
+            why = why if len(cands) else "occluded"
+        if len(cands) == 0:
+            failure[s] = why
+            continue
+        dirs = points[s] - cands
+        dirs /= np.linalg.norm(dirs, axis=1)[:, None]
+        local = np.asarray(tree.query_ball_point(points[s], 2.0 * sensor.d_max + 1e-9), dtype=int)
+        local.sort()
+        mask = geometric_mask(cands, dirs, points[local], normals[local], sensor)
+        mask[:, np.searchsorted(local, s)] = True  # it sees its seed (checked by ray above)
+        chosen, n_eval = _rank(cands, mask, local, covered, points, caster, feasible, keep)
+        n_evaluated += n_eval
+        if not chosen:
+            failure[s] = "inside"
+            continue
+        for j, seen in chosen:
+            positions.append(cands[j])
+            directions.append(dirs[j])
+            seeds.append(s)
+            rows.append(np.full(len(seen), len(positions) - 1))
+            cols.append(seen)
+            covered[seen] = True
+        if (
+            not capped
+            and options.max_candidates is not None
+            and len(positions) >= options.max_candidates
+        ):
+            capped, keep = True, 1
+            log.warning(
+                "candidate pool reached max_candidates=%d: keeping one candidate per seed from now on",
+                options.max_candidates,
+            )
+    m = len(positions)
+    matrix = to_csr(
+        np.concatenate(rows) if rows else np.zeros(0, int),
+        np.concatenate(cols) if cols else np.zeros(0, int),
+        (m, n),
+    )
+    uncoverable = np.flatnonzero(~covered)
+    reasons = tuple(REASONS[failure.get(int(i), "occluded")] for i in uncoverable)
+    log.info(
+        "candidate pool: %d candidates from %d seeds (%d cone samples, %d ray-cast in full); "
+        "%d of %d points uncoverable",
+        m, int(seeded.sum()), n_sampled, n_evaluated, len(uncoverable), n,
+    )
+    return CandidatePool(
+        positions=np.asarray(positions, dtype=float).reshape(-1, 3),
+        directions=np.asarray(directions, dtype=float).reshape(-1, 3),
+        seed_points=np.asarray(seeds, dtype=int),
+        matrix=matrix,
+        uncoverable=uncoverable,
+        reasons=reasons,
+        n_seeds=int(seeded.sum()),
+        n_sampled=n_sampled,
+        n_evaluated=n_evaluated,
+        capped=capped,
+    )
+
+
+def _draw(point, normal, sensor, options, feasible, rng, max_rounds: int = 4):
+    """Up to ``options.samples`` feasible cone samples (at most ``max_rounds`` draws of that many)."""
+    mu = options.samples
+    kept, why, drawn = [], "height", 0
+    for _ in range(max_rounds):
+        got, reason = feasible(sample_cone(point, normal, mu, sensor, rng))
+        drawn += mu
+        if len(got):
+            kept.append(got)
+        elif not kept:
+            why = reason
+        if sum(len(k) for k in kept) >= mu or (not kept and reason == "height" and _out_of_band(
+            point, normal, sensor, options
+        )):
+            break
+    if not kept:
+        return np.zeros((0, 3)), why, drawn
+    return np.vstack(kept)[:mu], None, drawn
+
+
+def _out_of_band(point, normal, sensor, options) -> bool:
+    """True when the whole cone lies outside the height band (no point in drawing again)."""
+    cos_max = np.cos(np.radians(sensor.incidence_deg))
+    nz = float(normal[2])
+    # extreme z of unit directions within the cap around the normal
+    theta_n = np.arccos(np.clip(nz, -1, 1))
+    theta_max = np.arccos(cos_max)
+    top = np.cos(max(theta_n - theta_max, 0.0))
+    bottom = np.cos(min(theta_n + theta_max, np.pi))
+    z = float(point[2])
+    hi = z + max(sensor.d_max * top, sensor.d_min * top)
+    lo = z + min(sensor.d_max * bottom, sensor.d_min * bottom)
+    return hi < options.min_height or lo > options.max_height
+
+
+def _rank(cands, mask, local, covered, points, caster, feasible, keep):
+    """The ``keep`` candidates that see the most uncovered points, with their visible points.
+
+    Candidates are ray cast in order of their geometric upper bound, and ranking stops as soon as
+    ``keep`` exact counts are at least the next bound.
+    """
+    uncovered = ~covered[local]
+    bound = mask[:, uncovered].sum(axis=1)
+    order = np.lexsort((np.arange(len(cands)), -bound))
+    best: list[tuple[int, int, int]] = []  # min-heap of (score, -index, index)
+    seen_of: dict[int, np.ndarray] = {}
+    n_eval = 0
+    for start in range(0, len(order), BATCH):
+        if len(best) >= keep and best[0][0] >= bound[order[start]]:
+            break
+        batch = order[start : start + BATCH]
+        batch = batch[feasible.clear(cands[batch])]
+        if len(batch) == 0:
+            continue
+        r, k = np.nonzero(mask[batch])
+        ok = caster.unoccluded(cands[batch][r], points[local[k]])
+        n_eval += len(batch)
+        for i, j in enumerate(batch):
+            seen = local[k[ok & (r == i)]]
+            score = int((~covered[seen]).sum())
+            item = (score, -int(j), int(j))
+            if len(best) < keep:
+                heapq.heappush(best, item)
+            elif item > best[0]:
+                heapq.heapreplace(best, item)
+            seen_of[int(j)] = seen
+    ranked = sorted(best, reverse=True)
+    return [(j, seen_of[j]) for _, _, j in ranked], n_eval

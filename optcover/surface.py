@@ -1,0 +1,256 @@
+"""The structure: mesh loading, validation and inspection points.
+
+Inspection points are face centroids with unit face normals, optionally after subdividing the mesh
+until no edge is longer than ``max_edge``. Each point remembers the face of the loaded mesh it lies on
+and the area it stands for, so coverage can be reported by area.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import MeshError
+
+log = logging.getLogger(__name__)
+
+#: File types we read (trimesh loaders).
+MESH_TYPES = ("stl", "obj", "ply", "glb", "gltf", "off")
+
+
+@dataclass(frozen=True)
+class Surface:
+    """A validated structure mesh and its inspection points.
+
+    Attributes
+    ----------
+    mesh : trimesh.Trimesh
+        The structure in metres (after scaling and dropping degenerate faces); rays are cast against it.
+    points : (n, 3) float, metres
+        Inspection points (face centroids).
+    normals : (n, 3) float
+        Unit outward normals of the points' faces.
+    areas : (n,) float, m^2
+        Area each point stands for.
+    face_index : (n,) int
+        Index of the face of ``mesh`` each point lies on.
+    source_face : (n,) int
+        The same face as numbered in the file as trimesh loads it (``trimesh.load(path,
+        force="mesh", process=True)``), before degenerate faces were dropped.
+    path : str or None
+        File the mesh came from.
+    sha256 : str or None
+        SHA-256 of the file's bytes.
+    scale : float
+        Factor applied to the file's vertices.
+    closed_bodies : tuple of trimesh.Trimesh
+        The watertight connected components; a camera inside one of them sees nothing.
+    """
+
+    mesh: object
+    points: np.ndarray
+    normals: np.ndarray
+    areas: np.ndarray
+    face_index: np.ndarray
+    source_face: np.ndarray
+    path: str | None
+    sha256: str | None
+    scale: float
+    closed_bodies: tuple
+
+    @property
+    def n_points(self) -> int:
+        return len(self.points)
+
+    @property
+    def size(self) -> float:
+        """Diagonal of the bounding box, metres."""
+        return float(np.linalg.norm(np.ptp(self.mesh.vertices, axis=0)))
+
+
+def file_sha256(path: str | Path) -> str:
+    """SHA-256 of a file's bytes, hex."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def load_mesh(path: str | Path, scale: float = 1.0):
+    """Read a triangle mesh from STL, OBJ, PLY, GLB/glTF or OFF and validate it.
+
+    Parameters
+    ----------
+    path : str or Path
+        Mesh file.
+    scale : float
+        Factor applied to the vertices (e.g. 0.001 for a file in millimetres).
+
+    Returns
+    -------
+    mesh : trimesh.Trimesh
+        Validated mesh, degenerate faces dropped.
+    kept : (m,) int
+        For each face of ``mesh``, its index in the file as trimesh loads it.
+
+    Raises
+    ------
+    MeshError
+        Missing or unreadable file, not a mesh, no faces, non-finite vertices, non-triangle faces or
+        only degenerate faces.
+    """
+    import trimesh
+
+    path = Path(path)
+    if not path.exists():
+        raise MeshError(f"mesh file not found: {path}")
+    if not path.is_file():
+        raise MeshError(f"mesh path is not a file: {path}")
+    ext = path.suffix.lower().lstrip(".")
+    if ext not in MESH_TYPES:
+        raise MeshError(
+            f"{path}: unsupported mesh type {path.suffix!r}; supported: {', '.join(MESH_TYPES)}"
+        )
+    try:
+        with open(path, "rb") as f:
+            f.read(1)
+    except OSError as exc:
+        raise MeshError(f"cannot read mesh file {path}: {exc.strerror or exc}") from None
+    try:
+        # process=False first: trimesh would silently drop non-finite vertices
+        loaded = trimesh.load(str(path), force="mesh", process=False)
+    except Exception as exc:  # trimesh raises many types for garbage input
+        raise MeshError(f"{path} is not a readable {ext.upper()} mesh: {exc}") from None
+    if not isinstance(loaded, trimesh.Trimesh):
+        raise MeshError(f"{path} holds no triangle mesh (got {type(loaded).__name__})")
+    return validate_mesh(loaded, scale=scale, name=str(path))
+
+
+def validate_mesh(mesh, scale: float = 1.0, name: str = "mesh"):
+    """Check a trimesh mesh and return a cleaned copy (see :func:`load_mesh`)."""
+    import trimesh
+
+    scale = float(scale)
+    if not np.isfinite(scale) or scale <= 0:
+        raise MeshError(f"scale must be a positive finite number, got {scale}")
+    vertices = np.asarray(mesh.vertices, dtype=float)
+    faces = np.asarray(mesh.faces)
+    if faces.ndim != 2 or (len(faces) and faces.shape[1] != 3):
+        raise MeshError(f"{name}: faces must be triangles, got shape {faces.shape}")
+    if len(faces) == 0 or len(vertices) == 0:
+        raise MeshError(f"{name}: the mesh is empty (no faces)")
+    if not np.isfinite(vertices).all():
+        bad = int((~np.isfinite(vertices)).any(axis=1).sum())
+        raise MeshError(f"{name}: {bad} vertices are NaN or infinite")
+    if faces.min() < 0 or faces.max() >= len(vertices):
+        raise MeshError(f"{name}: faces index vertices that do not exist")
+    clean = trimesh.Trimesh(vertices * scale, faces, process=True, validate=False)
+    if len(clean.faces) != len(faces):  # pragma: no cover - process=True keeps faces
+        raise MeshError(f"{name}: faces changed while merging vertices")
+    kept = np.flatnonzero(clean.nondegenerate_faces(height=1e-9 * max(clean.scale, 1e-12)))
+    if len(kept) == 0:
+        raise MeshError(f"{name}: all {len(faces)} faces are degenerate (zero area)")
+    if len(kept) < len(faces):
+        log.warning("%s: dropped %d degenerate faces of %d", name, len(faces) - len(kept), len(faces))
+        clean.update_faces(kept)
+        clean.remove_unreferenced_vertices()
+    if not clean.is_watertight:
+        log.info("%s: the mesh is open (not watertight); planning its surface as it is", name)
+    return clean, kept
+
+
+def closed_bodies(mesh) -> tuple:
+    """The watertight connected components of ``mesh`` (possibly overlapping bodies)."""
+    if mesh.is_watertight:
+        return (mesh,)
+    parts = mesh.split(only_watertight=False)
+    return tuple(p for p in parts if p.is_watertight and p.volume > 0)
+
+
+def inspection_points(mesh, max_edge: float | None = None):
+    """Face centroids, unit normals and areas, optionally on a subdivided copy of ``mesh``.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    max_edge : float or None, metres
+        Subdivide until no edge is longer than this.
+
+    Returns
+    -------
+    points : (n, 3) float, metres
+    normals : (n, 3) float, unit
+    areas : (n,) float, m^2
+    face_index : (n,) int
+        Face of ``mesh`` each point lies on.
+    """
+    import trimesh
+
+    vertices = np.asarray(mesh.vertices, dtype=float)
+    faces = np.asarray(mesh.faces)
+    face_index = np.arange(len(faces))
+    if max_edge is not None:
+        vertices, faces, face_index = trimesh.remesh.subdivide_to_size(
+            vertices, faces, max_edge=float(max_edge), max_iter=30, return_index=True
+        )
+    triangles = vertices[faces]
+    points = triangles.mean(axis=1)
+    cross = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
+    norms = np.linalg.norm(cross, axis=1)
+    areas = 0.5 * norms
+    keep = norms > 0
+    normals = np.zeros_like(points)
+    normals[keep] = cross[keep] / norms[keep, None]
+    # subdivided pieces of a face share its normal; use the parent's for robustness
+    parent_normals = np.asarray(mesh.face_normals)[face_index]
+    return points, parent_normals if max_edge is not None else normals, areas, face_index
+
+
+def load_surface(path: str | Path | None = None, *, mesh=None, scale: float = 1.0, max_edge=None):
+    """Load, validate and sample a structure.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        Mesh file (STL, OBJ, PLY, GLB, OFF).
+    mesh : trimesh.Trimesh, optional
+        An in-memory mesh instead of a file.
+    scale : float
+        Factor applied to the vertices.
+    max_edge : float or None, metres
+        Subdivide before taking inspection points.
+
+    Returns
+    -------
+    Surface
+    """
+    if (path is None) == (mesh is None):
+        raise MeshError("give exactly one of a mesh path or a mesh")
+    if path is not None:
+        clean, kept = load_mesh(path, scale=scale)
+        sha = file_sha256(path)
+        name = str(path)
+    else:
+        clean, kept = validate_mesh(mesh, scale=scale)
+        sha, name = None, None
+    if max_edge is not None and (not np.isfinite(max_edge) or max_edge <= 0):
+        raise MeshError(f"max_edge must be a positive number of metres, got {max_edge}")
+    points, normals, areas, face_index = inspection_points(clean, max_edge=max_edge)
+    log.info("%s: %d faces, %d inspection points", name or "mesh", len(clean.faces), len(points))
+    return Surface(
+        mesh=clean,
+        points=points,
+        normals=normals,
+        areas=areas,
+        face_index=face_index,
+        source_face=kept[face_index],
+        path=name,
+        sha256=sha,
+        scale=float(scale),
+        closed_bodies=closed_bodies(clean),
+    )

@@ -1,0 +1,229 @@
+"""Visibility of inspection points from camera viewpoints: the sparse visibility matrix.
+
+A point ``p`` with unit normal ``n`` is seen from a camera at ``c`` looking along unit ``u`` iff
+
+- ``d = |p - c|`` lies in ``[d_min, d_max]``,
+- the angle between ``u`` and ``p - c`` is at most ``fov / 2``,
+- the angle between ``n`` and ``c - p`` is at most the incidence angle, and
+- the segment ``c -> p`` crosses no face before it reaches ``p``: a ray cast from ``c`` towards ``p``
+  (Embree) first hits the mesh at distance ``t >= d - tol``.
+
+Distances are compared, never face ids (a ray through an edge hits the neighbour face), and rays start
+at the camera, never on the surface (no self-hits). This is the hot path: the geometric tests are
+matrix products over chunks of candidates, and only pairs that pass them are ray cast.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import sparse
+
+from .config import SensorModel
+from .errors import ConfigError
+
+log = logging.getLogger(__name__)
+
+#: Pairs (candidate, point) handled at once; bounds the memory of a chunk (~100 bytes a pair).
+CHUNK_PAIRS = 4_000_000
+
+
+@dataclass
+class RayCaster:
+    """Casts occlusion rays against a mesh with Embree, counting them.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    tol : float, metres
+        A hit closer than ``d - tol`` occludes a target at distance ``d``; default
+        ``1e-5 x`` the mesh's bounding-box diagonal.
+    """
+
+    mesh: object
+    tol: float | None = None
+    n_rays: int = 0
+    ray_seconds: float = 0.0
+    _intersector: object = field(default=None, repr=False)
+
+    def __post_init__(self):
+        import trimesh
+
+        if self.tol is None:
+            self.tol = 1e-5 * float(max(self.mesh.scale, 1e-9))
+        if not trimesh.ray.has_embree:
+            log.warning(
+                "Embree is not available (install embreex): trimesh's pure-Python ray engine is "
+                "orders of magnitude slower"
+            )
+        self._intersector = self.mesh.ray
+        tris = np.asarray(self.mesh.triangles, dtype=float)
+        self._v0 = tris[:, 0]
+        self._fn = np.asarray(self.mesh.face_normals, dtype=float)
+
+    @property
+    def has_embree(self) -> bool:
+        import trimesh
+
+        return bool(trimesh.ray.has_embree)
+
+    def unoccluded(self, origins, targets) -> np.ndarray:
+        """Whether each segment ``origins[i] -> targets[i]`` reaches its target unblocked.
+
+        Parameters
+        ----------
+        origins, targets : (k, 3) float, metres
+
+        Returns
+        -------
+        (k,) bool
+        """
+        import time
+
+        origins = np.asarray(origins, dtype=float)
+        targets = np.asarray(targets, dtype=float)
+        if len(origins) == 0:
+            return np.zeros(0, dtype=bool)
+        delta = targets - origins
+        dist = np.linalg.norm(delta, axis=1)
+        dirs = delta / dist[:, None]
+        t0 = time.perf_counter()
+        hit = self._intersector.intersects_first(origins, dirs)
+        self.ray_seconds += time.perf_counter() - t0
+        self.n_rays += len(origins)
+        hit = np.asarray(hit)
+        ok = hit >= 0
+        # distance to the hit face's plane, in float64 (Embree works in float32)
+        fn = self._fn[hit[ok]]
+        denom = np.einsum("ij,ij->i", fn, dirs[ok])
+        num = np.einsum("ij,ij->i", fn, self._v0[hit[ok]] - origins[ok])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = num / denom
+        t = np.where(np.abs(denom) > 1e-9, t, -np.inf)  # grazing hit: count it as blocking
+        visible = np.zeros(len(origins), dtype=bool)
+        # a miss cannot happen for a target inside a face it looks at: treat it as not visible
+        visible[ok] = t >= dist[ok] - self.tol
+        return visible
+
+
+def geometric_mask(positions, directions, points, normals, sensor: SensorModel) -> np.ndarray:
+    """The sensor model's distance and angle tests, without occlusion.
+
+    Parameters
+    ----------
+    positions : (m, 3) float, metres
+        Camera positions.
+    directions : (m, 3) float
+        Unit viewing directions.
+    points : (n, 3) float, metres
+    normals : (n, 3) float
+        Unit point normals.
+    sensor : SensorModel
+
+    Returns
+    -------
+    (m, n) bool
+        ``True`` where the point lies in range, in the field of view and faces the camera.
+    """
+    positions = np.asarray(positions, dtype=float)
+    directions = np.asarray(directions, dtype=float)
+    origin = points.mean(axis=0) if len(points) else np.zeros(3)
+    c = positions - origin
+    p = points - origin
+    cp = c @ p.T
+    d2 = np.einsum("ij,ij->i", c, c)[:, None] + np.einsum("ij,ij->i", p, p)[None, :] - 2.0 * cp
+    np.maximum(d2, 0.0, out=d2)
+    d = np.sqrt(d2)
+    mask = (d >= sensor.d_min) & (d <= sensor.d_max)
+    # angle(u, p - c) <= fov/2:  u.p - u.c >= d cos(fov/2)
+    along = directions @ p.T - np.einsum("ij,ij->i", directions, c)[:, None]
+    mask &= along >= d * np.cos(np.radians(sensor.fov_deg) / 2.0) - 1e-12
+    # angle(n, c - p) <= incidence:  n.c - n.p >= d cos(incidence)
+    facing = c @ normals.T - np.einsum("ij,ij->i", normals, p)[None, :]
+    mask &= facing >= d * np.cos(np.radians(sensor.incidence_deg)) - 1e-12
+    return mask
+
+
+def visible_pairs(positions, directions, points, normals, sensor, caster: RayCaster, columns=None):
+    """Visibility of ``points[columns]`` from each camera, as (row, point) index pairs.
+
+    Parameters
+    ----------
+    positions, directions : (m, 3) float
+    points, normals : (n, 3) float
+    sensor : SensorModel
+    caster : RayCaster
+    columns : (k,) int, optional
+        Restrict the test to these points (default: all).
+
+    Returns
+    -------
+    rows : (q,) int
+        Camera index (into ``positions``).
+    cols : (q,) int
+        Point index (into ``points``).
+    """
+    columns = np.arange(len(points)) if columns is None else np.asarray(columns, dtype=int)
+    rows_out, cols_out = [], []
+    if len(columns) == 0 or len(positions) == 0:
+        return np.zeros(0, int), np.zeros(0, int)
+    pts, nrm = points[columns], normals[columns]
+    step = max(1, CHUNK_PAIRS // max(len(columns), 1))
+    for start in range(0, len(positions), step):
+        pos = positions[start : start + step]
+        mask = geometric_mask(pos, directions[start : start + step], pts, nrm, sensor)
+        r, k = np.nonzero(mask)
+        if len(r) == 0:
+            continue
+        ok = caster.unoccluded(pos[r], pts[k])
+        rows_out.append(r[ok] + start)
+        cols_out.append(columns[k[ok]])
+    if not rows_out:
+        return np.zeros(0, int), np.zeros(0, int)
+    return np.concatenate(rows_out), np.concatenate(cols_out)
+
+
+def visibility_matrix(positions, directions, points, normals, mesh, sensor, caster=None):
+    """Sparse visibility matrix of cameras (rows) and points (columns).
+
+    Parameters
+    ----------
+    positions : (m, 3) float, metres
+        Camera positions.
+    directions : (m, 3) float
+        Viewing directions (normalised here).
+    points : (n, 3) float, metres
+    normals : (n, 3) float
+        Unit normals.
+    mesh : trimesh.Trimesh
+        Occluders.
+    sensor : SensorModel
+    caster : RayCaster, optional
+        Reuse one (and its ray count) across calls.
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix of bool, (m, n)
+    """
+    positions = np.asarray(positions, dtype=float).reshape(-1, 3)
+    directions = np.asarray(directions, dtype=float).reshape(-1, 3)
+    if positions.shape != directions.shape:
+        raise ConfigError("positions and directions must have the same shape (m, 3)")
+    norms = np.linalg.norm(directions, axis=1)
+    if len(norms) and not (norms > 0).all():
+        raise ConfigError("viewing directions must be non-zero")
+    directions = directions / norms[:, None] if len(norms) else directions
+    caster = caster or RayCaster(mesh)
+    rows, cols = visible_pairs(positions, directions, points, normals, sensor, caster)
+    return to_csr(rows, cols, (len(positions), len(points)))
+
+
+def to_csr(rows, cols, shape) -> sparse.csr_matrix:
+    """Boolean CSR matrix with ones at ``(rows[i], cols[i])``."""
+    data = np.ones(len(rows), dtype=bool)
+    m = sparse.csr_matrix((data, (rows, cols)), shape=shape, dtype=bool)
+    m.sum_duplicates()
+    m.sort_indices()
+    return m

@@ -1,0 +1,295 @@
+"""Free floor space around the structure: obstacle footprint and probabilistic roadmap.
+
+The floor is the plane z = 0. The *footprint* is the part of the structure low enough to hit the base
+(triangles clipped to ``z <= body_height``, projected to the floor). The roadmap samples the floor
+around the structure, keeps samples at least the robot radius from the footprint, and joins near
+samples by straight edges that keep that clearance; shortest paths run over it.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse import csgraph
+from scipy.spatial import cKDTree
+
+from .errors import ConfigError
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """The structure's obstacle footprint on the floor.
+
+    Attributes
+    ----------
+    geometry : shapely geometry
+        Union of the projected pieces (polygons, and segments for vertical walls).
+    triangles : (k, 3, 2) float, metres
+        The projected convex pieces (triangles; degenerate ones are wall segments).
+    height : float, metres
+        Structure below this height counts.
+    """
+
+    geometry: object
+    triangles: np.ndarray
+    height: float
+
+    @property
+    def empty(self) -> bool:
+        return len(self.triangles) == 0
+
+    def clearance(self, xy) -> np.ndarray:
+        """Distance from floor points to the footprint.
+
+        Parameters
+        ----------
+        xy : (n, 2) float, metres
+
+        Returns
+        -------
+        (n,) float, metres (0 inside the footprint, inf when there is no footprint)
+        """
+        import shapely
+
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        if self.empty:
+            return np.full(len(xy), np.inf)
+        return shapely.distance(self.geometry, shapely.points(xy))
+
+    def segment_clearance(self, starts, ends) -> np.ndarray:
+        """Distance from floor segments ``starts[i] -> ends[i]`` (each (n, 2)) to the footprint."""
+        import shapely
+
+        starts = np.asarray(starts, dtype=float).reshape(-1, 2)
+        ends = np.asarray(ends, dtype=float).reshape(-1, 2)
+        if self.empty:
+            return np.full(len(starts), np.inf)
+        lines = shapely.linestrings(np.stack([starts, ends], axis=1))
+        return shapely.distance(self.geometry, lines)
+
+
+def footprint(mesh, height: float) -> Footprint:
+    """The part of ``mesh`` below ``height`` projected to the floor.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    height : float, metres
+
+    Returns
+    -------
+    Footprint
+    """
+    import shapely
+    import trimesh
+
+    vertices = np.asarray(mesh.vertices, dtype=float)
+    faces = np.asarray(mesh.faces)
+    low = vertices[faces][:, :, 2].min(axis=1) <= height
+    if not low.any():
+        return Footprint(shapely.GeometryCollection(), np.zeros((0, 3, 2)), float(height))
+    sub_v, sub_f, *_ = trimesh.intersections.slice_faces_plane(
+        vertices, faces[low], plane_normal=[0.0, 0.0, -1.0], plane_origin=[0.0, 0.0, height]
+    )
+    if len(sub_f) == 0:
+        return Footprint(shapely.GeometryCollection(), np.zeros((0, 3, 2)), float(height))
+    tris = sub_v[sub_f][:, :, :2]
+    e1, e2 = tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0]
+    area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+    scale = max(float(np.ptp(tris.reshape(-1, 2), axis=0).max()), 1e-9)
+    flat = area > 1e-10 * scale**2
+    geoms = list(shapely.polygons(tris[flat]))
+    if (~flat).any():
+        # vertical walls project to segments: keep each as its longest edge
+        walls = tris[~flat]
+        ends = np.stack([walls, np.roll(walls, -1, axis=1)], axis=2)  # (w, 3, 2, 2)
+        lengths = np.linalg.norm(ends[:, :, 1] - ends[:, :, 0], axis=2)
+        longest = ends[np.arange(len(walls)), lengths.argmax(axis=1)]
+        geoms += list(shapely.linestrings(longest))
+    geometry = shapely.union_all(geoms, grid_size=None)
+    shapely.prepare(geometry)
+    return Footprint(geometry, tris, float(height))
+
+
+@dataclass(frozen=True)
+class Roadmap:
+    """Probabilistic roadmap of the free floor.
+
+    Attributes
+    ----------
+    nodes : (n, 2) float, metres
+        Free floor samples, each at least ``radius`` from the footprint.
+    edges : (m, 2) int
+        Node pairs joined by a free straight segment.
+    lengths : (m,) float, metres
+    graph : scipy.sparse.csr_matrix, (n, n)
+        Symmetric edge lengths.
+    footprint : Footprint
+    radius : float, metres
+    """
+
+    nodes: np.ndarray
+    edges: np.ndarray
+    lengths: np.ndarray
+    graph: object
+    footprint: Footprint
+    radius: float
+
+    @property
+    def tree(self) -> cKDTree:
+        return _tree(self)
+
+    def components(self) -> np.ndarray:
+        """Connected-component label of each node."""
+        return csgraph.connected_components(self.graph, directed=False)[1]
+
+    def distances_from(self, sources) -> np.ndarray:
+        """Shortest roadmap distances, (len(sources), n) metres (inf when disconnected)."""
+        return csgraph.dijkstra(self.graph, directed=False, indices=np.asarray(sources, dtype=int))
+
+    def route(self, start_xy, goal_xy) -> tuple[np.ndarray, float]:
+        """A collision-free floor path from ``start_xy`` to ``goal_xy`` over the roadmap.
+
+        Both ends must be free floor positions. The path joins each end to the nearest roadmap node it
+        sees by a free segment (or joins them directly when that segment is free).
+
+        Returns
+        -------
+        path : (k, 2) float, metres
+            Polyline from start to goal.
+        length : float, metres (inf, with an empty path, when no path exists)
+        """
+        start = np.asarray(start_xy, dtype=float)
+        goal = np.asarray(goal_xy, dtype=float)
+        direct = np.linalg.norm(goal - start)
+        if self.footprint.segment_clearance(start[None], goal[None])[0] >= self.radius - 1e-9:
+            return np.array([start, goal]), float(direct)
+        s_nodes, s_cost = self._attach(start)
+        g_nodes, g_cost = self._attach(goal)
+        if len(s_nodes) == 0 or len(g_nodes) == 0:
+            return np.zeros((0, 2)), float("inf")
+        dist, pred = csgraph.dijkstra(
+            self.graph, directed=False, indices=s_nodes, return_predecessors=True
+        )
+        total = s_cost[:, None] + dist[:, g_nodes] + g_cost[None, :]
+        i, j = np.unravel_index(np.argmin(total), total.shape)
+        if not np.isfinite(total[i, j]):
+            return np.zeros((0, 2)), float("inf")
+        chain = [g_nodes[j]]
+        while chain[-1] != s_nodes[i]:
+            chain.append(pred[i, chain[-1]])
+        chain.reverse()
+        path = np.vstack([start, self.nodes[chain], goal])
+        return path, float(total[i, j])
+
+    def _attach(self, xy, k: int = 12):
+        """Nearest nodes reachable from a free floor position by a free segment, and their costs."""
+        k = min(k, len(self.nodes))
+        if k == 0:
+            return np.zeros(0, int), np.zeros(0)
+        d, idx = self.tree.query(xy, k=k)
+        d, idx = np.atleast_1d(d), np.atleast_1d(idx)
+        free = self.footprint.segment_clearance(np.repeat(xy[None], len(idx), 0), self.nodes[idx])
+        ok = free >= self.radius - 1e-9
+        return idx[ok], d[ok]
+
+
+_TREES: dict[int, cKDTree] = {}
+
+
+def _tree(roadmap: Roadmap) -> cKDTree:
+    key = id(roadmap.nodes)
+    tree = _TREES.get(key)
+    if tree is None or tree.n != len(roadmap.nodes):
+        tree = _TREES[key] = cKDTree(roadmap.nodes)
+    return tree
+
+
+def build_roadmap(
+    mesh,
+    fp: Footprint,
+    radius: float,
+    margin: float,
+    n_samples: int,
+    rng: np.random.Generator,
+    neighbors: int = 10,
+) -> Roadmap:
+    """Sample the free floor around a structure and connect the samples.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        The structure (its projection bounds the region sampled).
+    fp : Footprint
+        Obstacles for the base.
+    radius : float, metres
+        Robot radius: samples and edges keep at least this distance from ``fp``.
+    margin : float, metres
+        Samples lie within this distance of the structure's projection (where a base can be useful).
+    n_samples : int
+        Number of free samples wanted.
+    rng : numpy.random.Generator
+    neighbors : int
+        Each sample tries to connect to this many nearest samples.
+
+    Returns
+    -------
+    Roadmap
+    """
+    import shapely
+
+    if n_samples < 1:
+        raise ConfigError(f"roadmap_samples must be positive, got {n_samples}")
+    xy = np.asarray(mesh.vertices, dtype=float)[:, :2]
+    hull = shapely.convex_hull(shapely.multipoints(xy))
+    shapely.prepare(hull)
+    lo = xy.min(axis=0) - margin
+    hi = xy.max(axis=0) + margin
+    region_area = max(float(shapely.area(shapely.buffer(hull, margin))), 1e-12)
+    box_area = float(np.prod(hi - lo))
+    nodes = np.zeros((0, 2))
+    attempts = 0
+    max_attempts = 50 * n_samples + 10_000
+    while len(nodes) < n_samples and attempts < max_attempts:
+        batch = int(min(max(2 * (n_samples - len(nodes)) * box_area / region_area, 256), 200_000))
+        attempts += batch
+        cand = lo + rng.random((batch, 2)) * (hi - lo)
+        near = shapely.distance(hull, shapely.points(cand)) <= margin
+        cand = cand[near]
+        if len(cand):
+            cand = cand[fp.clearance(cand) >= radius]
+        nodes = np.vstack([nodes, cand])
+    nodes = nodes[:n_samples]
+    if len(nodes) < n_samples:
+        log.warning("roadmap: only %d free floor samples of %d wanted", len(nodes), n_samples)
+    edges, lengths = _connect(nodes, fp, radius, neighbors)
+    n = len(nodes)
+    graph = sparse.coo_matrix((lengths, (edges[:, 0], edges[:, 1])), shape=(n, n)).tocsr()
+    graph = graph.maximum(graph.T).tocsr()
+    roadmap = Roadmap(nodes, edges, lengths, graph, fp, float(radius))
+    if n:
+        n_comp = csgraph.connected_components(graph, directed=False)[0]
+        log.info("roadmap: %d nodes, %d edges, %d components", n, len(edges), n_comp)
+    return roadmap
+
+
+def _connect(nodes, fp: Footprint, radius: float, neighbors: int):
+    """Edges to the nearest ``neighbors`` samples whose straight segment stays free."""
+    n = len(nodes)
+    if n < 2:
+        return np.zeros((0, 2), dtype=int), np.zeros(0)
+    k = min(neighbors + 1, n)
+    dist, idx = cKDTree(nodes).query(nodes, k=k)
+    rows = np.repeat(np.arange(n), k - 1)
+    cols = idx[:, 1:].ravel()
+    d = dist[:, 1:].ravel()
+    pairs = np.stack([np.minimum(rows, cols), np.maximum(rows, cols)], axis=1)
+    pairs, first = np.unique(pairs, axis=0, return_index=True)
+    d = d[first]
+    free = fp.segment_clearance(nodes[pairs[:, 0]], nodes[pairs[:, 1]]) >= radius - 1e-9
+    return pairs[free], d[free]
