@@ -27,6 +27,7 @@ if str(REPO) not in sys.path:  # run from a checkout without installing
     sys.path.insert(0, str(REPO))
 
 from optcover.cover import read_orlib, solve, strategies  # noqa: E402
+
 DEFAULT_DIR = REPO.parent / "shared" / "benchmarks" / "orlib"
 
 
@@ -121,7 +122,11 @@ def main(argv=None) -> int:
                 **extra.get(strategy, {}),
             )
             wall = time.perf_counter() - t0
-            mark = "*" if result.status == "OPTIMAL" else ("t" if result.status == "TIME_LIMIT" else " ")
+            mark = (
+                "*"
+                if result.status == "OPTIMAL"
+                else ("t" if result.status == "TIME_LIMIT" else " ")
+            )
             cells.append(f"{result.objective:>12g}{mark} {result.lower_bound:>7g} {wall:>6.2f}")
             rows.append(
                 {
@@ -150,8 +155,10 @@ def main(argv=None) -> int:
         writer.writerows(rows)
 
     print("\n* OPTIMAL (objective meets the proven bound), t TIME_LIMIT")
-    print(f"{'strategy':14} {'mean excess %':>13} {'max excess %':>12} {'= optimum':>9} "
-          f"{'proved':>6} {'total s':>8} {'max s':>7}")
+    print(
+        f"{'strategy':14} {'mean excess %':>13} {'max excess %':>12} {'= optimum':>9} "
+        f"{'proved':>6} {'total s':>8} {'max s':>7}"
+    )
     for strategy in names:
         mine = [r for r in rows if r["strategy"] == strategy]
         excess = np.array([r["excess_pct"] for r in mine], dtype=float)
@@ -161,8 +168,10 @@ def main(argv=None) -> int:
         times = np.array([r["time_s"] for r in mine])
         mean = f"{excess[known].mean():.2f}" if known.any() else "-"
         worst = f"{excess[known].max():.2f}" if known.any() else "-"
-        print(f"{strategy:14} {mean:>13} {worst:>12} {hits:>5}/{len(mine):<3} {proved:>6} "
-              f"{times.sum():>8.1f} {times.max():>7.2f}")
+        print(
+            f"{strategy:14} {mean:>13} {worst:>12} {hits:>5}/{len(mine):<3} {proved:>6} "
+            f"{times.sum():>8.1f} {times.max():>7.2f}"
+        )
     print(f"\nwrote {out}")
     return 0
 

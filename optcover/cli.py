@@ -31,29 +31,51 @@ class _Parser(argparse.ArgumentParser):
 def _add_plan_options(p: argparse.ArgumentParser) -> None:
     d = cfg.PlannerOptions()
     s, r = d.sensor, d.robot
-    p.add_argument("mesh", nargs="?", help="structure mesh (STL/OBJ/PLY/GLB/OFF); default: the bundled tank")
-    p.add_argument("--scale", type=float, default=1.0, help="factor applied to the mesh (0.001 for mm)")
-    p.add_argument("--max-edge", type=float, default=None, help="subdivide faces to this edge length (m)")
+    p.add_argument(
+        "mesh", nargs="?", help="structure mesh (STL/OBJ/PLY/GLB/OFF); default: the bundled tank"
+    )
+    p.add_argument(
+        "--scale", type=float, default=1.0, help="factor applied to the mesh (0.001 for mm)"
+    )
+    p.add_argument(
+        "--max-edge", type=float, default=None, help="subdivide faces to this edge length (m)"
+    )
     g = p.add_argument_group("sensor")
     g.add_argument("--d-min", type=float, default=s.d_min, help="closest viewing distance (m)")
     g.add_argument("--d-max", type=float, default=s.d_max, help="farthest viewing distance (m)")
-    g.add_argument("--incidence-deg", type=float, default=s.incidence_deg, help="max incidence angle")
-    g.add_argument("--fov-deg", type=float, default=s.fov_deg, help="full apex angle of the view cone")
+    g.add_argument(
+        "--incidence-deg", type=float, default=s.incidence_deg, help="max incidence angle"
+    )
+    g.add_argument(
+        "--fov-deg", type=float, default=s.fov_deg, help="full apex angle of the view cone"
+    )
     g = p.add_argument_group("robot")
-    g.add_argument("--robot-radius", type=float, default=None, help=f"base radius (m), default {r.radius}")
+    g.add_argument(
+        "--robot-radius", type=float, default=None, help=f"base radius (m), default {r.radius}"
+    )
     g.add_argument("--arm-reach", type=float, default=None, help="arm reach from the shoulder (m)")
     g.add_argument("--arm-base-height", type=float, default=None, help="shoulder height (m)")
     g.add_argument("--body-height", type=float, default=None, help="height of the base body (m)")
     g = p.add_argument_group("planning")
-    g.add_argument("--min-height", type=float, default=d.min_height, help="lowest camera height (m)")
-    g.add_argument("--max-height", type=float, default=d.max_height, help="highest camera height (m)")
+    g.add_argument(
+        "--min-height", type=float, default=d.min_height, help="lowest camera height (m)"
+    )
+    g.add_argument(
+        "--max-height", type=float, default=d.max_height, help="highest camera height (m)"
+    )
     g.add_argument("--samples", type=int, default=d.samples, help="mu: samples per view cone")
-    g.add_argument("--strategy", default=d.strategy, help="set-cover strategy (see 'optcover compare')")
+    g.add_argument(
+        "--strategy", default=d.strategy, help="set-cover strategy (see 'optcover compare')"
+    )
     g.add_argument("--seed", type=int, default=d.seed, help="random seed")
     g.add_argument("--time-limit", type=float, default=None, help="set-cover time limit (s)")
-    g.add_argument("--keep-per-seed", type=int, default=d.keep_per_seed, help="candidates kept per seed")
+    g.add_argument(
+        "--keep-per-seed", type=int, default=d.keep_per_seed, help="candidates kept per seed"
+    )
     g.add_argument("--max-candidates", type=int, default=None, help="cap on the candidate pool")
-    g.add_argument("--roadmap-samples", type=int, default=d.roadmap_samples, help="free-floor samples")
+    g.add_argument(
+        "--roadmap-samples", type=int, default=d.roadmap_samples, help="free-floor samples"
+    )
     p.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
@@ -137,7 +159,9 @@ def cmd_plan(args) -> int:
         surface = problem.surface
         pictures.append(viz.plot_3d(plan, surface.mesh, out / "plan_3d.png", surface.face_index))
         pictures.append(
-            viz.plot_top(plan, surface.mesh, out / "plan_top.png", problem.roadmap, problem.footprint)
+            viz.plot_top(
+                plan, surface.mesh, out / "plan_top.png", problem.roadmap, problem.footprint
+            )
         )
         pictures.append(
             viz.plot_dendrogram(
@@ -178,7 +202,9 @@ def cmd_compare(args) -> int:
         f"visibility matrix: {m.shape[0]} candidates x {m.shape[1]} points, {m.nnz} pairs; "
         f"{len(problem.pool.uncoverable)} points uncoverable"
     )
-    print(f"{'strategy':<14} {'viewpoints':>10} {'lower bound':>12} {'gap %':>7} {'status':>10} {'time s':>8}")
+    print(
+        f"{'strategy':<14} {'viewpoints':>10} {'lower bound':>12} {'gap %':>7} {'status':>10} {'time s':>8}"
+    )
     for name in cover.strategies():
         r = cover.solve(m, strategy=name, time_limit=args.time_limit, seed=options.seed)
         print(
@@ -205,8 +231,12 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    level = logging.WARNING - 10 * min(args.verbose, 2) if hasattr(args, "verbose") else logging.WARNING
-    logging.basicConfig(level=level, format="optcover: %(levelname)s: %(message)s", stream=sys.stderr)
+    level = (
+        logging.WARNING - 10 * min(args.verbose, 2) if hasattr(args, "verbose") else logging.WARNING
+    )
+    logging.basicConfig(
+        level=level, format="optcover: %(levelname)s: %(message)s", stream=sys.stderr
+    )
     try:
         return args.func(args)
     except OptcoverError as exc:

@@ -161,7 +161,9 @@ def validate_robot(robot: RobotParams) -> None:
     if b < 0:
         raise ConfigError(f"body_height must be >= 0, got {b}")
     if robot.optical_axis not in ("x", "y", "z", "-x", "-y", "-z"):
-        raise ConfigError(f"optical_axis must be one of x, y, z, -x, -y, -z; got {robot.optical_axis!r}")
+        raise ConfigError(
+            f"optical_axis must be one of x, y, z, -x, -y, -z; got {robot.optical_axis!r}"
+        )
 
 
 def validate_options(options: PlannerOptions) -> None:
@@ -181,7 +183,9 @@ def validate_options(options: PlannerOptions) -> None:
     if options.max_candidates is not None and (
         not isinstance(options.max_candidates, int) or options.max_candidates < 1
     ):
-        raise ConfigError(f"max_candidates must be a positive integer or None, got {options.max_candidates!r}")
+        raise ConfigError(
+            f"max_candidates must be a positive integer or None, got {options.max_candidates!r}"
+        )
     if options.max_edge is not None:
         _positive("max_edge", options.max_edge)
     c = _finite("clearance", options.clearance)

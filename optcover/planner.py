@@ -252,7 +252,9 @@ def _assemble(problem, options, result, viewpoints, bases, seen, timings, linkag
     return plan
 
 
-def plan(source=None, options: cfg.PlannerOptions | None = None, *, scale: float = 1.0, progress=None):
+def plan(
+    source=None, options: cfg.PlannerOptions | None = None, *, scale: float = 1.0, progress=None
+):
     """Plan the inspection of a structure.
 
     Parameters

@@ -25,7 +25,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .config import PlannerOptions, SensorModel
-from .visibility import RayCaster, geometric_mask, to_csr
+from .visibility import RayCaster, geometric_mask, to_csr, visible_pairs
 
 log = logging.getLogger(__name__)
 
@@ -71,11 +71,18 @@ def sample_cone(point, normal, n: int, sensor: SensorModel, rng: np.random.Gener
 
 def _frame(normal) -> np.ndarray:
     """Rows: two unit vectors orthogonal to ``normal``, then ``normal``."""
-    z = normal / np.linalg.norm(normal)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(helper, z)
-    x /= np.linalg.norm(x)
-    return np.vstack([x, np.cross(z, x), z])
+    nx, ny, nz = (float(c) for c in normal)
+    norm = (nx * nx + ny * ny + nz * nz) ** 0.5
+    nx, ny, nz = nx / norm, ny / norm, nz / norm
+    # helper axis: x unless the normal is nearly along x; x-axis = helper x normal, normalised
+    if abs(nx) < 0.9:
+        ax, ay, az = 0.0, -nz, ny
+    else:
+        ax, ay, az = nz, 0.0, -nx
+    a = (ax * ax + ay * ay + az * az) ** 0.5
+    ax, ay, az = ax / a, ay / a, az / a
+    bx, by, bz = ny * az - nz * ay, nz * ax - nx * az, nx * ay - ny * ax
+    return np.array([[ax, ay, az], [bx, by, bz], [nx, ny, nz]])
 
 
 @dataclass(frozen=True)
@@ -156,8 +163,50 @@ class _Feasibility:
         """Whether each position is at least ``clearance`` from the surface."""
         if self.options.clearance <= 0 or len(positions) == 0:
             return np.ones(len(positions), dtype=bool)
-        _, dist, _ = self.mesh.nearest.on_surface(positions)
-        return dist >= self.options.clearance
+        return surface_distance_at_least(self.mesh, positions, self.options.clearance)
+
+
+def surface_distance_at_least(mesh, positions, distance: float) -> np.ndarray:
+    """Whether each position is at least ``distance`` from every face of ``mesh``.
+
+    A KD-tree over face centroids with each face's circumradius bounds the search; only faces that
+    could be closer get an exact point-triangle distance.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    positions : (k, 3) float, metres
+    distance : float, metres
+
+    Returns
+    -------
+    (k,) bool
+    """
+    import trimesh
+
+    cache = mesh._cache.cache.get("optcover_face_tree")
+    if cache is None:
+        tris = np.asarray(mesh.triangles, dtype=float)
+        centers = tris.mean(axis=1)
+        radii = np.linalg.norm(tris - centers[:, None], axis=2).max(axis=1)
+        cache = (cKDTree(centers), radii, tris)
+        mesh._cache.cache["optcover_face_tree"] = cache
+    tree, radii, tris = cache
+    near = tree.query_ball_point(positions, distance + radii.max())
+    ok = np.ones(len(positions), dtype=bool)
+    for i, faces in enumerate(near):
+        if not faces:
+            continue
+        faces = np.asarray(faces)
+        d_center = np.linalg.norm(tree.data[faces] - positions[i], axis=1)
+        faces = faces[d_center - radii[faces] < distance]
+        if len(faces) == 0:
+            continue
+        closest = trimesh.triangles.closest_point(
+            tris[faces], np.repeat(positions[i][None], len(faces), 0)
+        )
+        ok[i] = np.linalg.norm(closest - positions[i], axis=1).min() >= distance
+    return ok
 
 
 def build_pool(surface, roadmap, options: PlannerOptions, rng, caster=None, progress=None):
@@ -185,7 +234,10 @@ def build_pool(surface, roadmap, options: PlannerOptions, rng, caster=None, prog
     tree = cKDTree(points)
     covered = np.zeros(n, dtype=bool)
     seeded = np.zeros(n, dtype=bool)
-    failure: dict[int, str] = {}
+    failure = analytic_failures(points, normals, options)
+    failed = np.zeros(n, dtype=bool)
+    failed[list(failure)] = True
+    seeded |= failed  # nothing to sample for them
     positions, directions, seeds, rows, cols = [], [], [], [], []
     n_sampled = n_evaluated = 0
     keep = options.keep_per_seed
@@ -206,19 +258,38 @@ def build_pool(surface, roadmap, options: PlannerOptions, rng, caster=None, prog
             why = why if len(cands) else "occluded"
         if len(cands) == 0:
             failure[s] = why
+            failed[s] = True
             continue
         dirs = points[s] - cands
         dirs /= np.linalg.norm(dirs, axis=1)[:, None]
         local = np.asarray(tree.query_ball_point(points[s], 2.0 * sensor.d_max + 1e-9), dtype=int)
         local.sort()
-        mask = geometric_mask(cands, dirs, points[local], normals[local], sensor)
-        mask[:, np.searchsorted(local, s)] = True  # it sees its seed (checked by ray above)
-        chosen, n_eval = _rank(cands, mask, local, covered, points, caster, feasible, keep)
+        chosen, n_eval = _rank(
+            cands,
+            dirs,
+            s,
+            local[~failed[local]],
+            covered,
+            points,
+            normals,
+            sensor,
+            caster,
+            feasible,
+            keep,
+        )
         n_evaluated += n_eval
         if not chosen:
             failure[s] = "inside"
             continue
-        for j, seen in chosen:
+        # full visibility rows of the kept candidates, in float64: every point each one sees
+        kept = np.array(chosen)
+        r, c = visible_pairs(
+            cands[kept], dirs[kept], points, normals, sensor, caster, columns=local
+        )
+        for row, j in enumerate(kept):
+            seen = c[r == row]
+            if s not in seen:  # the seed's own ray was cast above; the geometric test is exact
+                seen = np.union1d(seen, [s])
             positions.append(cands[j])
             directions.append(dirs[j])
             seeds.append(s)
@@ -246,7 +317,12 @@ def build_pool(surface, roadmap, options: PlannerOptions, rng, caster=None, prog
     log.info(
         "candidate pool: %d candidates from %d seeds (%d cone samples, %d ray-cast in full); "
         "%d of %d points uncoverable",
-        m, int(seeded.sum()), n_sampled, n_evaluated, len(uncoverable), n,
+        m,
+        int(seeded.sum()),
+        n_sampled,
+        n_evaluated,
+        len(uncoverable),
+        n,
     )
     return CandidatePool(
         positions=np.asarray(positions, dtype=float).reshape(-1, 3),
@@ -273,41 +349,78 @@ def _draw(point, normal, sensor, options, feasible, rng, max_rounds: int = 4):
             kept.append(got)
         elif not kept:
             why = reason
-        if sum(len(k) for k in kept) >= mu or (not kept and reason == "height" and _out_of_band(
-            point, normal, sensor, options
-        )):
+        if sum(len(k) for k in kept) >= mu or (
+            not kept and reason == "height" and _out_of_band(point, normal, sensor, options)
+        ):
             break
     if not kept:
         return np.zeros((0, 3)), why, drawn
     return np.vstack(kept)[:mu], None, drawn
 
 
+def cone_z_range(points, normals, sensor: SensorModel):
+    """Lowest and highest camera height in each point's clipped view cone.
+
+    Parameters
+    ----------
+    points, normals : (n, 3) float
+
+    Returns
+    -------
+    low, high : (n,) float, metres
+    """
+    theta_n = np.arccos(np.clip(normals[:, 2], -1.0, 1.0))
+    theta_max = np.radians(sensor.incidence_deg)
+    top = np.cos(np.maximum(theta_n - theta_max, 0.0))
+    bottom = np.cos(np.minimum(theta_n + theta_max, np.pi))
+    z = points[:, 2]
+    high = z + np.maximum(sensor.d_max * top, sensor.d_min * top)
+    low = z + np.minimum(sensor.d_max * bottom, sensor.d_min * bottom)
+    return low, high
+
+
 def _out_of_band(point, normal, sensor, options) -> bool:
     """True when the whole cone lies outside the height band (no point in drawing again)."""
-    cos_max = np.cos(np.radians(sensor.incidence_deg))
-    nz = float(normal[2])
-    # extreme z of unit directions within the cap around the normal
-    theta_n = np.arccos(np.clip(nz, -1, 1))
-    theta_max = np.arccos(cos_max)
-    top = np.cos(max(theta_n - theta_max, 0.0))
-    bottom = np.cos(min(theta_n + theta_max, np.pi))
-    z = float(point[2])
-    hi = z + max(sensor.d_max * top, sensor.d_min * top)
-    lo = z + min(sensor.d_max * bottom, sensor.d_min * bottom)
-    return hi < options.min_height or lo > options.max_height
+    low, high = cone_z_range(np.asarray(point)[None], np.asarray(normal)[None], sensor)
+    return bool(high[0] < options.min_height or low[0] > options.max_height)
 
 
-def _rank(cands, mask, local, covered, points, caster, feasible, keep):
-    """The ``keep`` candidates that see the most uncovered points, with their visible points.
+def analytic_failures(points, normals, options: PlannerOptions) -> dict[int, str]:
+    """Points whose whole view cone lies outside the height band, or out of the arm's vertical reach."""
+    low, high = cone_z_range(points, normals, options.sensor)
+    robot = options.robot
+    band = (high < options.min_height) | (low > options.max_height)
+    reach = ~band & (
+        (high < robot.arm_base_height - robot.arm_reach)
+        | (low > robot.arm_base_height + robot.arm_reach)
+    )
+    out = {int(i): "height" for i in np.flatnonzero(band)}
+    out.update({int(i): "reach" for i in np.flatnonzero(reach)})
+    return out
 
-    Candidates are ray cast in order of their geometric upper bound, and ranking stops as soon as
-    ``keep`` exact counts are at least the next bound.
+
+def _rank(cands, dirs, seed, local, covered, points, normals, sensor, caster, feasible, keep):
+    """Indices of the ``keep`` candidates that see the most uncovered points, best first.
+
+    Only uncovered points count, so only they are tested. Candidates are ray cast in order of a
+    geometric upper bound (float32), and ranking stops once ``keep`` exact counts reach the next bound.
     """
-    uncovered = ~covered[local]
-    bound = mask[:, uncovered].sum(axis=1)
+    targets = local[~covered[local]]
+    # drop targets no candidate can face or reach: test against the candidates' bounding sphere
+    center = cands.mean(axis=0)
+    rho = float(np.linalg.norm(cands - center, axis=1).max())
+    to_center = center - points[targets]
+    reach_ok = np.linalg.norm(to_center, axis=1) <= sensor.d_max + rho
+    facing_ok = np.einsum("ij,ij->i", normals[targets], to_center) + rho > 0
+    targets = targets[reach_ok & facing_ok]
+    mask = geometric_mask(
+        cands.astype(np.float32), dirs.astype(np.float32), points[targets].astype(np.float32),
+        normals[targets].astype(np.float32), sensor,
+    )  # fmt: skip
+    mask[:, np.searchsorted(targets, seed)] = True  # the seed's own visibility was ray cast
+    bound = mask.sum(axis=1)
     order = np.lexsort((np.arange(len(cands)), -bound))
     best: list[tuple[int, int, int]] = []  # min-heap of (score, -index, index)
-    seen_of: dict[int, np.ndarray] = {}
     n_eval = 0
     for start in range(0, len(order), BATCH):
         if len(best) >= keep and best[0][0] >= bound[order[start]]:
@@ -317,16 +430,13 @@ def _rank(cands, mask, local, covered, points, caster, feasible, keep):
         if len(batch) == 0:
             continue
         r, k = np.nonzero(mask[batch])
-        ok = caster.unoccluded(cands[batch][r], points[local[k]])
+        ok = caster.unoccluded(cands[batch][r], points[targets[k]])
         n_eval += len(batch)
-        for i, j in enumerate(batch):
-            seen = local[k[ok & (r == i)]]
-            score = int((~covered[seen]).sum())
-            item = (score, -int(j), int(j))
+        scores = np.bincount(r[ok], minlength=len(batch))
+        for j, score in zip(batch, scores):
+            item = (int(score), -int(j), int(j))
             if len(best) < keep:
                 heapq.heappush(best, item)
             elif item > best[0]:
                 heapq.heapreplace(best, item)
-            seen_of[int(j)] = seen
-    ranked = sorted(best, reverse=True)
-    return [(j, seen_of[j]) for _, _, j in ranked], n_eval
+    return [j for _, _, j in sorted(best, reverse=True)], n_eval

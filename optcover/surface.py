@@ -156,7 +156,9 @@ def validate_mesh(mesh, scale: float = 1.0, name: str = "mesh"):
     if len(kept) == 0:
         raise MeshError(f"{name}: all {len(faces)} faces are degenerate (zero area)")
     if len(kept) < len(faces):
-        log.warning("%s: dropped %d degenerate faces of %d", name, len(faces) - len(kept), len(faces))
+        log.warning(
+            "%s: dropped %d degenerate faces of %d", name, len(faces) - len(kept), len(faces)
+        )
         clean.update_faces(kept)
         clean.remove_unreferenced_vertices()
     if not clean.is_watertight:

@@ -49,7 +49,9 @@ def plot_3d(plan, mesh, path: str | Path, face_index=None) -> Path:
     face_cov = np.ones(len(tris), dtype=bool)
     np.logical_and.at(face_cov, _mesh_face(d, mesh, face_index), seen)
     colors = np.where(face_cov[:, None], [[0.55, 0.8, 0.55, 0.55]], [[0.9, 0.35, 0.3, 0.7]])
-    ax.add_collection3d(Poly3DCollection(tris, facecolors=colors, edgecolors=(0, 0, 0, 0.08), lw=0.2))
+    ax.add_collection3d(
+        Poly3DCollection(tris, facecolors=colors, edgecolors=(0, 0, 0, 0.08), lw=0.2)
+    )
     palette = _colors(len(d["bases"]))
     if d["viewpoints"]:
         pos = np.array([v["position"] for v in d["viewpoints"]])
@@ -110,7 +112,9 @@ def plot_top(plan, mesh, path: str | Path, roadmap=None, footprint=None) -> Path
         ax.scatter([x], [y], marker="v", s=70, color=palette[k], edgecolor="k", zorder=4)
         for i in b["viewpoints"]:
             v = d["viewpoints"][i]["position"]
-            ax.scatter([v[0]], [v[1]], marker="o", s=22, facecolor="none", color=palette[k], zorder=3)
+            ax.scatter(
+                [v[0]], [v[1]], marker="o", s=22, facecolor="none", color=palette[k], zorder=3
+            )
             ax.plot([x, v[0]], [y, v[1]], color=palette[k], lw=0.4)
     route = d.get("route", {}).get("path")
     if route:

@@ -25,7 +25,10 @@ from optcover.errors import ConfigError, OptcoverError, SolverError
 
 STRATEGIES = ("greedy", "greedy_random", "ilp", "lp")
 REPO = Path(__file__).resolve().parents[1]
-ORLIB_DIRS = [REPO.parent / "shared" / "benchmarks" / "orlib", Path("/work/shared/benchmarks/orlib")]
+ORLIB_DIRS = [
+    REPO.parent / "shared" / "benchmarks" / "orlib",
+    Path("/work/shared/benchmarks/orlib"),
+]
 ORLIB = next((d for d in ORLIB_DIRS if (d / "scp41.txt").exists()), None)
 
 

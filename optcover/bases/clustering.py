@@ -80,8 +80,10 @@ def feasible_regions(viewpoints, roadmap, robot) -> list[np.ndarray]:
             regions.append(np.zeros(0, dtype=int))
             continue
         near = np.asarray(tree.query_ball_point(v[:2], np.sqrt(horizontal) + 1e-12), dtype=int)
-        near = near[arm_distances(roadmap.nodes[near], v[None], robot.arm_base_height)[:, 0]
-                    <= robot.arm_reach]
+        near = near[
+            arm_distances(roadmap.nodes[near], v[None], robot.arm_base_height)[:, 0]
+            <= robot.arm_reach
+        ]
         regions.append(np.sort(near))
     return regions
 
@@ -181,7 +183,9 @@ def choose_bases(viewpoints, labels, roadmap, robot, regions=None) -> list[BaseC
         best = int(np.argmax(margin))
         position = roadmap.nodes[common[best]]
         out.append(
-            BaseChoice(position, heading(position, viewpoints[members]), members, float(margin[best]))
+            BaseChoice(
+                position, heading(position, viewpoints[members]), members, float(margin[best])
+            )
         )
     if n_split:
         log.info("bases: split %d clusters that no single base reaches", n_split)

@@ -796,45 +796,63 @@ class _Context:
         return None if best is None else (best, best_value)
 
 
-def _free_region_starts(ctx: _Context, limit: int) -> list[np.ndarray]:
-    """Poles of inaccessibility of the components of the (polygonal) free reach region."""
+def _local_grown_footprint(ctx: _Context, grow: float):
+    """The footprint near the reach region (world coordinates), grown by ``grow``.
+
+    Clipped first to the box every reaching base lies in, widened by ``2 * grow`` (growing a
+    large footprint whole would cost more than the solves).
+    """
     import shapely
-    from shapely.ops import polylabel
 
-    if np.any(ctx.reach <= 0):
-        return []
-    discs = shapely.buffer(shapely.points(ctx.xy + ctx.origin), ctx.reach, quad_segs=16)
-    region = shapely.intersection_all(discs)
-    if region.is_empty:
-        return []
-    if ctx.footprint.geometry is not None:
-        region = region.difference(ctx.footprint.geometry.buffer(ctx.robot.radius, quad_segs=16))
-    if ctx.options.min_reach > 0:
-        keep = shapely.buffer(shapely.points(ctx.xy + ctx.origin), ctx.options.min_reach)
-        region = region.difference(shapely.union_all(keep))
-    parts = [p for p in shapely.get_parts(region) if p.geom_type == "Polygon" and p.area > 0]
-    parts.sort(key=lambda p: -p.area)
-    starts = []
-    for part in parts[:limit]:
-        scale = math.sqrt(part.area)
-        pole = polylabel(part, tolerance=max(scale * 1e-3, 1e-9))
-        starts.append(np.array([pole.x, pole.y]) - ctx.origin)
-    return starts
-
-
-def _push_out(ctx: _Context, point: np.ndarray) -> np.ndarray:
-    """Closest point to ``point`` (local) just outside the footprint grown by the radius."""
     if ctx.footprint.geometry is None:
-        return point
-    import shapely
-    from shapely.ops import nearest_points
+        return shapely.Polygon()
+    pts = ctx.xy + ctx.origin
+    lo = (pts - ctx.reach[:, None]).max(axis=0) - 2 * grow - 1e-3
+    hi = (pts + ctx.reach[:, None]).min(axis=0) + 2 * grow + 1e-3
+    near = shapely.clip_by_rect(ctx.footprint.geometry, lo[0], lo[1], hi[0], hi[1])
+    return near.buffer(grow, quad_segs=16)
 
-    grown = ctx.footprint.geometry.buffer(ctx.robot.radius * 1.01 + ctx.options.tolerance, 16)
-    p = shapely.Point(point + ctx.origin)
-    if not grown.contains(p):
-        return point
-    q = nearest_points(grown.boundary, p)[0]
-    return np.array([q.x, q.y]) - ctx.origin
+
+def _starting_points(ctx: _Context, b0: np.ndarray) -> list[np.ndarray]:
+    """Linearisation points (local coordinates) for a blocked reach-only optimum ``b0``.
+
+    One per component of the polygonal free region (reach discs minus the grown footprint and
+    the min-reach discs), largest first: ``b0`` pushed out of the grown footprint if it lies in
+    that component, else the component's pole of inaccessibility. The pushed-out ``b0`` comes
+    last if it lies in no component.
+    """
+    import shapely
+    from shapely.ops import nearest_points, polylabel
+
+    pts = shapely.points(ctx.xy + ctx.origin)
+    grown = _local_grown_footprint(ctx, ctx.robot.radius * 1.01 + ctx.options.tolerance)
+    p0 = shapely.Point(b0 + ctx.origin)
+    pushed = b0 + ctx.origin
+    if grown.contains(p0):
+        q = nearest_points(grown.boundary, p0)[0]
+        pushed = np.array([q.x, q.y])
+    parts = []
+    if np.all(ctx.reach > 0):
+        region = shapely.intersection_all(shapely.buffer(pts, ctx.reach, quad_segs=16))
+        region = region.difference(grown)
+        if ctx.options.min_reach > 0:
+            region = region.difference(
+                shapely.union_all(shapely.buffer(pts, ctx.options.min_reach))
+            )
+        parts = [p for p in shapely.get_parts(region) if p.geom_type == "Polygon" and p.area > 0]
+        parts.sort(key=lambda p: -p.area)
+    starts, used = [], False
+    scale = 1e-6 * (1.0 + float(np.abs(pushed).max()))
+    for part in parts:
+        if not used and part.distance(shapely.Point(pushed)) <= scale:
+            starts.append(pushed - ctx.origin)
+            used = True
+        else:
+            pole = polylabel(part, tolerance=max(math.sqrt(part.area) * 1e-3, 1e-9))
+            starts.append(np.array([pole.x, pole.y]) - ctx.origin)
+    if not used:
+        starts.append(pushed - ctx.origin)
+    return starts
 
 
 def place_base(
@@ -965,8 +983,7 @@ def place_base(
         starts = []
         if initial is not None:
             starts.append(initial - origin)
-        starts.append(_push_out(ctx, b0))
-        starts.extend(_free_region_starts(ctx, options.max_starts))
+        starts.extend(_starting_points(ctx, b0))
         found = []
         tried = []
         for start in starts:

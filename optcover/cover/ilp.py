@@ -53,73 +53,116 @@ class IlpOptions:
             )
 
 
-def solve_ilp(problem: CoverProblem, options: IlpOptions, time_limit, rng, deadline):
-    """Run the ILP strategy; returns ``(chosen, lower_bound, status, solver, info)``."""
-    import highspy
+@dataclass(frozen=True)
+class _MipRun:
+    chosen: np.ndarray | None  # a verified cover, or None
+    objective: float  # recomputed cost of ``chosen`` (inf without one)
+    reported: float  # HiGHS's objective value
+    dual_bound: float
+    model_status: str
+    optimal: bool  # HiGHS said "Optimal"
+    time_limited: bool
+    nodes: int
+    mip_gap: float
 
-    start = time.perf_counter()
-    greedy = prune_redundant(problem, greedy_fill(problem))
-    greedy_objective = problem.objective(greedy)
+    @property
+    def consistent(self) -> bool:
+        """HiGHS's objective matches the cost of the columns it returned."""
+        return self.chosen is not None and abs(self.objective - self.reported) <= 1e-6 * max(
+            1.0, abs(self.objective)
+        )
+
+
+def _run_mip(problem: CoverProblem, options: IlpOptions, warm, time_left) -> _MipRun:
+    import highspy
 
     highs_options = {
         "mip_rel_gap": float(options.mip_rel_gap),
         "mip_lp_solver": options.mip_lp_solver,
     }
-    if time_limit is not None:
-        highs_options["time_limit"] = max(1e-3, deadline - time.perf_counter())
+    if time_left is not None:
+        highs_options["time_limit"] = float(max(1e-3, time_left))
     highs = _highs.new_highs(**highs_options)
     _highs.pass_cover_model(highs, problem, integer=True)
-    if options.warm_start:
-        warm = highspy.HighsSolution()
+    if warm is not None:
+        solution = highspy.HighsSolution()
         values = np.zeros(problem.n_candidates)
-        values[greedy] = 1.0
-        warm.col_value = values
-        if highs.setSolution(warm) == highspy.HighsStatus.kError:
+        values[warm] = 1.0
+        solution.col_value = values
+        if highs.setSolution(solution) == highspy.HighsStatus.kError:
             logger.warning("HiGHS rejected the greedy warm start")
     name = _highs.run(highs)
     model_status = highs.getModelStatus()
     info = highs.getInfo()
     solution = highs.getSolution()
-    time_limited = model_status == highspy.HighsModelStatus.kTimeLimit
-    details = {
-        "highs_status": name,
-        "highs_objective": float(info.objective_function_value),
-        "highs_mip_gap": float(info.mip_gap),
-        "highs_dual_bound": float(info.mip_dual_bound),
-        "highs_nodes": int(info.mip_node_count),
-        "greedy_objective": greedy_objective,
-        "highs_time_s": time.perf_counter() - start,
-    }
-
-    chosen, source = greedy, "greedy"
+    chosen, objective = None, math.inf
     if solution.value_valid:
         values = np.asarray(solution.col_value, dtype=np.float64)
         candidate = np.flatnonzero(values > 0.5).astype(np.int64)
         missing = problem.uncovered(candidate)
         if missing.size:
-            logger.warning(
-                "HiGHS returned a solution leaving %d points uncovered; keeping greedy's",
-                missing.size,
-            )
+            logger.warning("HiGHS returned a solution leaving %d points uncovered", missing.size)
         else:
-            objective = problem.objective(candidate)
-            reported = details["highs_objective"]
-            if abs(objective - reported) > 1e-6 * max(1.0, abs(objective)):
-                logger.warning(
-                    "HiGHS reported objective %g for a solution costing %g", reported, objective
-                )
-            if objective <= greedy_objective:
-                chosen, source = candidate, "highs"
+            chosen, objective = candidate, problem.objective(candidate)
     else:
-        logger.warning("HiGHS returned no valid solution (status %r); keeping greedy's", name)
+        logger.warning("HiGHS returned no valid solution (status %r)", name)
+    bound = float(info.mip_dual_bound)
+    return _MipRun(
+        chosen=chosen,
+        objective=objective,
+        reported=float(info.objective_function_value),
+        dual_bound=bound if math.isfinite(bound) else 0.0,
+        model_status=name,
+        optimal=model_status == highspy.HighsModelStatus.kOptimal,
+        time_limited=model_status == highspy.HighsModelStatus.kTimeLimit,
+        nodes=int(info.mip_node_count),
+        mip_gap=float(info.mip_gap),
+    )
+
+
+def solve_ilp(problem: CoverProblem, options: IlpOptions, time_limit, rng, deadline):
+    """Run the ILP strategy; returns ``(chosen, lower_bound, status, solver, info)``."""
+    greedy = prune_redundant(problem, greedy_fill(problem))
+    greedy_objective = problem.objective(greedy)
+
+    def time_left():
+        return None if deadline is None else deadline - time.perf_counter()
+
+    run = _run_mip(problem, options, greedy if options.warm_start else None, time_left())
+    runs = [run]
+    if run.chosen is not None and not run.consistent:
+        # Measured on HiGHS 1.16: with a warm start and presolve, about 1 small instance in 150
+        # reports a lower objective than its columns cost and stops early as "Optimal".
+        logger.warning(
+            "HiGHS reported objective %g for a solution costing %g; solving again without "
+            "the warm start",
+            run.reported,
+            run.objective,
+        )
+        left = time_left()
+        if options.warm_start and (left is None or left > 0):
+            runs.append(_run_mip(problem, options, None, left))
+
+    chosen, objective, source = greedy, greedy_objective, "greedy"
+    for r in runs:
+        if r.chosen is not None and r.objective <= objective:
+            chosen, objective, source = r.chosen, r.objective, "highs"
     chosen = prune_redundant(problem, chosen)
     objective = problem.objective(chosen)
-    details["source"] = source
+    last = runs[-1]
 
-    bound = float(info.mip_dual_bound)
-    if not math.isfinite(bound):
-        bound = 0.0
-    bound = problem.round_bound(bound)
+    # Each run's dual bound is a valid bound; the best of them counts.
+    bound = max(problem.round_bound(r.dual_bound) for r in runs)
+    details = {
+        "highs_status": last.model_status,
+        "highs_objective": last.reported,
+        "highs_mip_gap": last.mip_gap,
+        "highs_dual_bound": last.dual_bound,
+        "highs_nodes": last.nodes,
+        "highs_runs": len(runs),
+        "greedy_objective": greedy_objective,
+        "source": source,
+    }
     if not problem.is_proven(objective, bound):
         # Stopped early (perhaps before the root LP): a cheap bound of our own may be stronger.
         own = problem.round_bound(disjoint_bound(problem))
@@ -130,14 +173,14 @@ def solve_ilp(problem: CoverProblem, options: IlpOptions, time_limit, rng, deadl
         bound = objective
     if problem.is_proven(objective, bound):
         status = OPTIMAL
-    elif time_limited:
+    elif last.time_limited:
         status = TIME_LIMIT
     else:
         status = FEASIBLE
-        if model_status == highspy.HighsModelStatus.kOptimal:
+        if last.optimal:
             logger.info(
                 "HiGHS stopped on its gap tolerance (gap %.3g) without proving optimality",
-                info.mip_gap,
+                last.mip_gap,
             )
     solver = f"highs-{_highs.version()} mip"
     if source == "greedy":

@@ -78,7 +78,9 @@ def solve_lp_rounding(problem: CoverProblem, options: LpOptions, time_limit, rng
         bound = dual_bound(problem, lp.duals)
         details["bound"] = "lp"
     else:
-        logger.warning("LP relaxation gave no duals (status %r); combinatorial bound", lp.model_status)
+        logger.warning(
+            "LP relaxation gave no duals (status %r); combinatorial bound", lp.model_status
+        )
         bound = disjoint_bound(problem)
         details["bound"] = "disjoint"
     bound = problem.round_bound(bound)
@@ -122,4 +124,3 @@ def solve_lp_rounding(problem: CoverProblem, options: LpOptions, time_limit, rng
         status = FEASIBLE
     solver = f"highs-{_highs.version()} lp+{details['rounding'].split()[0]} rounding"
     return chosen, bound, status, solver, details
-

@@ -72,7 +72,9 @@ def read_orlib(path) -> tuple[sp.csr_array, np.ndarray]:
             raise OptcoverError(f"{name}: file ends at row {i + 1} of {m}")
         k = values[position]
         if k != int(k) or k < 0:
-            raise OptcoverError(f"{name}: row {i + 1}: count must be a nonnegative integer, got {k:g}")
+            raise OptcoverError(
+                f"{name}: row {i + 1}: count must be a nonnegative integer, got {k:g}"
+            )
         k = int(k)
         if position + 1 + k > total:
             raise OptcoverError(f"{name}: file ends inside row {i + 1} of {m}")

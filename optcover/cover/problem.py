@@ -124,7 +124,9 @@ class CoverProblem:
     def uncovered(self, chosen: np.ndarray) -> np.ndarray:
         """Reduced indices of the points ``chosen`` leaves uncovered."""
         covered = np.zeros(self.n_points, dtype=bool)
-        covered[gather(self.csr.indptr, self.csr.indices, np.asarray(chosen, dtype=np.int64))] = True
+        covered[gather(self.csr.indptr, self.csr.indices, np.asarray(chosen, dtype=np.int64))] = (
+            True
+        )
         return np.flatnonzero(~covered)
 
     def is_proven(self, objective: float, lower_bound: float) -> bool:
@@ -189,9 +191,7 @@ def as_matrix(matrix) -> sp.csr_array:
                 f"coverage matrix must hold only 0 and 1, found {data[bad][0]!r} "
                 f"({int(bad.sum())} such entries)"
             )
-    csr = sp.csr_array(
-        (data.astype(bool), csr.indices, csr.indptr), shape=csr.shape, dtype=bool
-    )
+    csr = sp.csr_array((data.astype(bool), csr.indices, csr.indptr), shape=csr.shape, dtype=bool)
     csr.sum_duplicates()
     csr.eliminate_zeros()
     csr.sort_indices()
@@ -296,5 +296,7 @@ def as_indices(chosen, n_candidates: int) -> np.ndarray:
         raise ConfigError("chosen must hold candidate indices, not a boolean mask")
     arr = arr.astype(np.int64)
     if arr.min() < 0 or arr.max() >= n_candidates:
-        raise ConfigError(f"candidate indices must lie in [0, {n_candidates}), got {arr.min()}..{arr.max()}")
+        raise ConfigError(
+            f"candidate indices must lie in [0, {n_candidates}), got {arr.min()}..{arr.max()}"
+        )
     return arr

@@ -1,0 +1,47 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+from optcover.cli import main
+
+
+def test_plan_on_bundled_tank_writes_plan_and_pictures(tmp_path, capsys):
+    out = tmp_path / "out"
+    code = main(["plan", "--out", str(out), "--samples", "150", "--no-progress"])
+    assert code == 0
+    for name in ("plan.json", "plan_3d.png", "plan_top.png", "dendrogram.png"):
+        assert (out / name).stat().st_size > 0
+    plan = json.loads((out / "plan.json").read_text())
+    assert plan["format"] == "optcover.plan/1"
+    assert plan["mesh"]["path"].endswith("tank.stl")
+    assert plan["coverage"]["covered"] > 0
+    # the tank's top is out of the arm's reach: reported, not hidden
+    assert len(plan["coverage"]["uncoverable"]) > 0
+    stdout = capsys.readouterr().out
+    assert "uncoverable" in stdout and "viewpoints" in stdout
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["plan", "missing.stl"], "not found"),
+        (["plan", "--d-min", "3", "--d-max", "2"], "d_min"),
+        (["plan", "--incidence-deg", "95"], "incidence"),
+        (["plan", "--arm-reach", "-1"], "arm_reach"),
+        (["plan", "--samples", "0"], "samples"),
+        (["plan", "--strategy", "magic"], "valid:"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_code_2(tmp_path, capsys, args, message):
+    code = main(args + ["--out", str(tmp_path / "o"), "--no-progress"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert message in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "o" / "plan.json").exists()
+
+
+def test_console_script_runs_as_module():
+    r = subprocess.run([sys.executable, "-m", "optcover", "--help"], capture_output=True, text=True)
+    assert r.returncode == 0 and "plan" in r.stdout

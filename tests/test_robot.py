@@ -1,0 +1,437 @@
+"""Tests of optcover.robot: the bundled robot, FK/IK and collision checks."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from optcover.errors import ConfigError, MeshError, RobotError
+from optcover.robot import (
+    DEFAULT_ROBOT,
+    IKOptions,
+    RobotModel,
+    base_in_collision,
+    base_transform,
+    camera_pose,
+    in_collision,
+    kinematic_reach,
+    load_robot_spec,
+    robot_meshes,
+    robot_params,
+    solve_ik,
+    structure_bvh,
+)
+
+ARM_JOINTS = [
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+]
+
+
+@pytest.fixture(scope="module")
+def spec():
+    return load_robot_spec()
+
+
+@pytest.fixture(scope="module")
+def robot(spec):
+    return RobotModel.from_spec(spec)
+
+
+def angle_deg(a, b):
+    a = np.asarray(a) / np.linalg.norm(a)
+    b = np.asarray(b) / np.linalg.norm(b)
+    return math.degrees(math.atan2(np.linalg.norm(np.cross(a, b)), a @ b))
+
+
+def write_toml(path: Path, **overrides) -> Path:
+    """A config for the bundled URDF with some keys changed (value None: key removed)."""
+    keys = {
+        "urdf": f'"{DEFAULT_ROBOT.parent / "mm_ur5e.urdf"}"',
+        "camera_frame": '"camera_optical_frame"',
+        "optical_axis": '"z"',
+        "arm_joints": "[" + ", ".join(f'"{j}"' for j in ARM_JOINTS) + "]",
+        "shoulder_frame": '"shoulder_lift_joint"',
+        "base_link": '"base_link"',
+        "radius": "0.75",
+        "body_height": "0.43",
+        "arm_reach": "0.8",
+    }
+    keys.update(overrides)
+    path.write_text("".join(f"{k} = {v}\n" for k, v in keys.items() if v is not None))
+    return path
+
+
+# ---------------------------------------------------------------------------- the description
+
+
+def test_bundled_urdf_builds_a_six_joint_model(spec):
+    import pinocchio as pin
+
+    model = pin.buildModelFromUrdf(str(spec.urdf))
+    assert model.nq == model.nv == 6
+    assert list(model.names[1:]) == ARM_JOINTS
+    assert spec.urdf.is_absolute() and spec.urdf.is_file()
+    assert spec.camera_frame == "camera_optical_frame" and spec.optical_axis == "z"
+
+
+def test_root_frame_on_the_floor_and_shoulder_above_the_base_centre(robot):
+    np.testing.assert_allclose(robot.shoulder_position, [0.0, 0.0, 0.5], atol=1e-6)
+    # every link has collision geometry except pure frames
+    links = {s.link for s in robot.shapes}
+    assert {"base_link", "upper_arm_link", "forearm_link", "camera_link"} <= links
+    assert sum(s.link.endswith("wheel_link") for s in robot.shapes) == 4
+
+
+def test_robot_params_derives_shoulder_height_and_checks_reach(spec, robot):
+    params = robot_params(spec)
+    assert params.arm_base_height == pytest.approx(0.5, abs=1e-3)
+    bound = kinematic_reach(robot)
+    assert 0 < params.arm_reach < bound
+    assert params.radius == spec.radius and params.body_height == spec.body_height
+    assert params.urdf == str(spec.urdf)
+    assert params.camera_frame == spec.camera_frame and params.optical_axis == "z"
+
+
+def test_kinematic_bound_is_never_exceeded(robot):
+    rng = np.random.default_rng(0)
+    bound = kinematic_reach(robot)
+    for _ in range(200):
+        q = rng.uniform(robot.lower, robot.upper)
+        p, _ = camera_pose(robot, q, [0.0, 0.0], 0.0)
+        assert np.linalg.norm(p - robot.shoulder_position) <= bound + 1e-9
+
+
+def test_home_camera_looks_out_of_the_flange(robot):
+    # the optical frame lies beyond the flange along the optical axis
+    import pinocchio as pin
+
+    pin.framesForwardKinematics(robot.model, robot.data, robot.home)
+    tool0 = robot.data.oMf[robot.model.getFrameId("tool0")]
+    p, d = camera_pose(robot, robot.home, [0.0, 0.0], 0.0)
+    offset = p - tool0.translation
+    assert 0.01 < np.linalg.norm(offset) < 0.1
+    assert angle_deg(offset, d) < 1e-6
+    np.testing.assert_allclose(d, tool0.rotation[:, 2], atol=1e-9)
+
+
+# ---------------------------------------------------------------------------- config errors
+
+
+def test_missing_config_file(tmp_path):
+    with pytest.raises(RobotError, match="not found"):
+        load_robot_spec(tmp_path / "nope.toml")
+
+
+def test_bad_toml(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text("urdf = [unclosed\n")
+    with pytest.raises(RobotError, match="not valid TOML"):
+        load_robot_spec(path)
+
+
+@pytest.mark.parametrize("key", ["urdf", "camera_frame", "arm_joints", "radius"])
+def test_missing_key(tmp_path, key):
+    with pytest.raises(RobotError, match=f"missing key '{key}'"):
+        load_robot_spec(write_toml(tmp_path / "c.toml", **{key: None}))
+
+
+def test_unknown_key(tmp_path):
+    with pytest.raises(RobotError, match="unknown key 'camera'"):
+        load_robot_spec(write_toml(tmp_path / "c.toml", camera='"x"'))
+
+
+@pytest.mark.parametrize(
+    "key, value, message",
+    [
+        ("camera_frame", '"lens"', "camera_frame 'lens'"),
+        ("shoulder_frame", '"shoulder"', "shoulder_frame 'shoulder'"),
+        ("base_link", '"chassis"', "base_link 'chassis'"),
+        ("arm_joints", '["shoulder_pan_joint", "elbow"]', "arm joint 'elbow'"),
+        ("arm_joints", '["shoulder_pan_joint"]', "not in arm_joints"),
+        ("urdf", '"missing.urdf"', "URDF not found"),
+        ("optical_axis", '"w"', "optical_axis"),
+        ("radius", "-1", "radius must be positive"),
+    ],
+)
+def test_inconsistent_config(tmp_path, key, value, message):
+    with pytest.raises(RobotError, match=message):
+        load_robot_spec(write_toml(tmp_path / "c.toml", **{key: value}))
+
+
+def test_relative_urdf_path_is_resolved_against_the_toml(tmp_path):
+    (tmp_path / "robots").mkdir()
+    urdf = tmp_path / "robots" / "r.urdf"
+    urdf.write_text((DEFAULT_ROBOT.parent / "mm_ur5e.urdf").read_text())
+    spec = load_robot_spec(write_toml(tmp_path / "robots" / "c.toml", urdf='"r.urdf"'))
+    assert spec.urdf == urdf.resolve()
+
+
+def test_arm_reach_above_the_kinematic_bound(tmp_path):
+    spec = load_robot_spec(write_toml(tmp_path / "c.toml", arm_reach="1.5"))
+    with pytest.raises(RobotError, match="exceeds the kinematic bound"):
+        robot_params(spec)
+
+
+def test_arm_reach_not_measured(tmp_path):
+    spec = load_robot_spec(write_toml(tmp_path / "c.toml", arm_reach=None))
+    with pytest.raises(RobotError, match="arm_reach is not set"):
+        robot_params(spec)
+
+
+def test_movable_base_joint_is_refused(tmp_path):
+    text = (DEFAULT_ROBOT.parent / "mm_ur5e.urdf").read_text()
+    text = text.replace(
+        '<joint name="front_left_wheel_joint" type="fixed">',
+        '<joint name="front_left_wheel_joint" type="continuous"><axis xyz="0 1 0"/>',
+    )
+    urdf = tmp_path / "wheels.urdf"
+    urdf.write_text(text)
+    with pytest.raises(RobotError, match="front_left_wheel_joint"):
+        load_robot_spec(write_toml(tmp_path / "c.toml", urdf=f'"{urdf}"'))
+
+
+# ---------------------------------------------------------------------------- base pose convention
+
+
+def test_base_pose_moves_the_camera_rigidly(robot):
+    q = np.array([0.3, -1.4, 1.2, -0.5, 1.2, 0.4])
+    p0, d0 = camera_pose(robot, q, [0.0, 0.0], 0.0)
+    dx, dy, yaw = 2.0, -1.5, 0.7
+    p1, d1 = camera_pose(robot, q, [dx, dy], yaw)
+    c, s = math.cos(yaw), math.sin(yaw)
+    R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    np.testing.assert_allclose(p1, R @ p0 + [dx, dy, 0.0], atol=1e-12)
+    np.testing.assert_allclose(d1, R @ d0, atol=1e-12)
+    assert p1[2] == pytest.approx(p0[2])
+    np.testing.assert_allclose(base_transform([dx, dy], yaw)[:3, :3], R, atol=1e-15)
+
+
+def test_yaw_quarter_turn_turns_forward_into_left(robot):
+    _, d = camera_pose(robot, robot.home, [0.0, 0.0], 0.0)
+    np.testing.assert_allclose(d, [1.0, 0.0, 0.0], atol=1e-4)  # home looks forward
+    _, d = camera_pose(robot, robot.home, [0.0, 0.0], math.pi / 2)
+    np.testing.assert_allclose(d, [0.0, 1.0, 0.0], atol=1e-4)
+
+
+# ---------------------------------------------------------------------------- IK
+
+
+def test_ik_recovers_a_known_configuration(robot):
+    q_known = np.array([0.5, -1.2, 1.4, -0.8, 1.3, 0.2])
+    base, yaw = [1.0, 2.0], -0.4
+    p, d = camera_pose(robot, q_known, base, yaw)
+    res = solve_ik(robot, base, yaw, p, d, np.random.default_rng(1))
+    assert res.ok
+    assert res.position_error_m < 1e-3 and res.angle_error_deg < 1.0
+    p2, d2 = camera_pose(robot, res.q, base, yaw)  # trust no solver
+    assert np.linalg.norm(p2 - p) < 1e-3
+    assert angle_deg(d2, d) < 1.0
+    assert np.all(res.q >= robot.lower) and np.all(res.q <= robot.upper)
+    assert not res.q.flags.writeable
+
+
+def test_ik_reaches_forward_kinematics_of_random_configurations(robot):
+    rng = np.random.default_rng(7)
+    solved = 0
+    for _ in range(10):
+        q = rng.uniform(-math.pi, math.pi, size=6)
+        q[2] = rng.uniform(-2.8, 2.8)  # keep away from the straight elbow
+        p, d = camera_pose(robot, q, [0.0, 0.0], 0.0)
+        res = solve_ik(robot, [0.0, 0.0], 0.0, p, d, rng)
+        if res.ok:
+            p2, d2 = camera_pose(robot, res.q, [0.0, 0.0], 0.0)
+            assert np.linalg.norm(p2 - p) < 1e-3 and angle_deg(d2, d) < 1.0
+            solved += 1
+    assert solved >= 9
+
+
+def test_ik_roll_is_free_and_direction_need_not_be_unit(robot):
+    target = np.array([0.6, -0.2, 0.9])
+    res = solve_ik(robot, [0.0, 0.0], 0.0, target, [0.0, 0.0, 5.0], 0)
+    assert res.ok
+    p, d = camera_pose(robot, res.q, [0.0, 0.0], 0.0)
+    np.testing.assert_allclose(d, [0.0, 0.0, 1.0], atol=0.02)
+
+
+def test_ik_prefers_q_init(robot):
+    q_a = np.array([0.2, -1.5, 1.6, -0.3, 1.4, 0.1])
+    p, d = camera_pose(robot, q_a, [0.0, 0.0], 0.0)
+    # a slightly different target from the previous viewpoint's configuration
+    p_next = p + np.array([0.02, -0.01, 0.015])
+    res = solve_ik(robot, [0.0, 0.0], 0.0, p_next, d, np.random.default_rng(0), q_init=q_a)
+    assert res.ok and res.restarts_used == 0
+    assert np.max(np.abs(res.q - q_a)) < 0.2
+
+
+def test_unreachable_target_fails_without_exception(robot):
+    res = solve_ik(robot, [0.0, 0.0], 0.0, [3.0, 0.0, 0.5], [1.0, 0.0, 0.0], np.random.default_rng(0))
+    assert not res.ok
+    assert res.position_error_m > 1.5
+    assert res.restarts_used == IKOptions().restarts + 0  # home seed + all restarts
+    p, _ = camera_pose(robot, res.q, [0.0, 0.0], 0.0)
+    assert np.linalg.norm(p - [3.0, 0.0, 0.5]) == pytest.approx(res.position_error_m)
+
+
+def test_ik_accept_callback_can_refuse_every_answer(robot):
+    p, d = camera_pose(robot, robot.home, [0.0, 0.0], 0.0)
+    options = IKOptions(restarts=2)
+    res = solve_ik(robot, [0.0, 0.0], 0.0, p, d, 0, options, accept=lambda q: False)
+    assert not res.ok and res.rejected >= 1
+    assert res.position_error_m < 1e-3  # the answer is still the accurate one
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"target_position": [1.0, 2.0]}, "target_position must have shape"),
+        ({"target_position": [1.0, np.nan, 0.0]}, "target_position must be finite"),
+        ({"target_direction": [0.0, 0.0, 0.0]}, "target_direction must be non-zero"),
+        ({"base_xy": [0.0, 0.0, 0.0]}, "base_xy must have shape"),
+        ({"yaw": float("inf")}, "yaw must be finite"),
+        ({"rng": None}, "rng must be"),
+        ({"q_init": [0.0] * 5}, "q_init must have shape"),
+        ({"q_init": [0.0, 0.0, 4.0, 0.0, 0.0, 0.0]}, "elbow_joint"),
+    ],
+)
+def test_ik_bad_input(robot, kwargs, message):
+    args = {
+        "base_xy": [0.0, 0.0],
+        "yaw": 0.0,
+        "target_position": [0.6, 0.0, 0.8],
+        "target_direction": [1.0, 0.0, 0.0],
+        "rng": 0,
+    }
+    args.update(kwargs)
+    with pytest.raises(RobotError, match=message):
+        solve_ik(robot, **args)
+
+
+def test_bad_ik_options(robot):
+    with pytest.raises(ConfigError, match="max_iterations"):
+        solve_ik(robot, [0, 0], 0, [0.6, 0, 0.8], [1, 0, 0], 0, IKOptions(max_iterations=0))
+
+
+# ---------------------------------------------------------------------------- collision
+
+
+def link_centre(robot, q, link, base=(0.0, 0.0), yaw=0.0):
+    meshes = [m for name, m in robot_meshes(robot, q, base, yaw) if name == link]
+    return meshes[0].bounds.mean(axis=0)
+
+
+def test_home_is_collision_free(robot):
+    report = in_collision(robot, robot.home, [0.0, 0.0], 0.0)
+    assert not report.collides and report.links == () and report.contacts == ()
+
+
+def test_box_across_the_forearm_collides_and_far_away_does_not(robot):
+    q = robot.home
+    centre = link_centre(robot, q, "forearm_link")
+    box = trimesh.creation.box(extents=(0.2, 0.2, 0.2))
+    box.apply_translation(centre)
+    report = in_collision(robot, q, [0.0, 0.0], 0.0, structure_bvh(box))
+    assert report.collides and "forearm_link" in report.links
+    assert ("forearm_link", "structure") in report.contacts
+
+    box.apply_translation([5.0, 0.0, 0.0])
+    report = in_collision(robot, q, [0.0, 0.0], 0.0, structure_bvh(box), distance=True)
+    assert not report.collides
+    assert 4.0 < report.min_distance < 5.0
+
+
+def test_link_inside_a_closed_body_collides(robot):
+    q = robot.home
+    centre = link_centre(robot, q, "camera_link")
+    box = trimesh.creation.box(extents=(0.3, 0.3, 0.3))  # contains the 0.1 x 0.04 x 0.03 camera
+    box.apply_translation(centre)
+    report = in_collision(robot, q, [0.0, 0.0], 0.0, structure_bvh(box))
+    assert ("camera_link", "inside structure") in report.contacts
+    assert ("camera_link", "structure") not in report.contacts  # no surface touches it
+
+    # an open box (two adjacent sides removed: trimesh would fill a single quad hole) encloses
+    # nothing
+    open_box = box.copy()
+    normals = open_box.face_normals
+    open_box.update_faces((normals[:, 0] < 0.5) & (normals[:, 1] < 0.5))
+    assert not open_box.is_watertight and len(open_box.faces) == 8
+    report = in_collision(robot, q, [0.0, 0.0], 0.0, structure_bvh(open_box))
+    assert ("camera_link", "inside structure") not in report.contacts
+
+
+def test_robot_inside_a_huge_closed_body(robot):
+    box = trimesh.creation.box(extents=(20.0, 20.0, 20.0))
+    report = in_collision(robot, robot.home, [1.0, 1.0], 0.3, structure_bvh(box))
+    assert report.collides
+    assert set(report.links) == {s.link for s in robot.shapes}
+    assert all(what == "inside structure" for _, what in report.contacts)
+
+
+def test_margin_inflates_the_robot(robot):
+    q = robot.home
+    centre = link_centre(robot, q, "camera_link")
+    box = trimesh.creation.box(extents=(0.05, 0.05, 0.05))
+    box.apply_translation(centre + [0.0, 0.0, 0.3])  # 0.3 m above the camera
+    structure = structure_bvh(box)
+    assert not in_collision(robot, q, [0.0, 0.0], 0.0, structure).collides
+    assert in_collision(robot, q, [0.0, 0.0], 0.0, structure, margin=0.3).collides
+
+
+def test_arm_below_the_floor_and_through_the_base(robot):
+    # shoulder lift tilts the straight arm down: it passes through the base body to the floor
+    q = np.zeros(6)
+    for lift in (0.9, -0.9):
+        q[1] = lift
+        if camera_pose(robot, q, [0.0, 0.0], 0.0)[0][2] < 0:
+            break
+    report = in_collision(robot, q, [0.0, 0.0], 0.0)
+    assert report.collides
+    assert any(what == "floor" for _, what in report.contacts)
+    assert not any(link.endswith("wheel_link") and what == "floor" for link, what in report.contacts)
+
+
+def test_folded_arm_hits_the_base_body(robot):
+    # the forearm folded down over the base body
+    q = np.array([0.0, -0.3, 2.6, 0.0, 1.57, 0.0])
+    report = in_collision(robot, q, [0.0, 0.0], 0.0)
+    assert report.collides
+    assert any(what == "base_link" for _, what in report.contacts)
+    assert not in_collision(robot, q, [0.0, 0.0], 0.0, self_collision=False).collides
+
+
+def test_base_in_collision(robot):
+    wall = trimesh.creation.box(extents=(0.2, 4.0, 2.0))
+    wall.apply_translation([0.58, 0.0, 1.0])  # its face at x = 0.48, the body's front at 0.5
+    structure = structure_bvh(wall)
+    report = base_in_collision(robot, [0.0, 0.0], 0.0, structure)
+    assert report.collides and ("base_link", "structure") in report.contacts
+    assert not base_in_collision(robot, [-0.2, 0.0], 0.0, structure).collides
+    # turned by 90 degrees the wheels (y up to 0.46) face the wall
+    assert not base_in_collision(robot, [0.0, 0.0], math.pi / 2, structure).collides
+    assert base_in_collision(robot, [0.03, 0.0], math.pi / 2, structure).collides
+    # a base standing inside a closed body collides although no surface touches it
+    block = trimesh.creation.box(extents=(5.0, 5.0, 5.0))
+    report = base_in_collision(robot, [0.0, 0.0], 0.0, structure_bvh(block))
+    assert report.collides and ("base_link", "inside structure") in report.contacts
+    assert "upper_arm_link" not in report.links  # the arm is not part of the base
+
+
+def test_collision_bad_input(robot):
+    with pytest.raises(MeshError):
+        structure_bvh("not a mesh")
+    with pytest.raises(RobotError, match="structure must be a Structure"):
+        in_collision(robot, robot.home, [0, 0], 0, structure=trimesh.creation.box())
+    with pytest.raises(RobotError, match="q must have shape"):
+        in_collision(robot, np.zeros(5), [0, 0], 0)
+    with pytest.raises(RobotError, match="margin must be >= 0"):
+        in_collision(robot, robot.home, [0, 0], 0, margin=-0.1)
+    with pytest.raises(RobotError, match="model must be a RobotModel"):
+        camera_pose("robot", robot.home, [0, 0], 0)
