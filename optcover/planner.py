@@ -67,7 +67,12 @@ class Problem:
 
 
 def build_problem(
-    source=None, options: cfg.PlannerOptions | None = None, *, scale: float = 1.0, progress=None
+    source=None,
+    options: cfg.PlannerOptions | None = None,
+    *,
+    scale: float = 1.0,
+    progress=None,
+    caster=None,
 ) -> Problem:
     """Load the structure, build the free space and the candidate pool with its visibility matrix.
 
@@ -80,6 +85,8 @@ def build_problem(
         Factor applied to the mesh's vertices (0.001 for a file in millimetres).
     progress : callable, optional
         ``progress(stage, done, total)``, called as the candidate pool grows.
+    caster : callable, optional
+        ``caster(mesh) -> RayCaster``, to use a configured ray caster (benchmarks record rays).
 
     Returns
     -------
@@ -110,7 +117,7 @@ def build_problem(
     timings["roadmap"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    caster = RayCaster(surface.mesh)
+    caster = caster(surface.mesh) if callable(caster) else RayCaster(surface.mesh)
     report = None if progress is None else (lambda done, total: progress("candidates", done, total))
     pool = build_pool(surface, roadmap, options, rng, caster=caster, progress=report)
     timings["candidates"] = time.perf_counter() - t0

@@ -340,6 +340,17 @@ class LinkShape:
     vertices: np.ndarray | None = None
     faces: np.ndarray | None = None
 
+    @property
+    def bounding_radius(self) -> float:
+        """Radius of a sphere about the primitive's origin that contains it (metres)."""
+        if self.kind == "box":
+            return 0.5 * float(np.linalg.norm(self.size))
+        if self.kind == "cylinder":
+            return float(math.hypot(self.size[0], 0.5 * self.size[1]))
+        if self.kind == "sphere":
+            return float(self.size[0])
+        return float(np.max(np.linalg.norm(self.vertices, axis=1)))
+
 
 def _rpy_matrix(r: float, p: float, y: float) -> np.ndarray:
     """URDF roll-pitch-yaw: R = Rz(y) Ry(p) Rx(r)."""
@@ -495,6 +506,8 @@ class RobotModel:
                     continue
                 pairs.append((i, j))
         self.self_collision_pairs = tuple(pairs)
+        self._pair_index = np.array(pairs, dtype=np.int64).reshape(-1, 2)
+        self._radii = np.array([sh.bounding_radius for sh in self.shapes])
         self._objects: dict[float, list] = {}
         self.shoulder_position = self._shoulder_position()
 
@@ -1158,14 +1171,17 @@ class Structure:
     object : fcl.CollisionObject
         The BVH at the identity pose.
     closed_bodies : tuple of trimesh.Trimesh
-        Watertight connected components: a robot part inside one of them collides, although
-        its surface touches none.
+        Watertight connected components (trimesh fills holes of one triangle or quad first): a
+        robot part inside one of them collides, although its surface touches none.
+    bounds : ndarray, shape (2, 3)
+        Axis-aligned bounding box of the mesh (min, max corners).
     """
 
     mesh: Any
     bvh: Any
     object: Any
     closed_bodies: tuple = field(default_factory=tuple)
+    bounds: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
 
 
 def structure_bvh(mesh) -> Structure:
@@ -1198,7 +1214,13 @@ def structure_bvh(mesh) -> Structure:
     obj = fcl.CollisionObject(bvh, fcl.Transform())
     bodies = tuple(mesh.split(only_watertight=True))
     logger.debug("structure: %d faces, %d closed bodies", len(mesh.faces), len(bodies))
-    return Structure(mesh=mesh, bvh=bvh, object=obj, closed_bodies=bodies)
+    return Structure(
+        mesh=mesh,
+        bvh=bvh,
+        object=obj,
+        closed_bodies=bodies,
+        bounds=np.array(mesh.bounds, dtype=float),
+    )
 
 
 @dataclass(frozen=True)
@@ -1213,7 +1235,7 @@ class CollisionReport:
     contacts : tuple of (str, str)
         ``(link, what)`` with ``what`` one of ``"structure"`` (surfaces touch),
         ``"inside structure"`` (the link lies in a closed body), ``"floor"`` or another link's
-        name (self-collision).
+        name (self-collision; such a pair is listed in both orders).
     min_distance : float or None, metres
         Smallest distance between the robot and the structure, if asked for and nothing
         collides; None otherwise.
@@ -1278,9 +1300,14 @@ def _check(
                 contacts.append((s.link, "floor"))
 
     if structure is not None:
+        centres = np.array([transforms[i][:3, 3] for i in indices]).reshape(-1, 3)
+        reach = model._radii[indices] + margin
+        lo, hi = structure.bounds
+        # bounding spheres that miss the structure's box cannot touch it
+        near = np.all((centres + reach[:, None] >= lo) & (centres - reach[:, None] <= hi), axis=1)
         free = []
-        for i in indices:
-            if fcl.collide(objs[i], structure.object, request, fcl.CollisionResult()) > 0:
+        for k, i in enumerate(indices):
+            if near[k] and fcl.collide(objs[i], structure.object, request, fcl.CollisionResult()):
                 contacts.append((model.shapes[i].link, "structure"))
             else:
                 free.append(i)
@@ -1297,26 +1324,34 @@ def _check(
             )
             inside = np.zeros(len(free), dtype=bool)
             for body in structure.closed_bodies:
-                lo, hi = body.bounds
-                cand = ~inside & np.all((points >= lo) & (points <= hi), axis=1)
+                b_lo, b_hi = body.bounds
+                cand = ~inside & np.all((points >= b_lo) & (points <= b_hi), axis=1)
                 if cand.any():
                     idx = np.flatnonzero(cand)
                     inside[idx] = body.contains(points[idx])
             for i in np.asarray(free)[inside]:
                 contacts.append((model.shapes[int(i)].link, "inside structure"))
 
-    if self_collision:
+    if self_collision and len(model._pair_index):
         exact = model.fcl_objects(0.0)
         if margin != 0.0:
             for i in indices:
                 T = transforms[i]
                 exact[i].setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
-        chosen = set(indices)
-        for i, j in model.self_collision_pairs:
-            if i in chosen and j in chosen:
-                if fcl.collide(exact[i], exact[j], request, fcl.CollisionResult()) > 0:
-                    contacts.append((model.shapes[i].link, model.shapes[j].link))
-                    contacts.append((model.shapes[j].link, model.shapes[i].link))
+        chosen = np.zeros(len(model.shapes), dtype=bool)
+        chosen[indices] = True
+        a, b = model._pair_index[:, 0], model._pair_index[:, 1]
+        all_centres = np.array([T[:3, 3] for T in transforms])
+        gap = (
+            np.linalg.norm(all_centres[a] - all_centres[b], axis=1)
+            - model._radii[a]
+            - model._radii[b]
+        )
+        for k in np.flatnonzero(chosen[a] & chosen[b] & (gap <= 0)):
+            i, j = int(a[k]), int(b[k])
+            if fcl.collide(exact[i], exact[j], request, fcl.CollisionResult()) > 0:
+                contacts.append((model.shapes[i].link, model.shapes[j].link))
+                contacts.append((model.shapes[j].link, model.shapes[i].link))
 
     unique = tuple(dict.fromkeys(contacts))
     links = tuple(sorted({c[0] for c in unique}))

@@ -25,7 +25,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .config import PlannerOptions, SensorModel
-from .visibility import RayCaster, geometric_mask, to_csr, visible_pairs
+from .visibility import RayCaster, geometric_pairs, to_csr, visible_pairs
 
 log = logging.getLogger(__name__)
 
@@ -413,10 +413,11 @@ def _rank(cands, dirs, seed, local, covered, points, normals, sensor, caster, fe
     reach_ok = np.linalg.norm(to_center, axis=1) <= sensor.d_max + rho
     facing_ok = np.einsum("ij,ij->i", normals[targets], to_center) + rho > 0
     targets = targets[reach_ok & facing_ok]
-    mask = geometric_mask(
-        cands.astype(np.float32), dirs.astype(np.float32), points[targets].astype(np.float32),
-        normals[targets].astype(np.float32), sensor,
-    )  # fmt: skip
+    r_all, k_all = geometric_pairs(
+        cands, dirs, points[targets], normals[targets], sensor, exact=False
+    )
+    mask = np.zeros((len(cands), len(targets)), dtype=bool)
+    mask[r_all, k_all] = True  # a superset (float32 with slack): the bound stays an upper bound
     mask[:, np.searchsorted(targets, seed)] = True  # the seed's own visibility was ray cast
     bound = mask.sum(axis=1)
     order = np.lexsort((np.arange(len(cands)), -bound))

@@ -40,12 +40,16 @@ class RayCaster:
     tol : float, metres
         A hit closer than ``d - tol`` occludes a target at distance ``d``; default
         ``1e-5 x`` the mesh's bounding-box diagonal.
+    record : bool
+        Keep every ray cast (benchmarks cast them again alone).
     """
 
     mesh: object
     tol: float | None = None
+    record: bool = False
     n_rays: int = 0
     ray_seconds: float = 0.0
+    recorded: list = field(default_factory=list, repr=False)
     _intersector: object = field(default=None, repr=False)
 
     def __post_init__(self):
@@ -93,6 +97,8 @@ class RayCaster:
         hit = self._intersector.intersects_first(origins, dirs)
         self.ray_seconds += time.perf_counter() - t0
         self.n_rays += len(origins)
+        if self.record:  # for benchmarks: the same rays can be cast again alone
+            self.recorded.append((origins, dirs))
         hit = np.asarray(hit)
         ok = hit >= 0
         # distance to the hit face's plane, in float64 (Embree works in float32)
@@ -106,6 +112,10 @@ class RayCaster:
         # a miss cannot happen for a target inside a face it looks at: treat it as not visible
         visible[ok] = t >= dist[ok] - self.tol
         return visible
+
+
+#: Elements of one block of the geometric test (fits in cache; big temporaries cost page faults).
+BLOCK = 1 << 16
 
 
 def geometric_mask(positions, directions, points, normals, sensor: SensorModel) -> np.ndarray:
@@ -127,23 +137,83 @@ def geometric_mask(positions, directions, points, normals, sensor: SensorModel) 
     (m, n) bool
         ``True`` where the point lies in range, in the field of view and faces the camera.
     """
-    positions = np.asarray(positions, dtype=float)
-    directions = np.asarray(directions, dtype=float)
-    origin = points.mean(axis=0) if len(points) else np.zeros(3)
-    c = positions - origin
-    p = points - origin
-    cp = c @ p.T
-    d2 = np.einsum("ij,ij->i", c, c)[:, None] + np.einsum("ij,ij->i", p, p)[None, :] - 2.0 * cp
-    np.maximum(d2, 0.0, out=d2)
-    d = np.sqrt(d2)
-    mask = (d >= sensor.d_min) & (d <= sensor.d_max)
-    # angle(u, p - c) <= fov/2:  u.p - u.c >= d cos(fov/2)
-    along = directions @ p.T - np.einsum("ij,ij->i", directions, c)[:, None]
-    mask &= along >= d * np.cos(np.radians(sensor.fov_deg) / 2.0) - 1e-12
-    # angle(n, c - p) <= incidence:  n.c - n.p >= d cos(incidence)
-    facing = c @ normals.T - np.einsum("ij,ij->i", normals, p)[None, :]
-    mask &= facing >= d * np.cos(np.radians(sensor.incidence_deg)) - 1e-12
+    rows, cols = geometric_pairs(positions, directions, points, normals, sensor)
+    mask = np.zeros((len(positions), len(points)), dtype=bool)
+    mask[rows, cols] = True
     return mask
+
+
+def geometric_pairs(
+    positions, directions, points, normals, sensor: SensorModel, exact: bool = True
+):
+    """Index pairs (camera, point) that pass the sensor model's distance and angle tests.
+
+    The tests run in float32 on cache-sized blocks with a small slack, so they find a superset of
+    the pairs; with ``exact`` the survivors are then tested again in float64.
+
+    Returns
+    -------
+    rows, cols : (q,) int
+    """
+    positions = np.asarray(positions, dtype=float).reshape(-1, 3)
+    directions = np.asarray(directions, dtype=float).reshape(-1, 3)
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    normals = np.asarray(normals, dtype=float).reshape(-1, 3)
+    m, n = len(positions), len(points)
+    if m == 0 or n == 0:
+        return np.zeros(0, int), np.zeros(0, int)
+    origin = points.mean(axis=0)
+    span = float(np.abs(points - origin).max() + np.abs(positions - origin).max() + sensor.d_max)
+    slack = np.float32(1e-5 * span)  # float32 rounding of these sums, with a wide margin
+    c = (positions - origin).astype(np.float32)
+    p = (points - origin).astype(np.float32)
+    u = directions.astype(np.float32)
+    nr = normals.astype(np.float32)
+    pp = np.einsum("ij,ij->i", p, p)
+    cc = np.einsum("ij,ij->i", c, c)
+    uc = np.einsum("ij,ij->i", u, c)
+    npp = np.einsum("ij,ij->i", nr, p)
+    cos_fov = np.float32(np.cos(np.radians(sensor.fov_deg) / 2.0))
+    cos_inc = np.float32(np.cos(np.radians(sensor.incidence_deg)))
+    lo2 = np.float32(max(sensor.d_min - float(slack), 0.0) ** 2)
+    hi2 = np.float32((sensor.d_max + float(slack)) ** 2)
+    step = max(1, BLOCK // n)
+    out_r, out_c = [], []
+    for s in range(0, m, step):
+        cb = c[s : s + step]
+        d2 = cb @ p.T
+        d2 *= -2.0
+        d2 += cc[s : s + step, None]
+        d2 += pp[None, :]
+        ok = (d2 >= lo2) & (d2 <= hi2)
+        np.maximum(d2, 0.0, out=d2)
+        d = np.sqrt(d2, out=d2)
+        along = u[s : s + step] @ p.T
+        along -= uc[s : s + step, None]
+        ok &= along >= d * cos_fov - slack
+        facing = cb @ nr.T
+        facing -= npp[None, :]
+        ok &= facing >= d * cos_inc - slack
+        r, k = np.nonzero(ok)
+        out_r.append(r + s)
+        out_c.append(k)
+    rows, cols = np.concatenate(out_r), np.concatenate(out_c)
+    if exact and len(rows):
+        keep = exact_geometry(
+            positions[rows], directions[rows], points[cols], normals[cols], sensor
+        )
+        rows, cols = rows[keep], cols[keep]
+    return rows, cols
+
+
+def exact_geometry(cameras, directions, points, normals, sensor: SensorModel) -> np.ndarray:
+    """The distance and angle tests pair by pair in float64: ``(k, 3)`` arrays in, ``(k,)`` bool out."""
+    v = points - cameras
+    d = np.sqrt(np.einsum("ij,ij->i", v, v))
+    ok = (d >= sensor.d_min) & (d <= sensor.d_max)
+    ok &= np.einsum("ij,ij->i", directions, v) >= d * np.cos(np.radians(sensor.fov_deg) / 2.0)
+    ok &= -np.einsum("ij,ij->i", normals, v) >= d * np.cos(np.radians(sensor.incidence_deg))
+    return ok
 
 
 def visible_pairs(positions, directions, points, normals, sensor, caster: RayCaster, columns=None):
@@ -173,8 +243,7 @@ def visible_pairs(positions, directions, points, normals, sensor, caster: RayCas
     step = max(1, CHUNK_PAIRS // max(len(columns), 1))
     for start in range(0, len(positions), step):
         pos = positions[start : start + step]
-        mask = geometric_mask(pos, directions[start : start + step], pts, nrm, sensor)
-        r, k = np.nonzero(mask)
+        r, k = geometric_pairs(pos, directions[start : start + step], pts, nrm, sensor)
         if len(r) == 0:
             continue
         ok = caster.unoccluded(pos[r], pts[k])

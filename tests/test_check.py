@@ -132,6 +132,7 @@ def test_cube_plan_passes(cube):
     text = report.format_report()
     assert text.splitlines()[-1].startswith("verdict: OK")
     assert len(text.splitlines()) == len(CHECK_NAMES) + 1
+    assert json.loads(json.dumps(report.to_dict()))["ok"] is True
 
 
 def test_plan_read_from_file_with_relative_mesh_path(cube, tmp_path, monkeypatch):
@@ -377,6 +378,7 @@ def test_segment_through_shared_edge_is_blocked():
     assert face[3] == -1  # ends on the square: the target's own face does not block
 
 
+@pytest.mark.skipif(not trimesh.ray.has_embree, reason="reference ray caster needs embreex")
 def test_segment_tester_agrees_with_embree():
     rng = np.random.default_rng(3)
     parts = [trimesh.creation.icosphere(subdivisions=2, radius=0.5)]

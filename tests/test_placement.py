@@ -347,3 +347,39 @@ def test_bad_footprint_and_labels():
         place_bases(np.zeros((2, 3)), [0], ROBOT)
     with pytest.raises(ConfigError):
         place_bases(np.zeros((2, 3)), [0.5, 1.5], ROBOT)
+
+
+def test_solver_error_is_caught_and_reported(monkeypatch):
+    # Clarabel's InsufficientProgress reaches us as cvxpy SolverError (cvxpy #2506).
+    import cvxpy as cp
+
+    def boom(self, *args, **kwargs):
+        raise cp.error.SolverError("Solver 'CLARABEL' failed. Try another solver.")
+
+    monkeypatch.setattr(cp.Problem, "solve", boom)
+    v = np.array([[0.0, 0.0, 0.5], [0.5, 0.0, 0.5]])
+    p = place_base(v, ROBOT)
+    assert p.status == "FAILED" and not p.feasible
+    assert "solver error" in p.message
+    result = place_bases(v, [0, 0], ROBOT)
+    assert result.bases == () and result.splits == 1
+    assert [u.status for u in result.unreachable] == ["FAILED", "FAILED"]
+
+
+def test_inaccurate_answers_are_rechecked(monkeypatch):
+    # A solver that claims optimal_inaccurate with a wrong point must not yield a feasible base.
+    from optcover.bases import placement
+
+    real = placement._solve
+
+    def lying(*args, **kwargs):
+        out = real(*args, **kwargs)
+        if out.b is not None:
+            out.b = out.b + 5.0
+            out.status = "OPTIMAL_INACCURATE"
+        return out
+
+    monkeypatch.setattr(placement, "_solve", lying)
+    p = place_base([[0.0, 0.0, 0.5]], ROBOT)
+    assert p.status == "FAILED"
+    assert "violates" in p.message

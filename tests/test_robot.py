@@ -273,7 +273,9 @@ def test_ik_prefers_q_init(robot):
 
 
 def test_unreachable_target_fails_without_exception(robot):
-    res = solve_ik(robot, [0.0, 0.0], 0.0, [3.0, 0.0, 0.5], [1.0, 0.0, 0.0], np.random.default_rng(0))
+    res = solve_ik(
+        robot, [0.0, 0.0], 0.0, [3.0, 0.0, 0.5], [1.0, 0.0, 0.0], np.random.default_rng(0)
+    )
     assert not res.ok
     assert res.position_error_m > 1.5
     assert res.restarts_used == IKOptions().restarts + 0  # home seed + all restarts
@@ -395,7 +397,9 @@ def test_arm_below_the_floor_and_through_the_base(robot):
     report = in_collision(robot, q, [0.0, 0.0], 0.0)
     assert report.collides
     assert any(what == "floor" for _, what in report.contacts)
-    assert not any(link.endswith("wheel_link") and what == "floor" for link, what in report.contacts)
+    assert not any(
+        link.endswith("wheel_link") and what == "floor" for link, what in report.contacts
+    )
 
 
 def test_folded_arm_hits_the_base_body(robot):

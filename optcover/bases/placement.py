@@ -816,10 +816,10 @@ def _local_grown_footprint(ctx: _Context, grow: float):
 def _starting_points(ctx: _Context, b0: np.ndarray) -> list[np.ndarray]:
     """Linearisation points (local coordinates) for a blocked reach-only optimum ``b0``.
 
-    One per component of the polygonal free region (reach discs minus the grown footprint and
-    the min-reach discs), largest first: ``b0`` pushed out of the grown footprint if it lies in
-    that component, else the component's pole of inaccessibility. The pushed-out ``b0`` comes
-    last if it lies in no component.
+    First ``b0`` pushed out of the grown footprint, then the poles of inaccessibility of the
+    components of the polygonal free region (reach discs minus the grown footprint and the
+    min-reach discs), largest first. A ring-shaped component has local optima on both sides of
+    the obstacle, so the pole is tried even in the component of the pushed-out point.
     """
     import shapely
     from shapely.ops import nearest_points, polylabel
@@ -841,17 +841,10 @@ def _starting_points(ctx: _Context, b0: np.ndarray) -> list[np.ndarray]:
             )
         parts = [p for p in shapely.get_parts(region) if p.geom_type == "Polygon" and p.area > 0]
         parts.sort(key=lambda p: -p.area)
-    starts, used = [], False
-    scale = 1e-6 * (1.0 + float(np.abs(pushed).max()))
+    starts = [pushed - ctx.origin]
     for part in parts:
-        if not used and part.distance(shapely.Point(pushed)) <= scale:
-            starts.append(pushed - ctx.origin)
-            used = True
-        else:
-            pole = polylabel(part, tolerance=max(math.sqrt(part.area) * 1e-3, 1e-9))
-            starts.append(np.array([pole.x, pole.y]) - ctx.origin)
-    if not used:
-        starts.append(pushed - ctx.origin)
+        pole = polylabel(part, tolerance=max(math.sqrt(part.area) * 1e-3, 1e-9))
+        starts.append(np.array([pole.x, pole.y]) - ctx.origin)
     return starts
 
 
@@ -966,6 +959,13 @@ def place_base(
         ctx.worst = OPTIMAL_INACCURATE
     b0 = first.b
     margin0 = ctx.check(b0)[0]
+    if margin0 < first.t - options.tolerance:  # t <= r_i - |b - v_i| must hold at the answer
+        return result(
+            b0,
+            FAILED,
+            f"reach-only answer violates its constraints by {first.t - margin0:.3g} m "
+            f"(solver status {first.status})",
+        )
     if margin0 < options.min_margin - options.tolerance:
         return result(
             b0,
