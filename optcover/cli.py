@@ -1,4 +1,4 @@
-"""Command line: ``optcover plan``, ``optcover compare``.
+"""Command line: ``optcover plan``, ``optcover compare``, ``optcover check``.
 
 Errors in the input give a one-line message on stderr and exit code 2; a plan in which no point at all
 can be covered exits with code 1 and says why. Progress bars (tqdm) go to stderr; stdout carries only
@@ -214,6 +214,19 @@ def cmd_compare(args) -> int:
     return EXIT_OK
 
 
+def cmd_check(args) -> int:
+    import json
+
+    from .check import check_plan
+
+    report = check_plan(args.plan, args.mesh)
+    if args.json:
+        print(json.dumps(report.to_dict(), indent=1))
+    else:
+        print(report.format_report())
+    return EXIT_OK if report.ok else EXIT_UNCOVERABLE
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="optcover", description="Inspection planning for a mobile manipulator.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -225,6 +238,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("compare", help="solve one visibility matrix with every set-cover strategy")
     _add_plan_options(p)
     p.set_defaults(func=cmd_compare)
+    p = sub.add_parser("check", help="re-verify a plan.json independently of the planner")
+    p.add_argument("plan", help="plan.json to check")
+    p.add_argument("mesh", nargs="?", help="mesh to use instead of the one the plan names")
+    p.add_argument("--json", action="store_true", help="machine-readable report")
+    p.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    p.set_defaults(func=cmd_check)
     return parser
 
 
