@@ -1,4 +1,4 @@
-"""Command line: ``optcover plan``, ``optcover compare``, ``optcover check``.
+"""Command line: ``optcover plan``, ``compare``, ``check`` and ``config``.
 
 Errors in the input give a one-line message on stderr and exit code 2; a plan in which no point at all
 can be covered exits with code 1 and says why. Progress bars (tqdm) go to stderr; stdout carries only
@@ -28,84 +28,69 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"optcover: error: {message}\n")
 
 
+#: Command-line flags of ``plan``/``compare``: (flag, where in the options, type, help).
+FLAGS = [
+    ("--scale", "scale", float, "factor applied to the mesh (0.001 for millimetres)"),
+    ("--max-edge", "max_edge", float, "subdivide faces to this edge length (m)"),
+    ("--d-min", "sensor.d_min", float, "closest viewing distance (m)"),
+    ("--d-max", "sensor.d_max", float, "farthest viewing distance (m)"),
+    ("--incidence-deg", "sensor.incidence_deg", float, "largest incidence angle (deg)"),
+    ("--fov-deg", "sensor.fov_deg", float, "full apex angle of the view cone (deg)"),
+    ("--robot-radius", "robot.radius", float, "radius of a disc containing the base (m)"),
+    ("--arm-reach", "robot.arm_reach", float, "arm reach from the shoulder (m)"),
+    ("--arm-base-height", "robot.arm_base_height", float, "shoulder height above the floor (m)"),
+    ("--body-height", "robot.body_height", float, "height of the base body (m)"),
+    ("--min-height", "min_height", float, "lowest camera height (m)"),
+    ("--max-height", "max_height", float, "highest camera height (m)"),
+    ("--samples", "samples", int, "mu: samples per view cone"),
+    ("--strategy", "strategy", str, "set-cover strategy: greedy_random, greedy, ilp, lp"),
+    ("--seed", "seed", int, "random seed"),
+    ("--time-limit", "time_limit", float, "set-cover time limit (s)"),
+    ("--keep-per-seed", "keep_per_seed", int, "candidates kept per seed point"),
+    ("--max-candidates", "max_candidates", int, "cap on the candidate pool"),
+    ("--roadmap-samples", "roadmap_samples", int, "free-floor samples of the roadmap"),
+]
+
+
 def _add_plan_options(p: argparse.ArgumentParser) -> None:
-    d = cfg.PlannerOptions()
-    s, r = d.sensor, d.robot
     p.add_argument(
         "mesh", nargs="?", help="structure mesh (STL/OBJ/PLY/GLB/OFF); default: the bundled tank"
     )
-    p.add_argument(
-        "--scale", type=float, default=1.0, help="factor applied to the mesh (0.001 for mm)"
-    )
-    p.add_argument(
-        "--max-edge", type=float, default=None, help="subdivide faces to this edge length (m)"
-    )
-    g = p.add_argument_group("sensor")
-    g.add_argument("--d-min", type=float, default=s.d_min, help="closest viewing distance (m)")
-    g.add_argument("--d-max", type=float, default=s.d_max, help="farthest viewing distance (m)")
-    g.add_argument(
-        "--incidence-deg", type=float, default=s.incidence_deg, help="max incidence angle"
-    )
-    g.add_argument(
-        "--fov-deg", type=float, default=s.fov_deg, help="full apex angle of the view cone"
-    )
-    g = p.add_argument_group("robot")
-    g.add_argument(
-        "--robot-radius", type=float, default=None, help=f"base radius (m), default {r.radius}"
-    )
-    g.add_argument("--arm-reach", type=float, default=None, help="arm reach from the shoulder (m)")
-    g.add_argument("--arm-base-height", type=float, default=None, help="shoulder height (m)")
-    g.add_argument("--body-height", type=float, default=None, help="height of the base body (m)")
-    g = p.add_argument_group("planning")
-    g.add_argument(
-        "--min-height", type=float, default=d.min_height, help="lowest camera height (m)"
-    )
-    g.add_argument(
-        "--max-height", type=float, default=d.max_height, help="highest camera height (m)"
-    )
-    g.add_argument("--samples", type=int, default=d.samples, help="mu: samples per view cone")
-    g.add_argument(
-        "--strategy", default=d.strategy, help="set-cover strategy (see 'optcover compare')"
-    )
-    g.add_argument("--seed", type=int, default=d.seed, help="random seed")
-    g.add_argument("--time-limit", type=float, default=None, help="set-cover time limit (s)")
-    g.add_argument(
-        "--keep-per-seed", type=int, default=d.keep_per_seed, help="candidates kept per seed"
-    )
-    g.add_argument("--max-candidates", type=int, default=None, help="cap on the candidate pool")
-    g.add_argument(
-        "--roadmap-samples", type=int, default=d.roadmap_samples, help="free-floor samples"
-    )
+    p.add_argument("--config", help="TOML file (or a plan.json) with options; flags override it")
+    g = p.add_argument_group("options (defaults: optcover config --print-defaults)")
+    for flag, key, kind, help_text in FLAGS:
+        g.add_argument(flag, dest=key.replace(".", "__"), type=kind, default=None, help=help_text)
     p.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
-def _options(args) -> cfg.PlannerOptions:
-    d = cfg.PlannerOptions()
-    robot = d.robot
-    changes = {
-        "radius": args.robot_radius,
-        "arm_reach": args.arm_reach,
-        "arm_base_height": args.arm_base_height,
-        "body_height": args.body_height,
-    }
-    robot = cfg.replace(robot, **{k: v for k, v in changes.items() if v is not None})
-    sensor = cfg.SensorModel(args.d_min, args.d_max, args.incidence_deg, args.fov_deg)
-    return cfg.replace(
-        d,
-        sensor=sensor,
-        robot=robot,
-        min_height=args.min_height,
-        max_height=args.max_height,
-        samples=args.samples,
-        strategy=args.strategy,
-        seed=args.seed,
-        max_edge=args.max_edge,
-        time_limit=args.time_limit,
-        keep_per_seed=args.keep_per_seed,
-        max_candidates=args.max_candidates,
-        roadmap_samples=args.roadmap_samples,
+def _options(args) -> tuple[cfg.PlannerOptions, str | None, float]:
+    """Effective options: defaults, then the config file, then the flags given."""
+    from .configfile import load_config
+
+    options, run = (cfg.PlannerOptions(), {}) if not args.config else load_config(args.config)
+    mesh = args.mesh if args.mesh is not None else run.get("mesh")
+    scale = run.get("scale", 1.0)
+    top, sensor, robot = {}, {}, {}
+    for _, key, _, _ in FLAGS:
+        value = getattr(args, key.replace(".", "__"))
+        if value is None:
+            continue
+        if key == "scale":
+            scale = value
+        elif key.startswith("sensor."):
+            sensor[key[7:]] = value
+        elif key.startswith("robot."):
+            robot[key[6:]] = value
+        else:
+            top[key] = value
+    options = cfg.replace(
+        options,
+        sensor=cfg.replace(options.sensor, **sensor),
+        robot=cfg.replace(options.robot, **robot),
+        **top,
     )
+    return options, mesh, scale
 
 
 class _Progress:
@@ -142,13 +127,13 @@ def _check_strategy(name: str) -> None:
 def cmd_plan(args) -> int:
     from . import planner, viz
 
-    options = _options(args)
+    options, mesh, scale = _options(args)
     _check_strategy(options.strategy)
     out = Path(args.out)
     progress = _Progress(not args.no_progress)
     t0 = time.perf_counter()
     try:
-        problem = planner.build_problem(args.mesh, options, scale=args.scale, progress=progress)
+        problem = planner.build_problem(mesh, options, scale=scale, progress=progress)
     finally:
         progress.close()
     plan = planner.solve_problem(problem)
@@ -191,10 +176,10 @@ def cmd_plan(args) -> int:
 def cmd_compare(args) -> int:
     from . import cover, planner
 
-    options = _options(args)
+    options, mesh, scale = _options(args)
     progress = _Progress(not args.no_progress)
     try:
-        problem = planner.build_problem(args.mesh, options, scale=args.scale, progress=progress)
+        problem = planner.build_problem(mesh, options, scale=scale, progress=progress)
     finally:
         progress.close()
     m = problem.pool.matrix
@@ -227,6 +212,20 @@ def cmd_check(args) -> int:
     return EXIT_OK if report.ok else EXIT_UNCOVERABLE
 
 
+def cmd_config(args) -> int:
+    from .configfile import dump_toml, load_config
+
+    if args.print_defaults:
+        print(dump_toml(cfg.PlannerOptions()), end="")
+        return EXIT_OK
+    if args.from_plan:
+        options, run = load_config(args.from_plan)
+        print(dump_toml(options, mesh=run.get("mesh"), scale=run.get("scale", 1.0)), end="")
+        return EXIT_OK
+    print("optcover: error: give --print-defaults or --from-plan PLAN.json", file=sys.stderr)
+    return EXIT_USAGE
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="optcover", description="Inspection planning for a mobile manipulator.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -244,6 +243,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="machine-readable report")
     p.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
     p.set_defaults(func=cmd_check)
+    p = sub.add_parser("config", help="print a complete commented configuration file")
+    p.add_argument("--print-defaults", action="store_true", help="every option with its default")
+    p.add_argument("--from-plan", metavar="PLAN", help="the options a plan.json was made with")
+    p.set_defaults(func=cmd_config)
     return parser
 
 

@@ -58,15 +58,21 @@ class RobotParams:
         Name of the camera frame in the URDF.
     optical_axis : str
         Axis of ``camera_frame`` the camera looks along (``"z"``).
+    spec : str or None
+        Path of the robot's config TOML (``data/robots/*.toml``; None: the bundled robot).
+
+    The defaults are the bundled robot's (``data/robots/mm_ur5e.toml``): reach measured by IK,
+    shoulder height from its URDF.
     """
 
     radius: float = 0.75
-    arm_reach: float = 0.8
+    arm_reach: float = 0.92
     arm_base_height: float = 0.5
-    body_height: float = 0.45
+    body_height: float = 0.43
     urdf: str | None = None
     camera_frame: str = "camera_optical_frame"
     optical_axis: str = "z"
+    spec: str | None = None
 
 
 @dataclass(frozen=True)

@@ -909,7 +909,7 @@ def _validate_ik_options(options: IKOptions) -> None:
         raise ConfigError(f"IKOptions.step must lie in (0, 1], got {options.step}")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class IKResult:
     """Answer of :func:`solve_ik`; the errors are those of FK of ``q``, not the solver's.
 

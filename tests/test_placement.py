@@ -18,6 +18,7 @@ from optcover.bases.placement import (
     TOO_CLOSE,
     Footprint,
     PlacementOptions,
+    as_footprint,
     horizontal_reach,
     place_base,
     place_bases,
@@ -383,3 +384,25 @@ def test_inaccurate_answers_are_rechecked(monkeypatch):
     p = place_base([[0.0, 0.0, 0.5]], ROBOT)
     assert p.status == "FAILED"
     assert "violates" in p.message
+
+
+def test_workspace_style_footprint_is_accepted():
+    # Any object with geometry and triangles (optcover.workspace.Footprint has a height too);
+    # an empty GeometryCollection means open floor; degenerate triangles are wall segments.
+    from dataclasses import dataclass
+
+    @dataclass(frozen=True)
+    class WorkspaceFootprint:
+        geometry: object
+        triangles: np.ndarray
+        height: float
+
+    empty = WorkspaceFootprint(shapely.GeometryCollection(), np.zeros((0, 3, 2)), 0.45)
+    p = place_base([[0.0, 0.0, 0.5]], ROBOT, empty)
+    assert p.feasible and p.clearance == math.inf
+    wall = np.array([[[-2.0, 0.0], [0.0, 0.0], [2.0, 0.0]]])  # a wall along y = 0
+    fp = WorkspaceFootprint(shapely.LineString([(-2, 0), (2, 0)]), wall, 0.45)
+    v = np.array([[0.0, 0.3, 0.5]])
+    p = place_base(v, ROBOT, fp)
+    assert_constraints_hold(p, v, ROBOT, as_footprint(fp))
+    np.testing.assert_allclose(p.position, [0.0, 0.75], atol=1e-5)

@@ -54,6 +54,7 @@ __all__ = [
     "PlacementOptions",
     "PlacementResult",
     "Unreachable",
+    "as_footprint",
     "horizontal_reach",
     "place_base",
     "place_bases",
@@ -402,17 +403,28 @@ def _as_viewpoints(viewpoints) -> np.ndarray:
     return pts
 
 
-def _as_footprint(obstacles) -> Footprint:
+def as_footprint(obstacles) -> Footprint:
+    """The obstacles as a :class:`Footprint`.
+
+    Accepts a :class:`Footprint`, None (open floor), a ``(geometry, triangles)`` pair, or any
+    object with ``geometry`` and ``triangles`` attributes (e.g. ``optcover.workspace.Footprint``).
+    Converting costs a copy of the triangles: convert once when placing many bases.
+    """
     if obstacles is None:
         return Footprint.empty()
     if isinstance(obstacles, Footprint):
         return obstacles
     if isinstance(obstacles, tuple) and len(obstacles) == 2:
         return Footprint(*obstacles)
+    if hasattr(obstacles, "geometry") and hasattr(obstacles, "triangles"):
+        return Footprint(obstacles.geometry, obstacles.triangles)
     raise MeshError(
         "obstacles must be a Footprint, a (geometry, triangles) pair or None, "
         f"got {type(obstacles).__name__}"
     )
+
+
+_as_footprint = as_footprint
 
 
 # --------------------------------------------------------------------------------------------
@@ -863,8 +875,8 @@ def place_base(
         Camera positions the arm must reach from this base, ``k >= 1``.
     robot : RobotParams
         Uses ``radius``, ``arm_reach`` and ``arm_base_height``.
-    obstacles : Footprint, (geometry, triangles) pair, or None
-        The structure's floor footprint (None: open floor).
+    obstacles : Footprint, workspace footprint, (geometry, triangles) pair, or None
+        The structure's floor footprint (None: open floor); see :func:`as_footprint`.
     initial : (2,) float array or None, metres
         A first linearisation point (e.g. a free roadmap node); tried before the automatic ones.
     options : PlacementOptions
@@ -1085,7 +1097,8 @@ def place_bases(
     labels : (n,) int array
         Cluster label of each viewpoint (e.g. from complete-linkage clustering).
     robot : RobotParams
-    obstacles : Footprint, (geometry, triangles) pair, or None
+    obstacles : Footprint, workspace footprint, (geometry, triangles) pair, or None
+        See :func:`as_footprint`; converted once for all clusters.
     options : PlacementOptions
 
     Returns

@@ -1,0 +1,142 @@
+"""Configuration files: every option of ``optcover plan`` in TOML.
+
+The file has top-level keys for the run (``mesh``, ``scale`` and the planning options) and a table each
+for ``[sensor]`` and ``[robot]``. Unknown keys are errors that list the valid ones. A ``plan.json`` may
+stand in for a TOML file: its recorded ``options`` (and mesh) reproduce the run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+from . import config as cfg
+from .errors import ConfigError, unknown_option
+
+#: One line of help per option, written as comments by :func:`dump_toml`.
+HELP = {
+    "mesh": "structure mesh (STL/OBJ/PLY/GLB/OFF); empty: the bundled tank",
+    "scale": "factor applied to the mesh's vertices (0.001 for millimetres)",
+    "min_height": "lowest camera height above the floor (m)",
+    "max_height": "highest camera height above the floor (m)",
+    "samples": "mu: candidate viewpoints sampled in each seed point's view cone",
+    "strategy": "set-cover strategy: greedy_random, greedy, ilp, lp",
+    "seed": "seed of every random choice (same seed, same plan)",
+    "max_edge": "subdivide faces to this edge length before taking inspection points (m)",
+    "clearance": "drop candidates closer than this to the surface (m)",
+    "roadmap_samples": "free-floor samples of the roadmap",
+    "roadmap_neighbors": "neighbours each roadmap sample tries to join",
+    "keep_per_seed": "candidates kept in the pool from each seed point",
+    "max_candidates": "cap on the candidate pool",
+    "time_limit": "set-cover solver time limit (s)",
+    "d_min": "closest viewing distance (m)",
+    "d_max": "farthest viewing distance (m)",
+    "incidence_deg": "largest angle between a surface normal and the view ray (deg)",
+    "fov_deg": "full apex angle of the camera's view cone (deg)",
+    "radius": "radius of a disc containing the base footprint (m)",
+    "arm_reach": "reach of the arm from its shoulder (m)",
+    "arm_base_height": "height of the arm's shoulder above the floor (m)",
+    "body_height": "height of the base body; structure below it blocks the base (m)",
+    "urdf": "robot URDF (empty: the bundled robot)",
+    "camera_frame": "camera frame in the URDF",
+    "optical_axis": "axis of the camera frame it looks along",
+    "spec": "robot config TOML (empty: the bundled robot)",
+}
+
+
+def _fields(cls) -> dict:
+    return {f.name: f for f in dataclasses.fields(cls)}
+
+
+def _build(cls, data: dict, where: str):
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where} must be a table, got {type(data).__name__}")
+    fields = _fields(cls)
+    for key in data:
+        if key not in fields:
+            raise unknown_option(f"option in {where}", key, fields)
+    return cls(**data)
+
+
+def options_from_mapping(data: dict, where: str = "config") -> tuple[cfg.PlannerOptions, dict]:
+    """Planner options from a plain mapping (TOML or the ``options`` of a plan).
+
+    Returns
+    -------
+    options : PlannerOptions
+    run : dict
+        ``mesh`` and ``scale`` when the mapping gives them.
+    """
+    data = dict(data)
+    run = {k: data.pop(k) for k in ("mesh", "scale") if k in data}
+    sensor = _build(cfg.SensorModel, data.pop("sensor", {}), f"[sensor] of {where}")
+    robot = _build(cfg.RobotParams, data.pop("robot", {}), f"[robot] of {where}")
+    options = _build(cfg.PlannerOptions, {**data, "sensor": sensor, "robot": robot}, where)
+    return options, run
+
+
+def load_config(path: str | Path) -> tuple[cfg.PlannerOptions, dict]:
+    """Read options from a TOML file or from the recorded options of a ``plan.json``."""
+    import tomllib
+
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(f"cannot read config {path}: {exc.strerror or exc}") from None
+    if path.suffix.lower() == ".json":
+        try:
+            plan = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ConfigError(f"{path} is not JSON: {exc}") from None
+        if not isinstance(plan, dict) or "options" not in plan:
+            raise ConfigError(f"{path} is not a plan with recorded options")
+        options, run = options_from_mapping(plan["options"], where=str(path))
+        mesh = plan.get("mesh") or {}
+        if mesh.get("path"):
+            run.setdefault("mesh", mesh["path"])
+        if mesh.get("scale") is not None:
+            run.setdefault("scale", mesh["scale"])
+        return options, run
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path} is not valid TOML: {exc}") from None
+    options, run = options_from_mapping(data, where=str(path))
+    if run.get("mesh") == "":
+        run.pop("mesh")
+    if "mesh" in run and not Path(run["mesh"]).is_absolute():
+        run["mesh"] = str((path.parent / run["mesh"]).resolve())
+    return options, run
+
+
+def _value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    return json.dumps(str(v))
+
+
+def dump_toml(options: cfg.PlannerOptions, mesh: str | None = None, scale: float = 1.0) -> str:
+    """A complete, commented TOML file for ``options`` (unset options are commented out)."""
+    lines = ["# optcover plan configuration (optcover plan --config FILE; flags override it)", ""]
+
+    def emit(key, value):
+        lines.append(f"# {HELP.get(key, key)}")
+        if value is None:
+            lines.append(f"# {key} =")
+        else:
+            lines.append(f"{key} = {_value(value)}")
+
+    emit("mesh", mesh)
+    emit("scale", scale)
+    for name in _fields(cfg.PlannerOptions):
+        if name not in ("sensor", "robot"):
+            emit(name, getattr(options, name))
+    for table, obj in (("sensor", options.sensor), ("robot", options.robot)):
+        lines += ["", f"[{table}]"]
+        for name in _fields(type(obj)):
+            emit(name, getattr(obj, name))
+    return "\n".join(lines) + "\n"
