@@ -105,6 +105,9 @@ class PlannerOptions:
         Cap on the candidate pool (None: no cap); reaching it is logged.
     time_limit : float or None, seconds
         Time limit of the set-cover solver (strategies that honour one).
+    verify : bool
+        Verify every viewpoint with the robot model (Pinocchio IK, fcl collision) and repair the
+        plan until all are verified. Off: the plan says its viewpoints are not verified.
     """
 
     sensor: SensorModel = field(default_factory=SensorModel)
@@ -121,6 +124,7 @@ class PlannerOptions:
     keep_per_seed: int = 8
     max_candidates: int | None = None
     time_limit: float | None = None
+    verify: bool = True
 
 
 def _finite(name: str, value) -> float:
@@ -199,6 +203,8 @@ def validate_options(options: PlannerOptions) -> None:
         raise ConfigError(f"clearance must be >= 0, got {c}")
     if options.time_limit is not None:
         _positive("time_limit", options.time_limit)
+    if not isinstance(options.verify, bool):
+        raise ConfigError(f"verify must be true or false, got {options.verify!r}")
     if isinstance(options.seed, bool) or not isinstance(options.seed, int) or options.seed < 0:
         raise ConfigError(f"seed must be a non-negative integer, got {options.seed!r}")
 

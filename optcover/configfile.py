@@ -30,6 +30,7 @@ HELP = {
     "keep_per_seed": "candidates kept in the pool from each seed point",
     "max_candidates": "cap on the candidate pool",
     "time_limit": "set-cover solver time limit (s)",
+    "verify": "verify every viewpoint by IK and collision checks with the robot model",
     "d_min": "closest viewing distance (m)",
     "d_max": "farthest viewing distance (m)",
     "incidence_deg": "largest angle between a surface normal and the view ray (deg)",

@@ -143,7 +143,14 @@ def _check_size(surface, options) -> None:
 
 
 def solve_problem(problem: Problem, strategy: str | None = None, *, time_limit=None) -> Plan:
-    """Choose viewpoints with a set-cover strategy and place bases: the finished plan."""
+    """Choose viewpoints, place and verify bases, order the route: the finished plan.
+
+    The repair loop: solve the cover; cluster the chosen viewpoints and place a base per cluster
+    (cvxpy); verify every viewpoint from its base (IK and collision, when ``options.verify``); a
+    viewpoint that fails is moved to another base that serves it, else its candidate is dropped and
+    the cover is solved again with the same strategy, until every viewpoint is verified or its points
+    are reported uncoverable with the reason.
+    """
     from . import cover
 
     options = problem.options
@@ -153,63 +160,340 @@ def solve_problem(problem: Problem, strategy: str | None = None, *, time_limit=N
         options = cfg.replace(options, time_limit=time_limit)
     pool = problem.pool
     timings = dict(problem.timings_s)
+    timings.update(cover=0.0, bases=0.0, verify=0.0)
+    verifier = _verifier(problem, options) if options.verify else None
+    n_cand = pool.matrix.shape[0]
+    allowed = np.ones(n_cand, dtype=bool)
+    dropped: dict[int, str] = {}
+    rounds = 0
+    while True:
+        rounds += 1
+        t0 = time.perf_counter()
+        rows = np.flatnonzero(allowed)
+        result = cover.solve(
+            pool.matrix[rows], strategy=options.strategy, time_limit=options.time_limit,
+            seed=options.seed,
+        )  # fmt: skip
+        chosen = rows[np.asarray(result.chosen, dtype=int)]
+        _check_cover(pool.matrix, rows, chosen, options.strategy)
+        timings["cover"] += time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        layout = _place_bases(problem, options, chosen)
+        for local, reason in layout.unreachable:
+            dropped[int(chosen[local])] = reason
+        timings["bases"] += time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        checks = {}
+        if verifier is not None:
+            checks, failed = _verify(verifier, pool, chosen, layout)
+            dropped.update({int(chosen[i]): why for i, why in failed.items()})
+        timings["verify"] += time.perf_counter() - t0
+        new = [j for j in dropped if allowed[j]]
+        if not new:
+            break
+        allowed[new] = False
+        log.info("repair round %d: %d viewpoints failed, solving the cover again", rounds, len(new))
+        if rounds >= _MAX_ROUNDS:
+            log.warning("repair loop stopped after %d rounds; failing viewpoints are left out", rounds)
+            layout, checks = _without_failed(layout, chosen, dropped, checks)
+            break
 
     t0 = time.perf_counter()
-    result = cover.solve(
-        pool.matrix, strategy=options.strategy, time_limit=options.time_limit, seed=options.seed
-    )
-    chosen = np.asarray(result.chosen, dtype=int)
-    seen = np.zeros(pool.matrix.shape[1], dtype=bool)
-    if len(chosen):
-        seen[pool.matrix[chosen].indices] = True
-    coverable = np.ones_like(seen)
-    coverable[pool.uncoverable] = False
-    if (coverable & ~seen).any():
-        raise SolverError(
-            f"strategy {options.strategy!r} returned a non-cover: "
-            f"{int((coverable & ~seen).sum())} coverable points unseen"
-        )
-    timings["cover"] = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    positions = pool.positions[chosen]
-    regions = clustering.feasible_regions(positions, problem.roadmap, options.robot)
-    distances = clustering.viewpoint_distances(positions, problem.roadmap, options.robot, regions)
-    labels, linkage = clustering.complete_linkage(distances, 2.0 * options.robot.arm_reach)
-    choices = clustering.choose_bases(positions, labels, problem.roadmap, options.robot, regions)
-    timings["bases"] = time.perf_counter() - t0
+    route = _route(problem, layout)
+    timings["route"] = time.perf_counter() - t0
     timings["total"] = sum(v for k, v in timings.items() if k != "total")
+    return _assemble(
+        problem, options, result, chosen, layout, checks, route, dropped, rounds, timings, verifier
+    )
 
-    base_of = np.full(len(chosen), -1)
-    for k, choice in enumerate(choices):
-        base_of[choice.viewpoints] = k
-    viewpoints = tuple(
-        Viewpoint(
-            position=tuple(pool.positions[j]),
-            direction=tuple(pool.directions[j]),
-            base=int(base_of[i]),
-            sees=tuple(pool.matrix[j].indices.tolist()),
-            seed_point=int(pool.seed_points[j]),
-            extra={"candidate": int(j)},
+
+_MAX_ROUNDS = 25
+
+
+def _check_cover(matrix, rows, chosen, strategy) -> None:
+    """Trust no solver: the chosen candidates must see every point the allowed ones see."""
+    sub = matrix[rows]
+    coverable = np.asarray(sub.sum(axis=0)).ravel() > 0
+    seen = np.zeros(matrix.shape[1], dtype=bool)
+    if len(chosen):
+        seen[matrix[chosen].indices] = True
+    missing = coverable & ~seen
+    if missing.any():
+        raise SolverError(
+            f"strategy {strategy!r} returned a non-cover: {int(missing.sum())} coverable points unseen"
         )
-        for i, j in enumerate(chosen)
-    )
-    bases = tuple(
-        Base(tuple(c.position), c.yaw, tuple(int(i) for i in c.viewpoints), c.margin)
-        for c in choices
-    )
-    return _assemble(problem, options, result, viewpoints, bases, seen, timings, linkage)
 
 
-def _assemble(problem, options, result, viewpoints, bases, seen, timings, linkage) -> Plan:
+@dataclass
+class _Layout:
+    """Bases of one round: positions, yaws, member viewpoints (indices into ``chosen``)."""
+
+    positions: list
+    yaws: list
+    members: list
+    statuses: list
+    margins: list
+    clearances: list
+    unreachable: list
+    linkage: object
+    n_clusters: int
+    n_bases_clustering: int
+    splits: int = 0
+    merges: int = 0
+
+
+def _place_bases(problem, options, chosen) -> _Layout:
+    """Complete-linkage clusters (report 2.3), one cvxpy-placed base each, then merges that fit."""
+    from .bases import placement
+
+    robot = options.robot
+    positions = problem.pool.positions[chosen]
+    regions = clustering.feasible_regions(positions, problem.roadmap, robot)
+    distances = clustering.viewpoint_distances(positions, problem.roadmap, robot, regions)
+    labels, linkage = clustering.complete_linkage(distances, 2.0 * robot.arm_reach)
+    n_clusters = len(np.unique(labels))
+    by_nodes = len(clustering.choose_bases(positions, labels, problem.roadmap, robot, regions))
+    popts = _placement_options(options)
+    obstacles = placement.as_footprint(problem.footprint)
+    result = placement.place_bases(positions, labels, robot, obstacles, popts)
+    bases = [
+        [np.asarray(b.position, float), float(b.yaw), np.asarray(b.viewpoints, int), b.status,
+         float(b.margin), float(b.clearance)]
+        for b in result.bases
+    ]  # fmt: skip
+    merges = 0
+    merged = True
+    while merged and len(bases) > 1:  # merge two bases whenever one base serves both groups
+        merged = False
+        centers = np.array([b[0] for b in bases])
+        gaps = np.linalg.norm(centers[:, None] - centers[None], axis=2)
+        pairs = sorted(
+            ((gaps[a, b], a, b) for a in range(len(bases)) for b in range(a + 1, len(bases))
+             if gaps[a, b] <= 2.0 * robot.arm_reach),
+        )  # fmt: skip
+        for _, a, b in pairs:
+            members = np.concatenate([bases[a][2], bases[b][2]])
+            p = placement.place_base(positions[members], robot, obstacles, options=popts)
+            if p.feasible:
+                bases[a] = [np.asarray(p.position, float), float(p.yaw), np.sort(members), p.status,
+                            float(p.min_reach_margin), float(p.clearance)]  # fmt: skip
+                del bases[b]
+                merges += 1
+                merged = True
+                break
+    unreachable = [(int(u.index), f"no base position reaches it ({u.reason})") for u in result.unreachable]
+    return _Layout(
+        positions=[b[0] for b in bases], yaws=[b[1] for b in bases], members=[b[2] for b in bases],
+        statuses=[b[3] for b in bases], margins=[b[4] for b in bases],
+        clearances=[b[5] for b in bases], unreachable=unreachable, linkage=linkage,
+        n_clusters=n_clusters, n_bases_clustering=by_nodes, splits=int(result.splits), merges=merges,
+    )  # fmt: skip
+
+
+def _placement_options(options):
+    from .bases import placement
+
+    return placement.PlacementOptions()
+
+
+def _verifier(problem, options):
+    from .robot import load_robot_spec
+    from .verify import Verifier
+
+    spec = load_robot_spec(options.robot.spec)
+    return Verifier(spec, problem.surface.mesh, seed=options.seed)
+
+
+def _verify(verifier, pool, chosen, layout):
+    """IK and collision of every viewpoint from its base; failures try the other bases.
+
+    Returns the checks that passed, keyed by index into ``chosen`` (with their base), and the reason
+    of each viewpoint that no base serves.
+    """
+    robot = None
+    checks: dict[int, tuple[int, object]] = {}
+    failed: dict[int, str] = {}
+    reach = verifier.spec.arm_reach or 0.0
+    shoulder_h = None
+    for k, members in enumerate(layout.members):
+        for i in members:
+            j = int(chosen[i])
+            c = verifier.check(j, layout.positions[k], layout.yaws[k], pool.positions[j], pool.directions[j])
+            if c.ok:
+                checks[int(i)] = (k, c)
+            else:
+                failed[int(i)] = c.reason
+    if failed:
+        from .robot import robot_params
+
+        robot = robot_params(verifier.spec, verifier.model)
+        shoulder_h = robot.arm_base_height
+        reach = robot.arm_reach
+    moved = {}
+    for i, reason in list(failed.items()):
+        j = int(chosen[i])
+        v = pool.positions[j]
+        home = next(k for k, m in enumerate(layout.members) if i in m)
+        order = sorted(
+            range(len(layout.positions)),
+            key=lambda k: np.linalg.norm(layout.positions[k] - v[:2]),
+        )
+        for k in order:
+            if k == home:
+                continue
+            b = layout.positions[k]
+            if np.linalg.norm(np.r_[b, shoulder_h] - v) > reach:
+                continue
+            c = verifier.check(j, b, layout.yaws[k], v, pool.directions[j])
+            if c.ok:
+                checks[int(i)] = (k, c)
+                moved[int(i)] = (home, k)
+                del failed[i]
+                break
+    for i, (home, k) in moved.items():
+        layout.members[home] = layout.members[home][layout.members[home] != i]
+        layout.members[k] = np.sort(np.append(layout.members[k], i))
+    _drop_empty_bases(layout)
+    # keep base indices of the checks in step with the layout after empty bases went away
+    for i in list(checks):
+        k = next(k for k, m in enumerate(layout.members) if i in m) if i not in failed else None
+        if k is not None:
+            checks[i] = (k, checks[i][1])
+    return checks, failed
+
+
+def _drop_empty_bases(layout) -> None:
+    keep = [k for k, m in enumerate(layout.members) if len(m)]
+    for name in ("positions", "yaws", "members", "statuses", "margins", "clearances"):
+        values = getattr(layout, name)
+        setattr(layout, name, [values[k] for k in keep])
+
+
+def _without_failed(layout, chosen, dropped, checks):
+    bad = {i for i, j in enumerate(chosen) if int(j) in dropped}
+    layout.members = [np.array([i for i in m if i not in bad], dtype=int) for m in layout.members]
+    _drop_empty_bases(layout)
+    return layout, {i: c for i, c in checks.items() if i not in bad}
+
+
+def _route(problem, layout) -> dict:
+    """Base order (open tour over roadmap distances, 2-opt) and the floor path through them."""
+    from .bases import route as routing
+    from .errors import OptcoverError
+
+    n = len(layout.positions)
+    if n == 0:
+        return {"order": [], "path": [], "length_m": 0.0, "legs": [], "complete": True}
+    lengths, paths = problem.roadmap.pairwise_routes(np.array(layout.positions))
+    try:
+        order, length = routing.tour(lengths)
+        complete = True
+    except OptcoverError as exc:
+        log.warning("route: %s", exc)
+        order, length, complete = list(range(n)), float("inf"), False
+    order = [int(k) for k in order]
+    legs, path = [], [layout.positions[order[0]]]
+    for a, b in zip(order[:-1], order[1:]):
+        key = (min(a, b), max(a, b))
+        leg = paths.get(key)
+        if leg is None:
+            legs.append({"from": a, "to": b, "length_m": None, "path": []})
+            continue
+        leg = leg if a < b else leg[::-1]
+        legs.append({"from": a, "to": b, "length_m": float(lengths[a, b]), "path": leg})
+        path.extend(leg[1:])
+    return {
+        "order": order,
+        "path": np.array(path),
+        "length_m": float(length),
+        "legs": legs,
+        "complete": complete,
+    }
+
+
+def _assemble(problem, options, result, chosen, layout, checks, route, dropped, rounds, timings, verifier):
+    from .bases import route as routing
+
     surface, pool = problem.surface, problem.pool
+    # viewpoints in execution order: bases along the route, then a joint-motion order at each base
+    base_order = route["order"]
+    renumber = {old: new for new, old in enumerate(base_order)}
+    viewpoints, bases = [], []
+    for k in base_order:
+        members = [int(i) for i in layout.members[k]]
+        if checks and len(members) > 1:
+            qs = np.array([checks[i][1].q for i in members])
+            members = [members[t] for t in routing.order_viewpoints(qs)]
+        first = len(viewpoints)
+        for i in members:
+            j = int(chosen[i])
+            extra = {"candidate": j}
+            if i in checks:
+                extra["ik"] = checks[i][1].to_json()
+            viewpoints.append(
+                Viewpoint(
+                    position=tuple(pool.positions[j]),
+                    direction=tuple(pool.directions[j]),
+                    base=renumber[k],
+                    sees=tuple(pool.matrix[j].indices.tolist()),
+                    seed_point=int(pool.seed_points[j]),
+                    extra=extra,
+                )
+            )
+        bases.append(
+            Base(
+                position=tuple(layout.positions[k]),
+                yaw=float(layout.yaws[k]),
+                viewpoints=tuple(range(first, len(viewpoints))),
+                margin=float(layout.margins[k]),
+                extra={"status": layout.statuses[k], "clearance_m": float(layout.clearances[k])},
+            )
+        )
+    seen = np.zeros(surface.n_points, dtype=bool)
+    for v in viewpoints:
+        seen[list(v.sees)] = True
+    uncoverable = np.flatnonzero(~seen)
+    pool_reason = dict(zip(pool.uncoverable.tolist(), pool.reasons))
+    lost = _lost_reasons(pool, dropped, uncoverable, pool_reason)
+    reasons = [pool_reason.get(int(i), lost.get(int(i), "not covered")) for i in uncoverable]
     areas = surface.areas
     total_area = float(areas.sum())
     robot = cfg.to_dict(options.robot)
-    plan = Plan(
+    verification = {"ik": False, "collision": False}
+    if verifier is not None:
+        robot.update(
+            urdf=str(verifier.spec.urdf),
+            camera_frame=verifier.spec.camera_frame,
+            optical_axis=verifier.spec.optical_axis,
+            spec=str(verifier.spec.source) if verifier.spec.source else None,
+        )
+        verification = {
+            "ik": True,
+            "collision": True,
+            "verified": len(checks),
+            "rounds": rounds,
+            "dropped_candidates": len(dropped),
+            "dropped_reasons": _count(dropped.values()),
+            "ik_checks": verifier.n_checks,
+        }
+    elif dropped:
+        verification["dropped_candidates"] = len(dropped)
+        verification["dropped_reasons"] = _count(dropped.values())
+    route_json = {
+        "order": list(range(len(bases))),
+        "path": route["path"],
+        "length_m": route["length_m"],
+        "legs": [
+            {**leg, "from": renumber[leg["from"]], "to": renumber[leg["to"]]} for leg in route["legs"]
+        ],
+        "complete": route["complete"],
+    }
+    return Plan(
         mesh={
             "path": surface.path,
-            "n_faces": int(len(surface.mesh.faces) + 0),
+            "n_faces": surface.n_faces_loaded,
             "sha256": surface.sha256,
             "scale": surface.scale,
             "watertight": bool(surface.mesh.is_watertight),
@@ -226,6 +510,7 @@ def _assemble(problem, options, result, viewpoints, bases, seen, timings, linkag
             "solver": result.solver,
             "time_s": float(result.time_s),
             "n_candidates": int(pool.matrix.shape[0]),
+            "n_candidates_allowed": int(pool.matrix.shape[0] - len(dropped)),
         },
         points={
             "positions": surface.points,
@@ -233,18 +518,20 @@ def _assemble(problem, options, result, viewpoints, bases, seen, timings, linkag
             "face": surface.source_face,
             "area": areas,
         },
-        viewpoints=viewpoints,
-        bases=bases,
+        viewpoints=tuple(viewpoints),
+        bases=tuple(bases),
         coverage={
             "n_points": int(surface.n_points),
             "covered": int(seen.sum()),
-            "uncoverable": pool.uncoverable,
-            "uncoverable_reason": list(pool.reasons),
+            "uncoverable": uncoverable,
+            "uncoverable_reason": reasons,
             "area_fraction": float(areas[seen].sum() / total_area) if total_area > 0 else 1.0,
         },
         timings_s={k: round(v, 4) for k, v in timings.items()},
         options=cfg.to_dict(options),
         extra={
+            "route": route_json,
+            "verification": verification,
             "stats": {
                 "n_seeds": pool.n_seeds,
                 "n_cone_samples": pool.n_sampled,
@@ -252,11 +539,41 @@ def _assemble(problem, options, result, viewpoints, bases, seen, timings, linkag
                 "n_rays": problem.n_rays,
                 "pool_capped": pool.capped,
                 "roadmap_nodes": int(len(problem.roadmap.nodes)),
+                "n_clusters": layout.n_clusters,
+                "n_bases_clustering": layout.n_bases_clustering,
+                "placement_splits": layout.splits,
+                "placement_merges": layout.merges,
             },
-            "linkage": None if linkage is None else linkage.tolist(),
+            "linkage": None if layout.linkage is None else layout.linkage.tolist(),
         },
     )
-    return plan
+
+
+def _count(values) -> dict:
+    from collections import Counter
+
+    return dict(Counter(_short(v) for v in values).most_common())
+
+
+def _short(reason: str) -> str:
+    return reason.split(" (")[0]
+
+
+def _lost_reasons(pool, dropped, uncoverable, pool_reason) -> dict:
+    """Why points that the pool covered end up uncovered: every candidate seeing them was dropped."""
+    out = {}
+    if not dropped:
+        return out
+    m = pool.matrix.tocsc()
+    for i in uncoverable:
+        i = int(i)
+        if i in pool_reason:
+            continue
+        rows = m.indices[m.indptr[i] : m.indptr[i + 1]]
+        why = [dropped[int(j)] for j in rows if int(j) in dropped]
+        if why:
+            out[i] = "every camera position that sees it failed robot checks: " + _short(why[0])
+    return out
 
 
 def plan(

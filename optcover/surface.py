@@ -61,6 +61,12 @@ class Surface:
     sha256: str | None
     scale: float
     closed_bodies: tuple
+    n_source_faces: int = 0
+
+    @property
+    def n_faces_loaded(self) -> int:
+        """Faces of the mesh as trimesh loads the file (before degenerate faces were dropped)."""
+        return int(self.n_source_faces)
 
     @property
     def n_points(self) -> int:
@@ -97,6 +103,8 @@ def load_mesh(path: str | Path, scale: float = 1.0):
         Validated mesh, degenerate faces dropped.
     kept : (m,) int
         For each face of ``mesh``, its index in the file as trimesh loads it.
+    n_faces : int
+        Faces in the file as trimesh loads it.
 
     Raises
     ------
@@ -163,7 +171,7 @@ def validate_mesh(mesh, scale: float = 1.0, name: str = "mesh"):
         clean.remove_unreferenced_vertices()
     if not clean.is_watertight:
         log.info("%s: the mesh is open (not watertight); planning its surface as it is", name)
-    return clean, kept
+    return clean, kept, len(faces)
 
 
 def closed_bodies(mesh) -> tuple:
@@ -234,11 +242,11 @@ def load_surface(path: str | Path | None = None, *, mesh=None, scale: float = 1.
     if (path is None) == (mesh is None):
         raise MeshError("give exactly one of a mesh path or a mesh")
     if path is not None:
-        clean, kept = load_mesh(path, scale=scale)
+        clean, kept, n_source = load_mesh(path, scale=scale)
         sha = file_sha256(path)
         name = str(path)
     else:
-        clean, kept = validate_mesh(mesh, scale=scale)
+        clean, kept, n_source = validate_mesh(mesh, scale=scale)
         sha, name = None, None
     if max_edge is not None and (not np.isfinite(max_edge) or max_edge <= 0):
         raise MeshError(f"max_edge must be a positive number of metres, got {max_edge}")
@@ -255,4 +263,5 @@ def load_surface(path: str | Path | None = None, *, mesh=None, scale: float = 1.
         sha256=sha,
         scale=float(scale),
         closed_bodies=closed_bodies(clean),
+        n_source_faces=n_source,
     )

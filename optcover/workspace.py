@@ -187,6 +187,53 @@ class Roadmap:
         path = np.vstack([start, self.nodes[chain], goal])
         return path, float(total[i, j])
 
+    def pairwise_routes(self, points) -> tuple[np.ndarray, dict]:
+        """Shortest free floor routes between every pair of positions.
+
+        Parameters
+        ----------
+        points : (k, 2) float, metres
+
+        Returns
+        -------
+        lengths : (k, k) float, metres (inf where no route exists)
+        paths : dict
+            ``(i, j) -> (q, 2) polyline`` for ``i < j`` with a finite route.
+        """
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        k = len(points)
+        lengths = np.full((k, k), np.inf)
+        np.fill_diagonal(lengths, 0.0)
+        paths: dict = {}
+        attached = [self._attach(p) for p in points]
+        for i in range(k):
+            nodes_i, cost_i = attached[i]
+            dist = pred = None
+            if len(nodes_i):
+                dist, pred = csgraph.dijkstra(
+                    self.graph, directed=False, indices=nodes_i, return_predecessors=True
+                )
+            for j in range(i + 1, k):
+                a, b = points[i], points[j]
+                if self.footprint.segment_clearance(a[None], b[None])[0] >= self.radius - 1e-9:
+                    lengths[i, j] = lengths[j, i] = float(np.linalg.norm(b - a))
+                    paths[(i, j)] = np.array([a, b])
+                    continue
+                nodes_j, cost_j = attached[j]
+                if dist is None or len(nodes_j) == 0:
+                    continue
+                total = cost_i[:, None] + dist[:, nodes_j] + cost_j[None, :]
+                s, g = np.unravel_index(np.argmin(total), total.shape)
+                if not np.isfinite(total[s, g]):
+                    continue
+                chain = [nodes_j[g]]
+                while chain[-1] != nodes_i[s]:
+                    chain.append(pred[s, chain[-1]])
+                chain.reverse()
+                lengths[i, j] = lengths[j, i] = float(total[s, g])
+                paths[(i, j)] = np.vstack([a, self.nodes[chain], b])
+        return lengths, paths
+
     def _attach(self, xy, k: int = 12):
         """Nearest nodes reachable from a free floor position by a free segment, and their costs."""
         k = min(k, len(self.nodes))

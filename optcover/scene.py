@@ -1,0 +1,626 @@
+"""A 3-D scene of a plan that a person can look at: ``scene.glb`` and a self-contained ``scene.html``.
+
+:func:`build_scene` turns a plan and its structure into a :class:`trimesh.Scene` in the plan's frame
+(metres, z up, floor at z = 0). Geometry names, which :func:`write_scene` keeps in the GLB:
+
+- ``structure``: the mesh, one colour per face from its coverage count (how many viewpoints see its
+  points, the smallest over the face's points): 0 red, 1 yellow, 2 and more greens getting darker;
+  grey for a face without inspection points. Vertices are unshared so that colours stay per face.
+- ``frustum_{i}``: viewpoint ``i`` as a pyramid, apex at the camera, opening along its direction over
+  the sensor's field of view, :data:`FRUSTUM_LENGTH` long, in the colour of its base.
+- ``base_{k}``: base ``k`` as a flat disc of the robot's radius on the floor; ``heading_{k}``: a bar
+  from its centre along its yaw, with a point at the front.
+- ``links``: lines from each base (up a mast to the arm's base height) to its viewpoints.
+- ``route``: the floor route polyline (when the plan has ``route.path``) and ``route_ribbon``, a flat
+  strip along it that stays visible from afar (WebGL draws lines one pixel wide).
+- ``floor_grid``: a 1 m grid under everything.
+
+:func:`write_scene` writes the GLB with glTF's y-up convention (the scene is rotated about x by -90
+degrees: plan z becomes glTF y) and the HTML viewer of ``trimesh.viewer.notebook.scene_to_html``,
+which embeds three.js and the GLB as base64 and fetches nothing.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+from pathlib import Path
+
+import numpy as np
+
+from .errors import MeshError, PlanFormatError
+from .plan import write_atomic
+
+log = logging.getLogger(__name__)
+
+FRUSTUM_LENGTH = 0.12
+"""Length of a viewpoint's pyramid along its optical axis, metres."""
+
+DISC_HEIGHT = 0.02
+"""Thickness of a base's disc, metres (up to 15 mm more, varying by base)."""
+
+ROUTE_Z = 0.06
+"""Height of the route above the floor, metres (above the discs and their heading arrows)."""
+
+#: RGBA per coverage count 0, 1, 2, 3, 4, 5+ (red, yellow, greens getting darker).
+COVERAGE_COLORS = np.array(
+    [
+        [214, 39, 40, 255],
+        [240, 200, 60, 255],
+        [168, 221, 120, 255],
+        [102, 189, 99, 255],
+        [35, 139, 69, 255],
+        [0, 90, 50, 255],
+    ],
+    dtype=np.uint8,
+)
+NO_POINT_COLOR = np.array([170, 170, 170, 255], dtype=np.uint8)
+"""Colour of a face that carries no inspection point."""
+
+#: Colours of the bases, cycled; no reds, yellows or greens, which mean coverage on the structure.
+BASE_COLORS = np.array(
+    [
+        [31, 119, 180],
+        [148, 103, 189],
+        [255, 127, 14],
+        [23, 190, 207],
+        [227, 119, 194],
+        [140, 86, 75],
+        [57, 59, 121],
+        [206, 18, 134],
+        [70, 130, 180],
+        [217, 95, 2],
+        [82, 84, 163],
+        [100, 100, 100],
+    ],
+    dtype=np.uint8,
+)
+HEADLIGHT = 0.75
+"""Intensity of the HTML viewer's light at the camera (trimesh's template uses 1.75)."""
+
+UNASSIGNED_COLOR = np.array([60, 60, 60], dtype=np.uint8)
+"""Colour of a viewpoint without a base (``base`` < 0)."""
+
+#: Plan frame (z up) to glTF frame (y up): rotation of -90 degrees about x.
+Z_UP_TO_Y_UP = np.array(
+    [[1.0, 0, 0, 0], [0, 0, 1.0, 0], [0, -1.0, 0, 0], [0, 0, 0, 1.0]],
+)
+
+
+def coverage_counts(plan) -> np.ndarray:
+    """Number of viewpoints that see each inspection point.
+
+    Parameters
+    ----------
+    plan : Plan or dict
+
+    Returns
+    -------
+    counts : (n_points,) int
+    """
+    d = _as_dict(plan)
+    n = len(d["points"]["positions"])
+    counts = np.zeros(n, dtype=np.int64)
+    for i, v in enumerate(d["viewpoints"]):
+        sees = np.unique(np.asarray(v["sees"], dtype=np.int64))
+        if len(sees) and (sees[0] < 0 or sees[-1] >= n):
+            raise PlanFormatError(f"viewpoint {i} sees point indices outside 0..{n - 1}")
+        counts[sees] += 1
+    return counts
+
+
+def face_coverage(plan, n_faces: int, face_index=None) -> np.ndarray:
+    """Coverage count of each face: the smallest count over the face's inspection points.
+
+    Parameters
+    ----------
+    plan : Plan or dict
+    n_faces : int
+        Faces of the mesh.
+    face_index : (n_points,) int, optional
+        Face each point lies on (default ``plan["points"]["face"]``).
+
+    Returns
+    -------
+    counts : (n_faces,) int
+        -1 for a face without points.
+    """
+    d = _as_dict(plan)
+    faces = _face_index(d, n_faces, face_index)
+    counts = coverage_counts(d)
+    out = np.full(n_faces, np.iinfo(np.int64).max, dtype=np.int64)
+    np.minimum.at(out, faces, counts)
+    out[out == np.iinfo(np.int64).max] = -1
+    return out
+
+
+def coverage_colors(counts) -> np.ndarray:
+    """RGBA colour of each coverage count (:data:`COVERAGE_COLORS`, grey for -1).
+
+    Parameters
+    ----------
+    counts : (n,) int
+
+    Returns
+    -------
+    colors : (n, 4) uint8
+    """
+    counts = np.asarray(counts, dtype=np.int64)
+    out = COVERAGE_COLORS[np.clip(counts, 0, len(COVERAGE_COLORS) - 1)]
+    out[counts < 0] = NO_POINT_COLOR
+    return out
+
+
+def base_color(k: int) -> np.ndarray:
+    """RGB colour (uint8, (3,)) of base ``k`` (:data:`UNASSIGNED_COLOR` when ``k`` < 0)."""
+    return UNASSIGNED_COLOR if k < 0 else BASE_COLORS[k % len(BASE_COLORS)]
+
+
+def frustum(apex, direction, length: float = FRUSTUM_LENGTH, fov_deg: float = 60.0):
+    """A square pyramid: apex at the camera, opening along ``direction`` over ``fov_deg``.
+
+    Parameters
+    ----------
+    apex : (3,) float, metres
+    direction : (3,) float
+        Optical axis (normalised here).
+    length : float, metres
+        Distance from the apex to the base of the pyramid.
+    fov_deg : float, degrees
+        Full apex angle (clipped to 10..120 so the pyramid stays readable).
+
+    Returns
+    -------
+    trimesh.Trimesh
+        5 vertices, 6 faces (4 sides and the square base), outward normals.
+    """
+    import trimesh
+
+    apex = np.asarray(apex, dtype=float)
+    axis = _unit(direction)
+    side, up = _perpendiculars(axis)
+    half = length * np.tan(np.radians(np.clip(fov_deg, 10.0, 120.0) / 2))
+    centre = apex + length * axis
+    corners = [centre + half * (sx * side + sy * up) for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1))]
+    vertices = np.vstack([apex, *corners])
+    faces = np.array([[0, 2, 1], [0, 3, 2], [0, 4, 3], [0, 1, 4], [1, 2, 3], [1, 3, 4]])
+    mesh = trimesh.Trimesh(vertices, faces, process=False)
+    if mesh.volume < 0:
+        mesh.invert()
+    return mesh
+
+
+def build_scene(plan, mesh, face_index=None):
+    """The plan as a 3-D scene (see the module docstring for its contents and names).
+
+    Parameters
+    ----------
+    plan : optcover.plan.Plan or dict
+        The plan or its ``to_dict()`` form.
+    mesh : trimesh.Trimesh
+        The structure as the planner used it (scaled, metres).
+    face_index : (n_points,) int, optional
+        Face of ``mesh`` each inspection point lies on (default ``plan["points"]["face"]``).
+
+    Returns
+    -------
+    trimesh.Scene
+        In the plan's frame (z up), with a camera looking down at the structure from the side.
+
+    Raises
+    ------
+    PlanFormatError
+        The plan lacks a key the scene needs or holds indices out of range.
+    MeshError
+        ``mesh`` is not a triangle mesh, or ``face_index`` does not fit it.
+    """
+    import trimesh
+
+    d = _as_dict(plan)
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise MeshError("the structure must be a trimesh.Trimesh with faces")
+    try:
+        fov = float(d["sensor"].get("fov_deg", 60.0))
+        radius = float(d["robot"]["radius"])
+        arm_height = float(d["robot"].get("arm_base_height", 0.0))
+        viewpoints, bases = d["viewpoints"], d["bases"]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise PlanFormatError(f"plan lacks what the scene needs: {exc!r}") from None
+
+    scene = trimesh.Scene()
+    scene.metadata["optcover"] = {"frame": "plan, z up, metres"}
+    scene.add_geometry(_structure(d, mesh, face_index), geom_name="structure")
+
+    for i, v in enumerate(viewpoints):
+        f = frustum(v["position"], v["direction"], FRUSTUM_LENGTH, fov)
+        f.visual.face_colors = np.append(base_color(int(v["base"])), 255)
+        f.metadata.update(viewpoint=i, base=int(v["base"]))
+        scene.add_geometry(f, geom_name=f"frustum_{i}")
+
+    for k, b in enumerate(bases):
+        x, y = (float(c) for c in b["position"][:2])
+        # discs of nearby bases overlap: slightly different heights keep them from z-fighting
+        top = DISC_HEIGHT + 0.003 * (k % 6)
+        disc = trimesh.creation.cylinder(radius=radius, height=top, sections=48)
+        disc.apply_translation([x, y, top / 2])
+        disc.visual.face_colors = np.append(base_color(k), 255)
+        disc.metadata.update(base=k)
+        scene.add_geometry(disc, geom_name=f"base_{k}")
+        heading = _heading(x, y, float(b["yaw"]), radius, z0=top)
+        heading.metadata.update(base=k)
+        scene.add_geometry(heading, geom_name=f"heading_{k}")
+
+    links = _links(viewpoints, bases, arm_height)
+    if links is not None:
+        scene.add_geometry(links, geom_name="links")
+
+    route = d.get("route") or {}
+    path = np.asarray(route.get("path") or [], dtype=float)
+    if path.ndim == 2 and len(path) >= 2 and path.shape[1] >= 2:
+        line = trimesh.load_path(np.column_stack([path[:, :2], np.full(len(path), ROUTE_Z + 0.005)]))
+        for e in line.entities:
+            e.color = (20, 20, 20, 255)
+        line.metadata.update(length_m=route.get("length_m"), order=route.get("order"))
+        scene.add_geometry(line, geom_name="route")
+        ribbon = _ribbon(path[:, :2], width=0.08, z=ROUTE_Z)
+        if ribbon is not None:
+            scene.add_geometry(ribbon, geom_name="route_ribbon")
+    elif route:
+        log.warning("plan route has no usable path (need >= 2 floor points); not drawn")
+
+    content = np.asarray(scene.bounds, dtype=float)
+    content[0, 2] = min(content[0, 2], 0.0)
+    grid = _floor_grid(content)
+    if grid is not None:
+        scene.add_geometry(grid, geom_name="floor_grid")
+    _set_camera(scene)
+    return scene
+
+
+def write_scene(plan, mesh, out_dir, face_index=None) -> tuple[Path, Path]:
+    """Write ``scene.glb`` and a self-contained ``scene.html`` of :func:`build_scene`.
+
+    Parameters
+    ----------
+    plan : optcover.plan.Plan or dict
+    mesh : trimesh.Trimesh
+    out_dir : str or Path
+        Created if missing.
+    face_index : (n_points,) int, optional
+
+    Returns
+    -------
+    glb_path, html_path : Path
+
+    Notes
+    -----
+    The GLB is y up as glTF requires (plan z is glTF y). The HTML is trimesh's three.js viewer with
+    the GLB inlined as base64: it opens from disk without a server or network. It is changed in one
+    place: a soft hemisphere light is added next to the viewer's headlight, so faces turned away from
+    the camera stay readable.
+    """
+    scene = build_scene(plan, mesh, face_index=face_index)
+    out_dir = Path(out_dir)
+    yup = gltf_ready(scene)
+    glb = yup.export(file_type="glb")
+    html = scene_html(yup)
+    glb_path = write_atomic(out_dir / "scene.glb", glb)
+    html_path = write_atomic(out_dir / "scene.html", html)
+    log.info("scene: %s (%d bytes), %s (%d bytes)", glb_path, len(glb), html_path, len(html))
+    return glb_path, html_path
+
+
+def gltf_ready(scene):
+    """A copy of a scene from :func:`build_scene` prepared for glTF viewers.
+
+    glTF is y up, so the copy is rotated by :data:`Z_UP_TO_Y_UP` (geometry untouched, the transform
+    sits on the nodes). A mesh with plain colours would get glTF's default material, which is fully
+    metallic and renders almost black without an environment map: each mesh gets a matte PBR material
+    (metallic 0, roughness 0.85) with its colours as vertex colours (``COLOR_0``), converted from sRGB
+    to linear as glTF requires.
+
+    Parameters
+    ----------
+    scene : trimesh.Scene
+
+    Returns
+    -------
+    trimesh.Scene
+    """
+    import trimesh
+    from trimesh.visual import TextureVisuals
+    from trimesh.visual.material import PBRMaterial
+
+    out = scene.copy()
+    for name, geom in list(out.geometry.items()):
+        if not isinstance(geom, trimesh.Trimesh) or geom.visual.kind not in ("face", "vertex"):
+            continue
+        colors = srgb_to_linear(geom.visual.vertex_colors)
+        double = name in ("structure", "route_ribbon")
+        geom.visual = TextureVisuals(
+            material=PBRMaterial(
+                name="matte_double" if double else "matte",
+                baseColorFactor=[255, 255, 255, 255],
+                metallicFactor=0.0,
+                roughnessFactor=0.85,
+                doubleSided=double,
+            )
+        )
+        geom.visual.vertex_attributes["color"] = colors
+    out.apply_transform(Z_UP_TO_Y_UP)
+    return out
+
+
+def srgb_to_linear(colors) -> np.ndarray:
+    """sRGB colours to linear ones (alpha kept), as glTF's ``COLOR_0`` wants them.
+
+    Parameters
+    ----------
+    colors : (n, 3) or (n, 4) uint8
+
+    Returns
+    -------
+    (n, 3) or (n, 4) uint8
+    """
+    c = np.asarray(colors, dtype=np.uint8)
+    x = c[:, :3] / 255.0
+    lin = np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
+    out = c.copy()
+    out[:, :3] = np.round(lin * 255.0).astype(np.uint8)
+    return out
+
+
+def scene_html(scene) -> str:
+    """Self-contained HTML viewer of a (y-up) scene: three.js and the GLB inlined, nothing fetched.
+
+    Raises
+    ------
+    OptcoverError
+        (``MeshError``) if the HTML would reference a remote script or resource.
+    """
+    from trimesh.viewer.notebook import scene_to_html
+
+    html = scene_to_html(scene)
+    # sRGB output (the GLB's colours are linear), a softer headlight and a hemisphere fill light
+    edits = [
+        (
+            "renderer=new THREE.WebGLRenderer({antialias:true});",
+            "renderer.outputEncoding=THREE.sRGBEncoding;",
+        ),
+        ("new THREE.DirectionalLight(0xffffff,1.75)", None),
+        ("scene.add(tracklight);", "scene.add(new THREE.HemisphereLight(0xffffff,0x777777,0.55));"),
+    ]
+    for marker, extra in edits:
+        if marker not in html:
+            log.warning("trimesh's viewer template changed (%r not found): colours may be off", marker)
+        elif extra is None:
+            html = html.replace(marker, marker.replace("1.75", str(HEADLIGHT)), 1)
+        else:
+            html = html.replace(marker, marker + extra, 1)
+    remote = remote_references(html)
+    if remote:
+        raise MeshError(f"the HTML viewer would fetch remote resources: {remote[:3]}")
+    return html
+
+
+_REMOTE = re.compile(
+    r"""(?:\bsrc\s*=\s*["']?|\bhref\s*=\s*["']?|\bimport\s*\(\s*["']|\bfrom\s+["']|"""
+    r"""\bfetch\s*\(\s*["']|@import\s+(?:url\()?["']?|\burl\(\s*["']?)\s*(?:https?:)?//""",
+    re.IGNORECASE,
+)
+
+
+def remote_references(html: str) -> list[str]:
+    """Places where ``html`` would load something from the network (src/href/import/fetch/url).
+
+    Parameters
+    ----------
+    html : str
+
+    Returns
+    -------
+    list of str
+        A short excerpt around each reference; empty when the page is self-contained.
+    """
+    return [html[max(m.start() - 20, 0) : m.end() + 60] for m in _REMOTE.finditer(html)]
+
+
+# --------------------------------------------------------------------------------------------------
+
+
+def _as_dict(plan) -> dict:
+    d = plan.to_dict() if hasattr(plan, "to_dict") else plan
+    if not isinstance(d, dict):
+        raise PlanFormatError(f"expected a Plan or its dict, got {type(plan).__name__}")
+    for key in ("points", "viewpoints", "bases", "robot"):
+        if key not in d:
+            raise PlanFormatError(f"plan has no {key!r}")
+    return d
+
+
+def _face_index(d, n_faces: int, face_index=None) -> np.ndarray:
+    n_points = len(d["points"]["positions"])
+    if face_index is None:
+        if "face" not in d["points"]:
+            raise PlanFormatError("plan points have no 'face'; pass face_index")
+        faces = np.asarray(d["points"]["face"], dtype=np.int64)
+        src = "plan['points']['face']"
+    else:
+        faces = np.asarray(face_index, dtype=np.int64)
+        src = "face_index"
+    if faces.shape != (n_points,):
+        raise MeshError(f"{src} has shape {faces.shape}, expected ({n_points},)")
+    if len(faces) and (faces.min() < 0 or faces.max() >= n_faces):
+        raise MeshError(
+            f"{src} holds faces outside 0..{n_faces - 1} of the mesh: pass the mesh the planner "
+            "used, or face_index for this mesh"
+        )
+    return faces
+
+
+def _structure(d, mesh, face_index):
+    import trimesh
+
+    tris = np.asarray(mesh.triangles, dtype=float)
+    counts = face_coverage(d, len(tris), face_index)
+    n = len(tris)
+    out = trimesh.Trimesh(
+        vertices=tris.reshape(-1, 3),
+        faces=np.arange(3 * n).reshape(n, 3),
+        face_colors=coverage_colors(counts),
+        process=False,
+    )
+    out.metadata.update(
+        coverage_colors={"0": "red", "1": "yellow", "2+": "greens, darker with more views"},
+        faces_unseen=int((counts == 0).sum()),
+        faces_without_points=int((counts < 0).sum()),
+    )
+    return out
+
+
+def _heading(x: float, y: float, yaw: float, radius: float, z0: float):
+    """A dark bar from the base centre to its rim along ``yaw``, with a wedge at the front, on ``z0``."""
+    import trimesh
+
+    width, height = max(0.05, 0.12 * radius), 0.02
+    z = z0 + height / 2
+    bar = trimesh.creation.box(extents=[0.7 * radius, width, height])
+    bar.apply_translation([0.35 * radius, 0.0, z])
+    tip = trimesh.Trimesh(
+        vertices=[
+            [0.7 * radius, 1.6 * width, z - height / 2],
+            [0.7 * radius, -1.6 * width, z - height / 2],
+            [radius, 0.0, z - height / 2],
+            [0.7 * radius, 1.6 * width, z + height / 2],
+            [0.7 * radius, -1.6 * width, z + height / 2],
+            [radius, 0.0, z + height / 2],
+        ],
+        faces=[[0, 2, 1], [3, 4, 5], [0, 1, 4], [0, 4, 3], [1, 2, 5], [1, 5, 4], [2, 0, 3], [2, 3, 5]],
+        process=False,
+    )
+    if tip.volume < 0:
+        tip.invert()
+    arrow = trimesh.util.concatenate([bar, tip])
+    c, s = np.cos(yaw), np.sin(yaw)
+    arrow.apply_transform(
+        np.array([[c, -s, 0, x], [s, c, 0, y], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=float)
+    )
+    arrow.visual.face_colors = [30, 30, 30, 255]
+    return arrow
+
+
+def _links(viewpoints, bases, arm_height: float):
+    """Lines from each base up a mast to the arm's base height, then to each of its viewpoints."""
+    from trimesh.path import Path3D
+    from trimesh.path.entities import Line
+
+    vertices, entities = [], []
+    for k, b in enumerate(bases):
+        x, y = (float(c) for c in b["position"][:2])
+        color = tuple(int(c) for c in base_color(k)) + (255,)
+        foot, shoulder = len(vertices), len(vertices) + 1
+        vertices += [[x, y, DISC_HEIGHT], [x, y, max(arm_height, DISC_HEIGHT)]]
+        entities.append(Line([foot, shoulder], color=color))
+        for i in b.get("viewpoints", []):
+            if not 0 <= int(i) < len(viewpoints):
+                raise PlanFormatError(f"base {k} lists viewpoint {i}, outside 0..{len(viewpoints) - 1}")
+            vertices.append([float(c) for c in viewpoints[int(i)]["position"]])
+            entities.append(Line([shoulder, len(vertices) - 1], color=color))
+    if not entities:
+        return None
+    return Path3D(entities=entities, vertices=np.array(vertices, dtype=float), process=False)
+
+
+def _ribbon(path_xy, width: float, z: float):
+    """A flat strip of ``width`` along a floor polyline (one quad per segment), dark grey."""
+    import trimesh
+
+    p = np.asarray(path_xy, dtype=float)
+    seg = np.diff(p, axis=0)
+    length = np.linalg.norm(seg, axis=1)
+    keep = length > 1e-9
+    if not keep.any():
+        return None
+    a, seg, length = p[:-1][keep], seg[keep], length[keep]
+    normal = np.column_stack([-seg[:, 1], seg[:, 0]]) / length[:, None] * (width / 2)
+    b = a + seg
+    quad = np.stack([a - normal, a + normal, b + normal, b - normal], axis=1)  # (m, 4, 2)
+    m = len(quad)
+    vertices = np.concatenate([quad.reshape(-1, 2), np.full((4 * m, 1), z)], axis=1)
+    base = 4 * np.arange(m)[:, None]
+    faces = np.concatenate([base + [0, 2, 1], base + [0, 3, 2]], axis=0)
+    faces = np.concatenate([faces, faces[:, ::-1]], axis=0)  # both sides
+    ribbon = trimesh.Trimesh(vertices, faces, process=False)
+    ribbon.visual.face_colors = [40, 40, 40, 255]
+    return ribbon
+
+
+def _floor_grid(bounds, step: float = 1.0):
+    """Light grey grid lines on z = 0, ``step`` apart, centred on ``bounds`` (2, 3), 1 step wider."""
+    from trimesh.path import Path3D
+    from trimesh.path.entities import Line
+
+    bounds = np.asarray(bounds, dtype=float)
+    centre = bounds.mean(axis=0)[:2]
+    half = (np.ceil((bounds[1, :2] - bounds[0, :2]) / (2 * step)) + 1) * step
+    n = np.round(2 * half / step).astype(int) + 1
+    if n.prod() > 250_000:  # a huge site: no grid rather than half a million lines
+        return None
+    lo, hi = centre - half, centre + half
+    vertices, entities = [], []
+    color = (190, 190, 190, 255)
+    for x in np.linspace(lo[0], hi[0], n[0]):
+        vertices += [[x, lo[1], 0.0], [x, hi[1], 0.0]]
+        entities.append(Line([len(vertices) - 2, len(vertices) - 1], color=color))
+    for y in np.linspace(lo[1], hi[1], n[1]):
+        vertices += [[lo[0], y, 0.0], [hi[0], y, 0.0]]
+        entities.append(Line([len(vertices) - 2, len(vertices) - 1], color=color))
+    return Path3D(entities=entities, vertices=np.array(vertices), process=False)
+
+
+def _set_camera(scene, fov_y: float = 40.0, aspect: float = 4 / 3) -> None:
+    """Look at the centre of the scene's box from the front-right and above, fitting its vertices.
+
+    The HTML viewer aims at the centre of the box too (``centerControls``); the distance is the
+    smallest at which every vertex of the scene but the floor grid lies in the view, 8 % inside.
+    """
+    import trimesh
+
+    centre = np.asarray(scene.bounds, dtype=float).mean(axis=0)
+    pts = [
+        np.asarray(g.vertices, dtype=float).reshape(-1, 3)
+        for name, g in scene.geometry.items()
+        if name != "floor_grid" and len(g.vertices)
+    ]
+    rel = (np.vstack(pts) if pts else np.asarray(scene.bounds, dtype=float)) - centre
+    back = _unit([0.55, -1.0, 0.7])  # from the centre towards the eye
+    right = _unit(np.cross(-back, [0.0, 0.0, 1.0]))
+    up = np.cross(back, right)
+    tan_y = np.tan(np.radians(fov_y / 2))
+    tan_x = aspect * tan_y
+    need = np.maximum(np.abs(rel @ right) / tan_x, np.abs(rel @ up) / tan_y) / 0.92 + rel @ back
+    dist = max(float(need.max()), 1e-2)
+    pose = np.eye(4)
+    pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = right, up, back, centre + dist * back
+    fov_x = float(np.degrees(2 * np.arctan(tan_x)))
+    scene.camera = trimesh.scene.Camera(
+        resolution=(1200, round(1200 / aspect)), fov=(fov_x, fov_y), z_near=max(0.01, dist / 200)
+    )
+    scene.camera_transform = pose
+
+
+def _unit(v) -> np.ndarray:
+    v = np.asarray(v, dtype=float)
+    n = np.linalg.norm(v)
+    if not np.isfinite(n) or n < 1e-12:
+        raise PlanFormatError(f"zero or non-finite direction {v.tolist()}")
+    return v / n
+
+
+def _perpendiculars(axis):
+    """Two unit vectors completing ``axis`` to a right-handed frame, ``up`` as close to +z as can be."""
+    ref = np.array([0.0, 0.0, 1.0]) if abs(axis[2]) < 0.95 else np.array([1.0, 0.0, 0.0])
+    side = np.cross(axis, ref)
+    side /= np.linalg.norm(side)
+    up = np.cross(side, axis)
+    return side, up

@@ -1,0 +1,168 @@
+"""Verification of viewpoints by the robot model: inverse kinematics and collision checks.
+
+For a viewpoint served from a base, Pinocchio's damped least squares looks for arm joints that put
+the camera frame at the viewpoint looking along its direction, within joint limits, accepting only
+configurations in which python-fcl finds the robot clear of the structure (and of itself and the floor).
+A viewpoint is verified when the forward kinematics of the answer is within 1 mm and 1 degree of the
+pose and the configuration is collision-free. Pinocchio and fcl are imported only here (through
+:mod:`optcover.robot`).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class VerifyOptions:
+    """Options of the verification stage.
+
+    Attributes
+    ----------
+    max_rounds : int
+        Rounds of the repair loop (drop failing candidates, solve the cover again).
+    collision_margin : float, metres
+        Inflate the robot's collision shapes by this much.
+    restarts : int
+        Random IK restarts per viewpoint and base.
+    """
+
+    max_rounds: int = 25
+    collision_margin: float = 0.0
+    restarts: int = 8
+
+
+@dataclass(frozen=True)
+class ViewpointCheck:
+    """The robot's answer for one viewpoint from one base.
+
+    Attributes
+    ----------
+    ok : bool
+        IK within 1 mm and 1 degree, within joint limits, and collision-free.
+    q : (nq,) float
+        The configuration (of the model ``pinocchio.buildModelFromUrdf(urdf)`` builds).
+    position_error_m, angle_error_deg : float
+        Forward-kinematics errors of ``q``.
+    collision_free : bool
+    reason : str
+        Why it failed ("" when ok).
+    contacts : tuple
+        ``(link, what)`` pairs in contact, when it collides.
+    """
+
+    ok: bool
+    q: np.ndarray
+    position_error_m: float
+    angle_error_deg: float
+    collision_free: bool
+    reason: str = ""
+    contacts: tuple = field(default_factory=tuple)
+
+    def to_json(self) -> dict:
+        return {
+            "ok": bool(self.ok),
+            "q": [float(x) for x in self.q],
+            "position_error_m": float(self.position_error_m),
+            "angle_error_deg": float(self.angle_error_deg),
+            "collision_free": bool(self.collision_free),
+            **({"reason": self.reason} if self.reason else {}),
+        }
+
+
+class Verifier:
+    """Checks viewpoints from bases with one loaded robot model and structure BVH (built once).
+
+    Parameters
+    ----------
+    spec : optcover.robot.RobotSpec or None
+        The robot (None: the bundled one).
+    mesh : trimesh.Trimesh
+        The structure.
+    options : VerifyOptions
+    seed : int
+        Seed of the IK restarts (each check derives its own stream from it).
+    """
+
+    def __init__(self, spec, mesh, options: VerifyOptions | None = None, seed: int = 0):
+        from . import robot
+
+        self.robot = robot
+        self.options = options or VerifyOptions()
+        self.model = robot.RobotModel.from_spec(spec)
+        self.structure = robot.structure_bvh(mesh)
+        self.ik_options = robot.IKOptions(restarts=self.options.restarts)
+        self.seed = int(seed)
+        self._cache: dict = {}
+        self.n_checks = 0
+        self.seconds = 0.0
+
+    @property
+    def spec(self):
+        return self.model.spec
+
+    def base_clear(self, base_xy, yaw) -> bool:
+        """Whether the base alone (body, wheels) is clear of the structure at this pose."""
+        report = self.robot.base_in_collision(
+            self.model, base_xy, yaw, self.structure, margin=self.options.collision_margin
+        )
+        return not report.collides
+
+    def check(self, key: int, base_xy, yaw, position, direction, q_init=None) -> ViewpointCheck:
+        """IK and collision for viewpoint ``key`` (a stable id, e.g. its candidate index)."""
+        import time
+
+        base_xy = np.asarray(base_xy, dtype=float)
+        cache_key = (int(key), *np.round(base_xy, 9), round(float(yaw), 9))
+        hit = self._cache.get(cache_key)
+        if hit is not None:
+            return hit
+        t0 = time.perf_counter()
+        robot, margin = self.robot, self.options.collision_margin
+
+        def clear(q) -> bool:
+            return not robot.in_collision(self.model, q, base_xy, yaw, self.structure, margin=margin).collides
+
+        rng = np.random.default_rng([self.seed, int(key)])
+        ik = robot.solve_ik(
+            self.model, base_xy, yaw, position, direction, rng, self.ik_options,
+            q_init=q_init, accept=clear,
+        )  # fmt: skip
+        report = robot.in_collision(self.model, ik.q, base_xy, yaw, self.structure, margin=margin)
+        reached = (
+            ik.position_error_m <= self.ik_options.position_tolerance
+            and ik.angle_error_deg <= self.ik_options.angle_tolerance_deg
+        )
+        if not reached:
+            reason = (
+                f"no IK solution (best {1000 * ik.position_error_m:.1f} mm, "
+                f"{ik.angle_error_deg:.1f} deg off)"
+            )
+        elif report.collides:
+            reason = "every IK solution found collides (" + ", ".join(
+                sorted({f"{a} with {b}" for a, b in report.contacts})[:3]
+            ) + ")"
+        else:
+            reason = ""
+        result = ViewpointCheck(
+            ok=bool(ik.ok and reached and not report.collides),
+            q=np.array(ik.q, dtype=float),
+            position_error_m=float(ik.position_error_m),
+            angle_error_deg=float(ik.angle_error_deg),
+            collision_free=not report.collides,
+            reason=reason,
+            contacts=tuple(report.contacts),
+        )
+        self._cache[cache_key] = result
+        self.n_checks += 1
+        self.seconds += time.perf_counter() - t0
+        return result
+
+    def camera_pose(self, q, base_xy, yaw):
+        """World camera position and optical axis of ``q`` (forward kinematics)."""
+        return self.robot.camera_pose(self.model, q, base_xy, yaw)
