@@ -19,7 +19,7 @@ from . import config as cfg
 from .bases import clustering
 from .errors import ConfigError, SolverError
 from .plan import Base, Plan, Viewpoint
-from .sampling import build_pool
+from .sampling import PoolBuilder
 from .surface import load_surface
 from .visibility import RayCaster
 from .workspace import build_roadmap, footprint
@@ -55,6 +55,8 @@ class Problem:
         Seconds per stage so far.
     n_rays : int
         Occlusion rays cast while building the pool.
+    builder : optcover.sampling.PoolBuilder
+        What grew the pool (the repair loop grows a fork of it).
     """
 
     surface: object
@@ -64,6 +66,7 @@ class Problem:
     options: cfg.PlannerOptions
     timings_s: dict = field(default_factory=dict)
     n_rays: int = 0
+    builder: object = None
 
 
 def build_problem(
@@ -119,9 +122,10 @@ def build_problem(
     t0 = time.perf_counter()
     caster = caster(surface.mesh) if callable(caster) else RayCaster(surface.mesh)
     report = None if progress is None else (lambda done, total: progress("candidates", done, total))
-    pool = build_pool(surface, roadmap, options, rng, caster=caster, progress=report)
+    builder = PoolBuilder(surface, roadmap, options, rng, caster)
+    pool = builder.run(report)
     timings["candidates"] = time.perf_counter() - t0
-    return Problem(surface, fp, roadmap, pool, options, timings, caster.n_rays)
+    return Problem(surface, fp, roadmap, pool, options, timings, caster.n_rays, builder)
 
 
 def _check_size(surface, options) -> None:
@@ -162,8 +166,10 @@ def solve_problem(problem: Problem, strategy: str | None = None, *, time_limit=N
     timings = dict(problem.timings_s)
     timings.update(cover=0.0, bases=0.0, verify=0.0)
     verifier = _verifier(problem, options) if options.verify else None
-    n_cand = pool.matrix.shape[0]
-    allowed = np.ones(n_cand, dtype=bool)
+    builder = problem.builder.fork() if verifier is not None and problem.builder else None
+    homes: dict[int, tuple] = {}  # candidate -> a base pose from which it was verified
+    reseeded = np.zeros(pool.matrix.shape[1], dtype=bool)
+    allowed = np.ones(pool.matrix.shape[0], dtype=bool)
     dropped: dict[int, str] = {}
     rounds = 0
     while True:
@@ -179,7 +185,7 @@ def solve_problem(problem: Problem, strategy: str | None = None, *, time_limit=N
         timings["cover"] += time.perf_counter() - t0
 
         t0 = time.perf_counter()
-        layout = _place_bases(problem, options, chosen)
+        layout = _place_bases(replace_pool(problem, pool), options, chosen)
         for local, reason in layout.unreachable:
             dropped[int(chosen[local])] = reason
         timings["bases"] += time.perf_counter() - t0
@@ -187,16 +193,21 @@ def solve_problem(problem: Problem, strategy: str | None = None, *, time_limit=N
         t0 = time.perf_counter()
         checks = {}
         if verifier is not None:
-            checks, failed = _verify(verifier, pool, chosen, layout)
+            checks, failed = _verify(verifier, pool, chosen, layout, homes)
             dropped.update({int(chosen[i]): why for i, why in failed.items()})
-        timings["verify"] += time.perf_counter() - t0
         new = [j for j in dropped if allowed[j]]
+        if new:
+            allowed[new] = False
+            if builder is not None:
+                pool, allowed = _reseed(builder, verifier, pool, allowed, reseeded, homes)
+        timings["verify"] += time.perf_counter() - t0
         if not new:
             break
-        allowed[new] = False
         log.info("repair round %d: %d viewpoints failed, solving the cover again", rounds, len(new))
         if rounds >= _MAX_ROUNDS:
-            log.warning("repair loop stopped after %d rounds; failing viewpoints are left out", rounds)
+            log.warning(
+                "repair loop stopped after %d rounds; failing viewpoints are left out", rounds
+            )
             layout, checks = _without_failed(layout, chosen, dropped, checks)
             break
 
@@ -204,9 +215,70 @@ def solve_problem(problem: Problem, strategy: str | None = None, *, time_limit=N
     route = _route(problem, layout)
     timings["route"] = time.perf_counter() - t0
     timings["total"] = sum(v for k, v in timings.items() if k != "total")
+    problem = replace_pool(problem, pool)
     return _assemble(
         problem, options, result, chosen, layout, checks, route, dropped, rounds, timings, verifier
     )
+
+
+def replace_pool(problem: Problem, pool) -> Problem:
+    """The problem with a grown pool (the repair loop adds verified candidates)."""
+    import dataclasses
+
+    return problem if pool is problem.pool else dataclasses.replace(problem, pool=pool)
+
+
+def _reseed(builder, verifier, pool, allowed, reseeded, homes):
+    """Sample again, once each, around points that lost every candidate to failed robot checks.
+
+    New candidates are kept only if the robot, standing behind them on free floor, reaches them
+    without collision (:meth:`Verifier.find_base`); that pose becomes their home base.
+    """
+    m = pool.matrix
+    alive = np.zeros(m.shape[1], dtype=bool)
+    rows = np.flatnonzero(allowed)
+    if len(rows):
+        alive[m[rows].indices] = True
+    ever = np.zeros(m.shape[1], dtype=bool)
+    ever[m.indices] = True
+    lost = np.flatnonzero(ever & ~alive & ~reseeded)
+    if len(lost) == 0:
+        return pool, allowed
+    found: dict[tuple, tuple] = {}
+
+    def accept(position, direction) -> bool:
+        pose = verifier.find_base(builder.roadmap, position, direction)
+        if pose is not None:
+            found[tuple(position)] = pose
+        return pose is not None
+
+    covered = alive.copy()
+    order = builder.rng.permutation(lost)
+    for s in order:
+        if covered[s]:
+            continue
+        reseeded[s] = True
+        for j in builder.seed(int(s), covered=covered, accept=accept, keep=2):
+            covered[builder.cols[j]] = True
+            homes[j] = found[tuple(builder.positions[j])]
+    grown = builder.pool()
+    if grown.matrix.shape[0] == m.shape[0]:
+        return pool, allowed
+    log.info("repair: %d new verified candidates for %d points that lost theirs",
+             grown.matrix.shape[0] - m.shape[0], int(reseeded.sum()))  # fmt: skip
+    extra = np.ones(grown.matrix.shape[0] - m.shape[0], dtype=bool)
+    # points covered only by the original pool keep their original reasons
+    grown = _keep_reasons(grown, pool)
+    return grown, np.concatenate([allowed, extra])
+
+
+def _keep_reasons(grown, pool):
+    import dataclasses
+
+    reasons = dict(zip(pool.uncoverable.tolist(), pool.reasons))
+    new = dict(zip(grown.uncoverable.tolist(), grown.reasons))
+    merged = tuple(reasons.get(int(i), new[int(i)]) for i in grown.uncoverable)
+    return dataclasses.replace(grown, reasons=merged)
 
 
 _MAX_ROUNDS = 25
@@ -283,7 +355,9 @@ def _place_bases(problem, options, chosen) -> _Layout:
                 merges += 1
                 merged = True
                 break
-    unreachable = [(int(u.index), f"no base position reaches it ({u.reason})") for u in result.unreachable]
+    unreachable = [
+        (int(u.index), f"no base position reaches it ({u.reason})") for u in result.unreachable
+    ]
     return _Layout(
         positions=[b[0] for b in bases], yaws=[b[1] for b in bases], members=[b[2] for b in bases],
         statuses=[b[3] for b in bases], margins=[b[4] for b in bases],
@@ -295,7 +369,9 @@ def _place_bases(problem, options, chosen) -> _Layout:
 def _placement_options(options):
     from .bases import placement
 
-    return placement.PlacementOptions()
+    # standoff: the base stands back from its viewpoints, away from the structure; measured on the
+    # bundled tank it leaves fewer viewpoints failing IK or collision than max_margin
+    return placement.PlacementOptions(objective="standoff")
 
 
 def _verifier(problem, options):
@@ -303,10 +379,12 @@ def _verifier(problem, options):
     from .verify import Verifier
 
     spec = load_robot_spec(options.robot.spec)
-    return Verifier(spec, problem.surface.mesh, seed=options.seed)
+    verifier = Verifier(spec, problem.surface.mesh, seed=options.seed)
+    verifier.footprint = problem.footprint
+    return verifier
 
 
-def _verify(verifier, pool, chosen, layout):
+def _verify(verifier, pool, chosen, layout, homes=None):
     """IK and collision of every viewpoint from its base; failures try the other bases.
 
     Returns the checks that passed, keyed by index into ``chosen`` (with their base), and the reason
@@ -320,7 +398,9 @@ def _verify(verifier, pool, chosen, layout):
     for k, members in enumerate(layout.members):
         for i in members:
             j = int(chosen[i])
-            c = verifier.check(j, layout.positions[k], layout.yaws[k], pool.positions[j], pool.directions[j])
+            c = verifier.check(
+                j, layout.positions[k], layout.yaws[k], pool.positions[j], pool.directions[j]
+            )
             if c.ok:
                 checks[int(i)] = (k, c)
             else:
@@ -352,6 +432,20 @@ def _verify(verifier, pool, chosen, layout):
                 moved[int(i)] = (home, k)
                 del failed[i]
                 break
+        if i in failed and homes and j in homes:  # its own verified base pose: a base of its own
+            xy, yaw = homes[j]
+            c = verifier.check(j, xy, yaw, v, pool.directions[j])
+            if c.ok:
+                k = len(layout.positions)
+                layout.positions.append(np.asarray(xy, float))
+                layout.yaws.append(float(yaw))
+                layout.members.append(np.zeros(0, dtype=int))
+                layout.statuses.append("VERIFIED_POSE")
+                layout.margins.append(float(reach - np.linalg.norm(np.r_[xy, shoulder_h] - v)))
+                layout.clearances.append(float(verifier_clearance(verifier, xy)))
+                checks[int(i)] = (k, c)
+                moved[int(i)] = (home, k)
+                del failed[i]
     for i, (home, k) in moved.items():
         layout.members[home] = layout.members[home][layout.members[home] != i]
         layout.members[k] = np.sort(np.append(layout.members[k], i))
@@ -362,6 +456,14 @@ def _verify(verifier, pool, chosen, layout):
         if k is not None:
             checks[i] = (k, checks[i][1])
     return checks, failed
+
+
+def verifier_clearance(verifier, xy) -> float:
+    return (
+        float(verifier.footprint.clearance([xy])[0])
+        if verifier.footprint is not None
+        else float("inf")
+    )
 
 
 def _drop_empty_bases(layout) -> None:
@@ -413,7 +515,9 @@ def _route(problem, layout) -> dict:
     }
 
 
-def _assemble(problem, options, result, chosen, layout, checks, route, dropped, rounds, timings, verifier):
+def _assemble(
+    problem, options, result, chosen, layout, checks, route, dropped, rounds, timings, verifier
+):
     from .bases import route as routing
 
     surface, pool = problem.surface, problem.pool
@@ -486,7 +590,8 @@ def _assemble(problem, options, result, chosen, layout, checks, route, dropped, 
         "path": route["path"],
         "length_m": route["length_m"],
         "legs": [
-            {**leg, "from": renumber[leg["from"]], "to": renumber[leg["to"]]} for leg in route["legs"]
+            {**leg, "from": renumber[leg["from"]], "to": renumber[leg["to"]]}
+            for leg in route["legs"]
         ],
         "complete": route["complete"],
     }

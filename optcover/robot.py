@@ -972,10 +972,14 @@ def _dls(model: RobotModel, q0, p_t, d_t, opts: IKOptions, tol_p, tol_a, q_ref):
         R = M.rotation
         a = sign * R[:, k]
         e_p = p_t - M.translation
-        cross = np.cross(a, d_t)
-        sn = float(np.linalg.norm(cross))
+        ax, ay, az = a
+        cross = np.array(
+            [ay * d_t[2] - az * d_t[1], az * d_t[0] - ax * d_t[2], ax * d_t[1] - ay * d_t[0]]
+        )
+        sn = math.sqrt(float(cross @ cross))
         ang = math.atan2(sn, float(a @ d_t))
-        score = max(float(np.linalg.norm(e_p)) / tol_p, ang / tol_a)
+        n_p = math.sqrt(float(e_p @ e_p))
+        score = max(n_p / tol_p, ang / tol_a)
         if score < best_score:
             if score < 0.99 * best_score:
                 last_progress = it
@@ -990,13 +994,16 @@ def _dls(model: RobotModel, q0, p_t, d_t, opts: IKOptions, tol_p, tol_a, q_ref):
             w = np.zeros(3)
         J = pin.getFrameJacobian(m, data, fid, world)
         B = R[:, others]  # (3, 2): unit vectors normal to the optical axis
-        Jt = np.vstack([J[:3], B.T @ J[3:]])
-        e = np.concatenate([e_p, B.T @ w])
+        Jt = np.empty((5, nq))
+        Jt[:3] = J[:3]
+        Jt[3:] = B.T @ J[3:]
+        e = np.empty(5)
+        e[:3] = e_p
+        e[3:] = B.T @ w
         # limit the step so that the linearisation stays meaningful far from the target
-        n_p = float(np.linalg.norm(e[:3]))
         if n_p > 0.2:
             e[:3] *= 0.2 / n_p
-        n_w = float(np.linalg.norm(e[3:]))
+        n_w = math.sqrt(float(e[3:] @ e[3:]))
         if n_w > 0.8:
             e[3:] *= 0.8 / n_w
         A = Jt @ Jt.T + lam

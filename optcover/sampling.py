@@ -35,6 +35,7 @@ REASONS = {
     "reach": "no camera position in its view cone is within arm reach of free floor",
     "inside": "every camera position sampled in its view cone is inside or too close to the structure",
     "occluded": "occluded from every camera position sampled in its view cone",
+    "robot": "the robot reaches no camera position sampled in its view cone without collision",
 }
 
 #: Candidates ray cast at once while ranking a seed's samples.
@@ -209,6 +210,177 @@ def surface_distance_at_least(mesh, positions, distance: float) -> np.ndarray:
     return ok
 
 
+class PoolBuilder:
+    """Grows a candidate pool seed point by seed point (see the module docstring).
+
+    Parameters
+    ----------
+    surface : optcover.surface.Surface
+    roadmap : optcover.workspace.Roadmap
+    options : PlannerOptions
+    rng : numpy.random.Generator
+    caster : RayCaster, optional
+    """
+
+    def __init__(self, surface, roadmap, options: PlannerOptions, rng, caster=None):
+        self.surface, self.roadmap, self.options, self.rng = surface, roadmap, options, rng
+        points, normals = surface.points, surface.normals
+        n = len(points)
+        self.caster = caster or RayCaster(surface.mesh)
+        self.feasible = _Feasibility(surface, roadmap, options)
+        self.tree = cKDTree(points)
+        self.covered = np.zeros(n, dtype=bool)
+        self.seeded = np.zeros(n, dtype=bool)
+        self.failure = analytic_failures(points, normals, options)
+        self.failed = np.zeros(n, dtype=bool)
+        self.failed[list(self.failure)] = True
+        self.seeded |= self.failed  # nothing to sample for them
+        self.positions, self.directions, self.seeds, self.rows, self.cols = [], [], [], [], []
+        self.n_sampled = self.n_evaluated = 0
+        self.keep = options.keep_per_seed
+        self.capped = False
+
+    @property
+    def n_candidates(self) -> int:
+        return len(self.positions)
+
+    def fork(self) -> PoolBuilder:
+        """A copy that grows on its own (sharing the read-only parts), with the same random state."""
+        import copy
+
+        other = copy.copy(self)
+        other.rng = copy.deepcopy(self.rng)
+        for name in ("covered", "seeded", "failed"):
+            setattr(other, name, getattr(self, name).copy())
+        other.failure = dict(self.failure)
+        for name in ("positions", "directions", "seeds", "rows", "cols"):
+            setattr(other, name, list(getattr(self, name)))
+        return other
+
+    def run(self, progress=None) -> CandidatePool:
+        """Seed random unseen points until every point is seen or has been tried."""
+        n = len(self.covered)
+        while True:
+            remaining = np.flatnonzero(~self.covered & ~self.seeded)
+            if progress is not None:
+                progress(n - len(remaining), n)
+            if len(remaining) == 0:
+                break
+            self.seed(int(remaining[self.rng.integers(len(remaining))]))
+        return self.pool()
+
+    def seed(self, s: int, covered=None, accept=None, keep=None) -> list[int]:
+        """Sample candidates in point ``s``'s view cone and add the best to the pool.
+
+        Parameters
+        ----------
+        s : int
+            Seed point.
+        covered : (n,) bool, optional
+            Points counted as seen already when ranking (default: by the whole pool).
+        accept : callable, optional
+            ``accept(position, direction) -> bool``: candidates it refuses are not kept.
+        keep : int, optional
+            How many to keep (default ``keep_per_seed``).
+
+        Returns
+        -------
+        list of int
+            Pool indices of the candidates added.
+        """
+        points, normals = self.surface.points, self.surface.normals
+        sensor, options, caster = self.options.sensor, self.options, self.caster
+        covered = self.covered if covered is None else covered
+        keep = self.keep if keep is None else keep
+        self.seeded[s] = True
+        cands, why, drawn = _draw(points[s], normals[s], sensor, options, self.feasible, self.rng)
+        self.n_sampled += drawn
+        if len(cands):
+            # each candidate looks at its seed point and must see it
+            cands = cands[caster.unoccluded(cands, np.repeat(points[s][None], len(cands), 0))]
+            why = why if len(cands) else "occluded"
+        if len(cands) == 0:
+            self.failure[s] = why
+            self.failed[s] = True
+            return []
+        dirs = points[s] - cands
+        dirs /= np.linalg.norm(dirs, axis=1)[:, None]
+        local = np.asarray(
+            self.tree.query_ball_point(points[s], 2.0 * sensor.d_max + 1e-9), dtype=int
+        )
+        local.sort()
+        ranked, n_eval = _rank(
+            cands, dirs, s, local[~self.failed[local]], covered, points, normals, sensor, caster,
+            self.feasible, keep if accept is None else 4 * keep,
+        )  # fmt: skip
+        self.n_evaluated += n_eval
+        if accept is not None:
+            accepted = []
+            for j in ranked:
+                if len(accepted) == keep:
+                    break
+                if accept(cands[j], dirs[j]):
+                    accepted.append(j)
+            ranked = accepted
+        if not ranked:
+            self.failure.setdefault(s, "inside" if accept is None else "robot")
+            return []
+        # full visibility rows of the kept candidates, in float64: every point each one sees
+        kept = np.array(ranked)
+        r, c = visible_pairs(
+            cands[kept], dirs[kept], points, normals, sensor, caster, columns=local
+        )
+        added = []
+        for row, j in enumerate(kept):
+            seen = c[r == row]
+            if s not in seen:  # the seed's own ray was cast above; the geometric test is exact
+                seen = np.union1d(seen, [s])
+            self.positions.append(cands[j])
+            self.directions.append(dirs[j])
+            self.seeds.append(s)
+            self.rows.append(np.full(len(seen), len(self.positions) - 1))
+            self.cols.append(seen)
+            self.covered[seen] = True
+            added.append(len(self.positions) - 1)
+        cap = options.max_candidates
+        if not self.capped and cap is not None and len(self.positions) >= cap:
+            self.capped, self.keep = True, 1
+            log.warning(
+                "candidate pool reached max_candidates=%d: keeping one candidate per seed from now on",
+                cap,
+            )
+        return added
+
+    def pool(self) -> CandidatePool:
+        """The pool as it stands."""
+        n = len(self.covered)
+        m = len(self.positions)
+        matrix = to_csr(
+            np.concatenate(self.rows) if self.rows else np.zeros(0, int),
+            np.concatenate(self.cols) if self.cols else np.zeros(0, int),
+            (m, n),
+        )
+        uncoverable = np.flatnonzero(~self.covered)
+        reasons = tuple(REASONS[self.failure.get(int(i), "occluded")] for i in uncoverable)
+        log.info(
+            "candidate pool: %d candidates from %d seeds (%d cone samples, %d ray-cast in full); "
+            "%d of %d points uncoverable",
+            m, int(self.seeded.sum()), self.n_sampled, self.n_evaluated, len(uncoverable), n,
+        )  # fmt: skip
+        return CandidatePool(
+            positions=np.asarray(self.positions, dtype=float).reshape(-1, 3),
+            directions=np.asarray(self.directions, dtype=float).reshape(-1, 3),
+            seed_points=np.asarray(self.seeds, dtype=int),
+            matrix=matrix,
+            uncoverable=uncoverable,
+            reasons=reasons,
+            n_seeds=int(self.seeded.sum()),
+            n_sampled=self.n_sampled,
+            n_evaluated=self.n_evaluated,
+            capped=self.capped,
+        )
+
+
 def build_pool(surface, roadmap, options: PlannerOptions, rng, caster=None, progress=None):
     """Grow the candidate pool until every point is seen or has been tried as a seed.
 
@@ -226,116 +398,7 @@ def build_pool(surface, roadmap, options: PlannerOptions, rng, caster=None, prog
     -------
     CandidatePool
     """
-    points, normals = surface.points, surface.normals
-    n = len(points)
-    sensor = options.sensor
-    caster = caster or RayCaster(surface.mesh)
-    feasible = _Feasibility(surface, roadmap, options)
-    tree = cKDTree(points)
-    covered = np.zeros(n, dtype=bool)
-    seeded = np.zeros(n, dtype=bool)
-    failure = analytic_failures(points, normals, options)
-    failed = np.zeros(n, dtype=bool)
-    failed[list(failure)] = True
-    seeded |= failed  # nothing to sample for them
-    positions, directions, seeds, rows, cols = [], [], [], [], []
-    n_sampled = n_evaluated = 0
-    keep = options.keep_per_seed
-    capped = False
-    while True:
-        remaining = np.flatnonzero(~covered & ~seeded)
-        if progress is not None:
-            progress(n - len(remaining), n)
-        if len(remaining) == 0:
-            break
-        s = int(remaining[rng.integers(len(remaining))])
-        seeded[s] = True
-        cands, why, drawn = _draw(points[s], normals[s], sensor, options, feasible, rng)
-        n_sampled += drawn
-        if len(cands):
-            # each candidate looks at its seed point and must see it
-            cands = cands[caster.unoccluded(cands, np.repeat(points[s][None], len(cands), 0))]
-            why = why if len(cands) else "occluded"
-        if len(cands) == 0:
-            failure[s] = why
-            failed[s] = True
-            continue
-        dirs = points[s] - cands
-        dirs /= np.linalg.norm(dirs, axis=1)[:, None]
-        local = np.asarray(tree.query_ball_point(points[s], 2.0 * sensor.d_max + 1e-9), dtype=int)
-        local.sort()
-        chosen, n_eval = _rank(
-            cands,
-            dirs,
-            s,
-            local[~failed[local]],
-            covered,
-            points,
-            normals,
-            sensor,
-            caster,
-            feasible,
-            keep,
-        )
-        n_evaluated += n_eval
-        if not chosen:
-            failure[s] = "inside"
-            continue
-        # full visibility rows of the kept candidates, in float64: every point each one sees
-        kept = np.array(chosen)
-        r, c = visible_pairs(
-            cands[kept], dirs[kept], points, normals, sensor, caster, columns=local
-        )
-        for row, j in enumerate(kept):
-            seen = c[r == row]
-            if s not in seen:  # the seed's own ray was cast above; the geometric test is exact
-                seen = np.union1d(seen, [s])
-            positions.append(cands[j])
-            directions.append(dirs[j])
-            seeds.append(s)
-            rows.append(np.full(len(seen), len(positions) - 1))
-            cols.append(seen)
-            covered[seen] = True
-        if (
-            not capped
-            and options.max_candidates is not None
-            and len(positions) >= options.max_candidates
-        ):
-            capped, keep = True, 1
-            log.warning(
-                "candidate pool reached max_candidates=%d: keeping one candidate per seed from now on",
-                options.max_candidates,
-            )
-    m = len(positions)
-    matrix = to_csr(
-        np.concatenate(rows) if rows else np.zeros(0, int),
-        np.concatenate(cols) if cols else np.zeros(0, int),
-        (m, n),
-    )
-    uncoverable = np.flatnonzero(~covered)
-    reasons = tuple(REASONS[failure.get(int(i), "occluded")] for i in uncoverable)
-    log.info(
-        "candidate pool: %d candidates from %d seeds (%d cone samples, %d ray-cast in full); "
-        "%d of %d points uncoverable",
-        m,
-        int(seeded.sum()),
-        n_sampled,
-        n_evaluated,
-        len(uncoverable),
-        n,
-    )
-    return CandidatePool(
-        positions=np.asarray(positions, dtype=float).reshape(-1, 3),
-        directions=np.asarray(directions, dtype=float).reshape(-1, 3),
-        seed_points=np.asarray(seeds, dtype=int),
-        matrix=matrix,
-        uncoverable=uncoverable,
-        reasons=reasons,
-        n_seeds=int(seeded.sum()),
-        n_sampled=n_sampled,
-        n_evaluated=n_evaluated,
-        capped=capped,
-    )
+    return PoolBuilder(surface, roadmap, options, rng, caster).run(progress)
 
 
 def _draw(point, normal, sensor, options, feasible, rng, max_rounds: int = 4):

@@ -8,8 +8,8 @@
   grey for a face without inspection points. Vertices are unshared so that colours stay per face.
 - ``frustum_{i}``: viewpoint ``i`` as a pyramid, apex at the camera, opening along its direction over
   the sensor's field of view, :data:`FRUSTUM_LENGTH` long, in the colour of its base.
-- ``base_{k}``: base ``k`` as a flat disc of the robot's radius on the floor; ``heading_{k}``: a bar
-  from its centre along its yaw, with a point at the front.
+- ``base_{k}``: base ``k`` as a flat disc of the robot's radius on the floor; ``heading_{k}``: a white
+  bar from its centre to its rim along its yaw, with a point at the front.
 - ``links``: lines from each base (up a mast to the arm's base height) to its viewpoints.
 - ``route``: the floor route polyline (when the plan has ``route.path``) and ``route_ribbon``, a flat
   strip along it that stays visible from afar (WebGL draws lines one pixel wide).
@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import MeshError, PlanFormatError
+from .errors import MeshError, OptcoverError, PlanFormatError
 from .plan import write_atomic
 
 log = logging.getLogger(__name__)
@@ -71,7 +71,7 @@ BASE_COLORS = np.array(
         [70, 130, 180],
         [217, 95, 2],
         [82, 84, 163],
-        [100, 100, 100],
+        [102, 166, 230],
     ],
     dtype=np.uint8,
 )
@@ -134,6 +134,36 @@ def face_coverage(plan, n_faces: int, face_index=None) -> np.ndarray:
     return out
 
 
+def face_index_for(plan, kept) -> np.ndarray:
+    """Faces of a cleaned mesh that the plan's points lie on, from the file's face numbering.
+
+    Parameters
+    ----------
+    plan : Plan or dict
+    kept : (m,) int
+        For each face of the cleaned mesh, its index in the file (``optcover.surface.load_mesh``).
+
+    Returns
+    -------
+    face_index : (n_points,) int
+        For :func:`build_scene` with the cleaned mesh.
+
+    Raises
+    ------
+    MeshError
+        A point lies on a face the cleaning dropped.
+    """
+    d = _as_dict(plan)
+    kept = np.asarray(kept, dtype=np.int64)
+    faces = np.asarray(d["points"]["face"], dtype=np.int64)
+    order = np.argsort(kept, kind="stable")
+    pos = np.clip(np.searchsorted(kept[order], faces), 0, max(len(kept) - 1, 0))
+    idx = order[pos] if len(kept) else pos
+    if len(faces) and (not len(kept) or np.any(kept[idx] != faces)):
+        raise MeshError("some plan points lie on faces that are not in the cleaned mesh")
+    return idx
+
+
 def coverage_colors(counts) -> np.ndarray:
     """RGBA colour of each coverage count (:data:`COVERAGE_COLORS`, grey for -1).
 
@@ -181,7 +211,9 @@ def frustum(apex, direction, length: float = FRUSTUM_LENGTH, fov_deg: float = 60
     side, up = _perpendiculars(axis)
     half = length * np.tan(np.radians(np.clip(fov_deg, 10.0, 120.0) / 2))
     centre = apex + length * axis
-    corners = [centre + half * (sx * side + sy * up) for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1))]
+    corners = [
+        centre + half * (sx * side + sy * up) for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1))
+    ]
     vertices = np.vstack([apex, *corners])
     faces = np.array([[0, 2, 1], [0, 3, 2], [0, 4, 3], [0, 1, 4], [1, 2, 3], [1, 3, 4]])
     mesh = trimesh.Trimesh(vertices, faces, process=False)
@@ -215,12 +247,13 @@ def build_scene(plan, mesh, face_index=None):
         ``mesh`` is not a triangle mesh, or ``face_index`` does not fit it.
     """
     import trimesh
+    from trimesh.path.entities import Line
 
     d = _as_dict(plan)
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise MeshError("the structure must be a trimesh.Trimesh with faces")
     try:
-        fov = float(d["sensor"].get("fov_deg", 60.0))
+        fov = float((d.get("sensor") or {}).get("fov_deg", 60.0))
         radius = float(d["robot"]["radius"])
         arm_height = float(d["robot"].get("arm_base_height", 0.0))
         viewpoints, bases = d["viewpoints"], d["bases"]
@@ -257,12 +290,16 @@ def build_scene(plan, mesh, face_index=None):
     route = d.get("route") or {}
     path = np.asarray(route.get("path") or [], dtype=float)
     if path.ndim == 2 and len(path) >= 2 and path.shape[1] >= 2:
-        line = trimesh.load_path(np.column_stack([path[:, :2], np.full(len(path), ROUTE_Z + 0.005)]))
-        for e in line.entities:
-            e.color = (20, 20, 20, 255)
+        # process=False keeps the polyline as given (load_path would merge and reorder vertices)
+        line = trimesh.path.Path3D(
+            entities=[Line(np.arange(len(path)), color=(20, 20, 20, 255))],
+            vertices=np.column_stack([path[:, :2], np.full(len(path), ROUTE_Z + 0.005)]),
+            process=False,
+        )
         line.metadata.update(length_m=route.get("length_m"), order=route.get("order"))
         scene.add_geometry(line, geom_name="route")
-        ribbon = _ribbon(path[:, :2], width=0.08, z=ROUTE_Z)
+        extent = float(np.ptp(np.asarray(scene.bounds)[:, :2], axis=0).max())
+        ribbon = _ribbon(path[:, :2], width=float(np.clip(0.008 * extent, 0.03, 0.25)), z=ROUTE_Z)
         if ribbon is not None:
             scene.add_geometry(ribbon, geom_name="route_ribbon")
     elif route:
@@ -294,10 +331,9 @@ def write_scene(plan, mesh, out_dir, face_index=None) -> tuple[Path, Path]:
 
     Notes
     -----
-    The GLB is y up as glTF requires (plan z is glTF y). The HTML is trimesh's three.js viewer with
-    the GLB inlined as base64: it opens from disk without a server or network. It is changed in one
-    place: a soft hemisphere light is added next to the viewer's headlight, so faces turned away from
-    the camera stay readable.
+    The GLB is :func:`gltf_ready`: y up as glTF requires (plan z is glTF y), matte materials, linear
+    vertex colours. The HTML is :func:`scene_html`: trimesh's three.js viewer with the GLB inlined as
+    base64; it opens from disk without a server or network.
     """
     scene = build_scene(plan, mesh, face_index=face_index)
     out_dir = Path(out_dir)
@@ -348,6 +384,11 @@ def gltf_ready(scene):
         )
         geom.visual.vertex_attributes["color"] = colors
     out.apply_transform(Z_UP_TO_Y_UP)
+    meta = dict(out.metadata.get("optcover", {}))
+    if "camera_target" in meta:
+        meta["camera_target"] = (Z_UP_TO_Y_UP[:3, :3] @ np.asarray(meta["camera_target"])).tolist()
+    meta["frame"] = "glTF, y up (plan z is y, plan y is -z), metres"
+    out.metadata["optcover"] = meta
     return out
 
 
@@ -371,17 +412,32 @@ def srgb_to_linear(colors) -> np.ndarray:
 
 
 def scene_html(scene) -> str:
-    """Self-contained HTML viewer of a (y-up) scene: three.js and the GLB inlined, nothing fetched.
+    """Self-contained HTML viewer of a y-up scene (:func:`gltf_ready`): three.js and GLB inlined.
+
+    trimesh's viewer, changed in four places when its template has the expected text (else a
+    warning is logged and the page still works): sRGB output, since the GLB's colours are linear; a
+    softer headlight (:data:`HEADLIGHT`) and a hemisphere fill light, so faces turned away from the
+    camera stay readable; and the orbit target taken from ``scene.metadata["optcover"]
+    ["camera_target"]`` instead of the centre of the scene's box, which keeps the framing of
+    :func:`build_scene`.
+
+    Parameters
+    ----------
+    scene : trimesh.Scene
+
+    Returns
+    -------
+    str
 
     Raises
     ------
     OptcoverError
-        (``MeshError``) if the HTML would reference a remote script or resource.
+        If the page would load anything from the network (it never has with trimesh 4-5).
     """
     from trimesh.viewer.notebook import scene_to_html
 
     html = scene_to_html(scene)
-    # sRGB output (the GLB's colours are linear), a softer headlight and a hemisphere fill light
+    target = scene.metadata.get("optcover", {}).get("camera_target")
     edits = [
         (
             "renderer=new THREE.WebGLRenderer({antialias:true});",
@@ -390,16 +446,28 @@ def scene_html(scene) -> str:
         ("new THREE.DirectionalLight(0xffffff,1.75)", None),
         ("scene.add(tracklight);", "scene.add(new THREE.HemisphereLight(0xffffff,0x777777,0.55));"),
     ]
+    if target is not None and np.all(np.isfinite(target)):
+        x, y, z = (float(c) for c in target)
+        edits.append(
+            (
+                "centerControls(scene,camera,controls);",
+                f"@controls.target.set({x:.6g},{y:.6g},{z:.6g});controls.update();",
+            )
+        )
     for marker, extra in edits:
         if marker not in html:
-            log.warning("trimesh's viewer template changed (%r not found): colours may be off", marker)
+            log.warning(
+                "trimesh's viewer template changed (%r not found): colours may be off", marker
+            )
         elif extra is None:
             html = html.replace(marker, marker.replace("1.75", str(HEADLIGHT)), 1)
+        elif extra.startswith("@"):  # replace instead of append
+            html = html.replace(marker, extra[1:], 1)
         else:
             html = html.replace(marker, marker + extra, 1)
     remote = remote_references(html)
     if remote:
-        raise MeshError(f"the HTML viewer would fetch remote resources: {remote[:3]}")
+        raise OptcoverError(f"the HTML viewer would fetch remote resources: {remote[:3]}")
     return html
 
 
@@ -443,6 +511,13 @@ def _face_index(d, n_faces: int, face_index=None) -> np.ndarray:
     if face_index is None:
         if "face" not in d["points"]:
             raise PlanFormatError("plan points have no 'face'; pass face_index")
+        planned = (d.get("mesh") or {}).get("n_faces")
+        if planned is not None and int(planned) != n_faces:
+            raise MeshError(
+                f"the plan numbers the faces of a mesh with n_faces={planned}, this one has "
+                f"{n_faces}: pass the mesh as trimesh loads the plan's file, or face_index "
+                "(face_index_for(plan, kept) for a mesh from optcover.surface.load_mesh)"
+            )
         faces = np.asarray(d["points"]["face"], dtype=np.int64)
         src = "plan['points']['face']"
     else:
@@ -479,7 +554,7 @@ def _structure(d, mesh, face_index):
 
 
 def _heading(x: float, y: float, yaw: float, radius: float, z0: float):
-    """A dark bar from the base centre to its rim along ``yaw``, with a wedge at the front, on ``z0``."""
+    """A white bar from the base centre to its rim along ``yaw``, with a wedge at the front, on ``z0``."""
     import trimesh
 
     width, height = max(0.05, 0.12 * radius), 0.02
@@ -495,7 +570,16 @@ def _heading(x: float, y: float, yaw: float, radius: float, z0: float):
             [0.7 * radius, -1.6 * width, z + height / 2],
             [radius, 0.0, z + height / 2],
         ],
-        faces=[[0, 2, 1], [3, 4, 5], [0, 1, 4], [0, 4, 3], [1, 2, 5], [1, 5, 4], [2, 0, 3], [2, 3, 5]],
+        faces=[
+            [0, 2, 1],
+            [3, 4, 5],
+            [0, 1, 4],
+            [0, 4, 3],
+            [1, 2, 5],
+            [1, 5, 4],
+            [2, 0, 3],
+            [2, 3, 5],
+        ],
         process=False,
     )
     if tip.volume < 0:
@@ -505,7 +589,7 @@ def _heading(x: float, y: float, yaw: float, radius: float, z0: float):
     arrow.apply_transform(
         np.array([[c, -s, 0, x], [s, c, 0, y], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=float)
     )
-    arrow.visual.face_colors = [30, 30, 30, 255]
+    arrow.visual.face_colors = [250, 250, 250, 255]  # white: the dark strip is the route
     return arrow
 
 
@@ -523,7 +607,9 @@ def _links(viewpoints, bases, arm_height: float):
         entities.append(Line([foot, shoulder], color=color))
         for i in b.get("viewpoints", []):
             if not 0 <= int(i) < len(viewpoints):
-                raise PlanFormatError(f"base {k} lists viewpoint {i}, outside 0..{len(viewpoints) - 1}")
+                raise PlanFormatError(
+                    f"base {k} lists viewpoint {i}, outside 0..{len(viewpoints) - 1}"
+                )
             vertices.append([float(c) for c in viewpoints[int(i)]["position"]])
             entities.append(Line([shoulder, len(vertices) - 1], color=color))
     if not entities:
@@ -548,8 +634,8 @@ def _ribbon(path_xy, width: float, z: float):
     m = len(quad)
     vertices = np.concatenate([quad.reshape(-1, 2), np.full((4 * m, 1), z)], axis=1)
     base = 4 * np.arange(m)[:, None]
+    # counter-clockwise seen from above: normals up (the material is double-sided anyway)
     faces = np.concatenate([base + [0, 2, 1], base + [0, 3, 2]], axis=0)
-    faces = np.concatenate([faces, faces[:, ::-1]], axis=0)  # both sides
     ribbon = trimesh.Trimesh(vertices, faces, process=False)
     ribbon.visual.face_colors = [40, 40, 40, 255]
     return ribbon
@@ -578,35 +664,45 @@ def _floor_grid(bounds, step: float = 1.0):
     return Path3D(entities=entities, vertices=np.array(vertices), process=False)
 
 
-def _set_camera(scene, fov_y: float = 40.0, aspect: float = 4 / 3) -> None:
-    """Look at the centre of the scene's box from the front-right and above, fitting its vertices.
+def _set_camera(scene, fov_y: float = 40.0, aspect: float = 4 / 3) -> np.ndarray:
+    """Look at the scene from the front-right and above, its vertices filling the view.
 
-    The HTML viewer aims at the centre of the box too (``centerControls``); the distance is the
-    smallest at which every vertex of the scene but the floor grid lies in the view, 8 % inside.
+    The floor grid is left out of the fit. Returns the point looked at ((3,), metres), also stored as
+    ``scene.metadata["optcover"]["camera_target"]`` for viewers that orbit around a target.
     """
     import trimesh
 
-    centre = np.asarray(scene.bounds, dtype=float).mean(axis=0)
     pts = [
         np.asarray(g.vertices, dtype=float).reshape(-1, 3)
         for name, g in scene.geometry.items()
         if name != "floor_grid" and len(g.vertices)
     ]
-    rel = (np.vstack(pts) if pts else np.asarray(scene.bounds, dtype=float)) - centre
-    back = _unit([0.55, -1.0, 0.7])  # from the centre towards the eye
+    pts = np.vstack(pts) if pts else np.asarray(scene.bounds, dtype=float)
+    back = _unit([0.55, -1.0, 0.7])  # from the target towards the eye
     right = _unit(np.cross(-back, [0.0, 0.0, 1.0]))
     up = np.cross(back, right)
-    tan_y = np.tan(np.radians(fov_y / 2))
-    tan_x = aspect * tan_y
-    need = np.maximum(np.abs(rel @ right) / tan_x, np.abs(rel @ up) / tan_y) / 0.92 + rel @ back
-    dist = max(float(need.max()), 1e-2)
+    tan = np.array([aspect * np.tan(np.radians(fov_y / 2)), np.tan(np.radians(fov_y / 2))])
+    target = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+    for _ in range(4):
+        rel = pts - target
+        xy, depth = np.column_stack([rel @ right, rel @ up]), rel @ back
+        # distance at which every vertex lies in the view, 8 % inside its edges
+        dist = max(float((np.abs(xy) / tan / 0.92 + depth[:, None]).max()), 1e-2)
+        ndc = xy / np.maximum(dist - depth, 1e-6)[:, None] / tan  # -1..1 across the view
+        shift = 0.5 * (ndc.min(axis=0) + ndc.max(axis=0))  # centre the picture
+        target = target + dist * tan[0] * shift[0] * right + dist * tan[1] * shift[1] * up
+    rel = pts - target
+    xy, depth = np.column_stack([rel @ right, rel @ up]), rel @ back
+    dist = max(float((np.abs(xy) / tan / 0.92 + depth[:, None]).max()), 1e-2)
     pose = np.eye(4)
-    pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = right, up, back, centre + dist * back
-    fov_x = float(np.degrees(2 * np.arctan(tan_x)))
+    pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = right, up, back, target + dist * back
+    fov_x = float(np.degrees(2 * np.arctan(tan[0])))
     scene.camera = trimesh.scene.Camera(
         resolution=(1200, round(1200 / aspect)), fov=(fov_x, fov_y), z_near=max(0.01, dist / 200)
     )
     scene.camera_transform = pose
+    scene.metadata.setdefault("optcover", {})["camera_target"] = target.tolist()
+    return target
 
 
 def _unit(v) -> np.ndarray:

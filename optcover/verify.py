@@ -97,8 +97,10 @@ class Verifier:
         self.model = robot.RobotModel.from_spec(spec)
         self.structure = robot.structure_bvh(mesh)
         self.ik_options = robot.IKOptions(restarts=self.options.restarts)
+        self.quick_options = robot.IKOptions(restarts=2)  # screening new candidates
         self.seed = int(seed)
         self._cache: dict = {}
+        self.footprint = None
         self.n_checks = 0
         self.seconds = 0.0
 
@@ -113,7 +115,9 @@ class Verifier:
         )
         return not report.collides
 
-    def check(self, key: int, base_xy, yaw, position, direction, q_init=None) -> ViewpointCheck:
+    def check(
+        self, key: int, base_xy, yaw, position, direction, q_init=None, quick: bool = False
+    ) -> ViewpointCheck:
         """IK and collision for viewpoint ``key`` (a stable id, e.g. its candidate index)."""
         import time
 
@@ -126,12 +130,14 @@ class Verifier:
         robot, margin = self.robot, self.options.collision_margin
 
         def clear(q) -> bool:
-            return not robot.in_collision(self.model, q, base_xy, yaw, self.structure, margin=margin).collides
+            return not robot.in_collision(
+                self.model, q, base_xy, yaw, self.structure, margin=margin
+            ).collides
 
         rng = np.random.default_rng([self.seed, int(key)])
         ik = robot.solve_ik(
-            self.model, base_xy, yaw, position, direction, rng, self.ik_options,
-            q_init=q_init, accept=clear,
+            self.model, base_xy, yaw, position, direction, rng,
+            self.quick_options if quick else self.ik_options, q_init=q_init, accept=clear,
         )  # fmt: skip
         report = robot.in_collision(self.model, ik.q, base_xy, yaw, self.structure, margin=margin)
         reached = (
@@ -144,9 +150,11 @@ class Verifier:
                 f"{ik.angle_error_deg:.1f} deg off)"
             )
         elif report.collides:
-            reason = "every IK solution found collides (" + ", ".join(
-                sorted({f"{a} with {b}" for a, b in report.contacts})[:3]
-            ) + ")"
+            reason = (
+                "every IK solution found collides ("
+                + ", ".join(sorted({f"{a} with {b}" for a, b in report.contacts})[:3])
+                + ")"
+            )
         else:
             reason = ""
         result = ViewpointCheck(
@@ -162,6 +170,52 @@ class Verifier:
         self.n_checks += 1
         self.seconds += time.perf_counter() - t0
         return result
+
+    def find_base(self, roadmap, position, direction, tries: int = 2):
+        """A free floor pose from which the arm verifiably reaches a camera pose, or None.
+
+        Roadmap nodes within reach are ranked by reach margin, preferring nodes behind the camera
+        (the camera looks away from the base); the best ``tries`` are checked by IK and collision.
+
+        Returns
+        -------
+        (xy (2,), yaw) or None
+        """
+        import hashlib
+
+        from .bases.clustering import arm_distances, heading
+
+        position = np.asarray(position, dtype=float)
+        direction = np.asarray(direction, dtype=float)
+        from .robot import robot_params
+
+        if not hasattr(self, "_params"):
+            self._params = robot_params(self.spec, self.model)
+        reach, height = self._params.arm_reach, self._params.arm_base_height
+        nodes = roadmap.nodes
+        if len(nodes) == 0:
+            return None
+        d = arm_distances(nodes, position[None], height)[:, 0]
+        near = np.flatnonzero(d <= reach)
+        if len(near) == 0:
+            return None
+        offset = position[:2] - nodes[near]
+        behind = offset @ direction[:2]
+        horizontal = np.linalg.norm(offset, axis=1)
+        score = (reach - d[near]) + 0.5 * np.clip(behind, 0, None) + 0.3 * (horizontal > 0.45)
+        if position[2] < self._params.body_height + 0.1:  # low cameras: keep clear of the body
+            score = np.where(horizontal > 0.65, score, -np.inf)
+            if not np.isfinite(score).any():
+                return None
+        key = int.from_bytes(hashlib.sha256(position.tobytes()).digest()[:6], "little")
+        ranked = near[np.argsort(-score)]
+        ranked = ranked[np.isfinite(np.sort(-score) * -1)] if np.isinf(score).any() else ranked
+        for n in ranked[:tries]:
+            xy = nodes[n]
+            yaw = heading(xy, position[None])
+            if self.check(key, xy, yaw, position, direction, quick=True).ok:
+                return np.array(xy, dtype=float), float(yaw)
+        return None
 
     def camera_pose(self, q, base_xy, yaw):
         """World camera position and optical axis of ``q`` (forward kinematics)."""

@@ -40,6 +40,7 @@ def reach_all_options(**changes) -> PlannerOptions:
         samples=120,
         roadmap_samples=800,
         seed=3,
+        verify=False,  # an abstract long-armed robot: no URDF model to verify it with
     )
     from optcover.config import replace
 

@@ -102,14 +102,19 @@ def test_every_strategy_covers_with_valid_bound(instance):
     assert results["ilp"].objective <= results["greedy"].objective + 1e-9
 
 
-@settings(max_examples=20, deadline=None)
-@given(instance=instances(), prune=st.booleans())
-def test_greedy_random_and_disjoint_bound(instance, prune):
+@settings(max_examples=40, deadline=None)
+@given(
+    instance=instances(),
+    prune=st.booleans(),
+    bound=st.sampled_from(["auto", "lp", "lagrangian", "disjoint"]),
+)
+def test_greedy_bounds_are_valid(instance, prune, bound):
     dense, costs = instance
     optimum = brute_force(dense, np.ones(dense.shape[0]) if costs is None else costs)
-    result = solve(dense, "greedy_random", costs=costs, seed=3, prune=prune, bound="disjoint")
-    assert_valid(result, dense, costs)
-    assert result.lower_bound <= optimum + 1e-9
+    for strategy in ("greedy", "greedy_random"):
+        result = solve(dense, strategy, costs=costs, seed=3, prune=prune, bound=bound)
+        assert_valid(result, dense, costs)
+        assert result.lower_bound <= optimum + 1e-9
 
 
 def test_ilp_matches_brute_force_on_fixed_instances():
@@ -122,6 +127,37 @@ def test_ilp_matches_brute_force_on_fixed_instances():
         assert result.lower_bound == result.objective
         assert result.status == "OPTIMAL"
         assert result.solver.startswith("highs-")
+
+
+def test_ilp_survives_highs_warm_start_misreport():
+    # HiGHS 1.16 with this warm start (greedy: candidates 0 and 3) reports objective 1 and stops
+    # as "Optimal"; the true optimum is 2 (point 4 needs a second candidate). Column 8: nobody.
+    rows = ["0001101001", "1111000000", "1101101000", "1111011101", "1000001000", "1011110100"]
+    rows.append("0001111101")
+    dense = np.array([[c == "1" for c in r] for r in rows])
+    result = solve(dense, "ilp")
+    assert result.objective == 2 and result.lower_bound == 2
+    assert result.status == "OPTIMAL"
+    assert result.uncoverable.tolist() == [8]
+
+
+def test_ilp_falls_back_to_greedy_when_highs_returns_nothing(monkeypatch):
+    from optcover.cover import ilp
+
+    real = ilp._run_mip
+
+    def no_solution(problem, options, warm, time_left):
+        run = real(problem, options, warm, time_left)
+        return ilp._MipRun(**{**run.__dict__, "chosen": None, "objective": float("inf")})
+
+    monkeypatch.setattr(ilp, "_run_mip", no_solution)
+    rng = np.random.default_rng(3)
+    matrix = sp.random_array((60, 40), density=0.1, rng=rng, format="csr") > 0
+    result = solve(matrix, "ilp")
+    greedy = solve(matrix, "greedy")
+    assert result.objective == greedy.objective
+    assert check_cover(matrix, result.chosen).size == 0
+    assert "greedy" in result.solver
 
 
 def test_bounds_below_ilp_below_greedy_on_larger_instance():
@@ -216,8 +252,8 @@ def test_greedy_random_prune_never_hurts():
 
 def test_lp_threshold_rounding_gives_cover():
     rng = np.random.default_rng(4)
-    matrix = sp.random_array((300, 100), density=0.05, rng=rng, format="csr") > 0
-    costs = rng.uniform(1, 5, size=300)
+    matrix = sp.random_array((120, 60), density=0.08, rng=rng, format="csr") > 0
+    costs = rng.uniform(1, 5, size=120)
     result = solve(matrix, "lp", costs=costs, rounding="threshold", threshold=0.3)
     assert check_cover(matrix, result.chosen).size == 0
     assert result.lower_bound <= solve(matrix, "ilp", costs=costs).objective + 1e-9

@@ -28,7 +28,7 @@ from optcover.bases.placement import (
 from optcover.config import RobotParams
 from optcover.errors import ConfigError, MeshError
 
-ROBOT = RobotParams()  # radius 0.75, reach 0.8, shoulder height 0.5
+ROBOT = RobotParams(radius=0.75, arm_reach=0.8, arm_base_height=0.5)
 TOL = 1e-6
 
 

@@ -16,14 +16,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError
-from .problem import FEASIBLE, OPTIMAL, CoverProblem, gather
+from .problem import FEASIBLE, OPTIMAL, CoverProblem, clamp_bound, gather
 
 logger = logging.getLogger(__name__)
 
-BOUNDS = ("auto", "lp", "disjoint")
+BOUNDS = ("auto", "lp", "lagrangian", "disjoint")
 
 
-def _check_bound(bound: str) -> None:
+def _check(prune, bound) -> None:
+    if not isinstance(prune, (bool, np.bool_)):
+        raise ConfigError(f"prune must be True or False, got {prune!r}")
     if bound not in BOUNDS:
         raise ConfigError(f"unknown bound {bound!r}; valid: {', '.join(BOUNDS)}")
 
@@ -36,16 +38,18 @@ class GreedyOptions:
     ----------
     prune : bool
         Drop redundant candidates from the greedy cover (most expensive, least useful first).
-    bound : {"auto", "lp", "disjoint"}
-        Lower bound reported with the cover: the LP relaxation (``"lp"``), a combinatorial
-        bound (``"disjoint"``), or the LP when the matrix is small enough to make it cheap.
+    bound : {"auto", "lp", "lagrangian", "disjoint"}
+        Lower bound reported with the cover: the LP relaxation (``"lp"``), a Lagrangian bound
+        by subgradient steps (``"lagrangian"``), a combinatorial bound (``"disjoint"``:
+        milliseconds), or ``"auto"``: the LP when the matrix is small enough to make it cheap,
+        else the Lagrangian bound, either capped at 5 s (see :func:`bounds.lower_bound`).
     """
 
     prune: bool = True
     bound: str = "auto"
 
     def validate(self) -> None:
-        _check_bound(self.bound)
+        _check(self.prune, self.bound)
 
 
 @dataclass(frozen=True)
@@ -56,7 +60,7 @@ class GreedyRandomOptions:
     ----------
     prune : bool
         Drop redundant candidates afterwards; off by default, as in the report.
-    bound : {"auto", "lp", "disjoint"}
+    bound : {"auto", "lp", "lagrangian", "disjoint"}
         Lower bound reported with the cover (see :class:`GreedyOptions`).
     """
 
@@ -64,7 +68,7 @@ class GreedyRandomOptions:
     bound: str = "auto"
 
     def validate(self) -> None:
-        _check_bound(self.bound)
+        _check(self.prune, self.bound)
 
 
 class _State:
@@ -124,7 +128,7 @@ def greedy_fill(problem: CoverProblem, chosen=()) -> np.ndarray:
         count = counts[j]
         if count <= 0:
             continue
-        fresh = -(count / costs[j])
+        fresh = -(int(count) / float(costs[j]))  # the same IEEE value as the vector form
         if fresh != key:
             heapq.heappush(heap, (fresh, j))
             continue
@@ -187,10 +191,8 @@ def _finish(problem: CoverProblem, chosen, kind, time_limit, deadline, solver):
 
     objective = problem.objective(chosen)
     remaining = None if time_limit is None else max(1e-3, deadline - time.perf_counter())
-    bound, used = lower_bound(problem, kind, time_limit=remaining)
-    if bound > objective:
-        logger.warning("%s bound %g exceeds the cover's cost %g; clamped", used, bound, objective)
-        bound = objective
+    bound, used = lower_bound(problem, kind, time_limit=remaining, upper=objective)
+    bound = clamp_bound(bound, objective, used)
     status = OPTIMAL if problem.is_proven(objective, bound) else FEASIBLE
     return chosen, bound, status, solver, {"bound": used}
 

@@ -144,7 +144,7 @@ class LpSolution:
 
 
 def solve_lp(
-    problem: CoverProblem, time_limit: float | None = None, solver: str = "choose"
+    problem: CoverProblem, time_limit: float | None = None, solver: str = "ipm"
 ) -> LpSolution:
     """Solve the LP relaxation of the cover with HiGHS."""
     import highspy

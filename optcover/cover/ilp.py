@@ -16,9 +16,9 @@ import numpy as np
 
 from ..errors import ConfigError
 from . import highs as _highs
-from .bounds import disjoint_bound
+from .bounds import disjoint_bound, lagrangian_bound
 from .greedy import greedy_fill, prune_redundant
-from .problem import FEASIBLE, OPTIMAL, TIME_LIMIT, CoverProblem
+from .problem import FEASIBLE, OPTIMAL, TIME_LIMIT, CoverProblem, clamp_bound
 
 logger = logging.getLogger(__name__)
 
@@ -33,10 +33,13 @@ class IlpOptions:
         HiGHS stops when ``(incumbent - dual bound) / incumbent`` falls below this. For integral
         costs any gap below ``1 / objective`` already proves optimality.
     mip_lp_solver : {"choose", "simplex", "ipm", "pdlp"}
-        LP solver of the root and node relaxations. ``"ipm"`` helps on dense random matrices
-        (pitfalls) but measured slower on OR-Library (see ``experiments/orlib.py``).
+        LP solver of the MIP's relaxations. ``"ipm"`` helps on dense random matrices
+        (pitfalls) but is slower on OR-Library: all 45 weighted instances took 177 s in total
+        with it against 95-109 s with ``"choose"`` (dual simplex).
     warm_start : bool
-        Hand the greedy cover to HiGHS as its first incumbent.
+        Hand the greedy cover to HiGHS as its first incumbent (OR-Library total: 95-109 s with,
+        115 s without). HiGHS 1.16 with a warm start sometimes misreports the objective and
+        stops early; that is detected and the model solved again cold.
     """
 
     mip_rel_gap: float = 1e-6
@@ -47,6 +50,8 @@ class IlpOptions:
         gap = self.mip_rel_gap
         if not isinstance(gap, (int, float)) or not math.isfinite(gap) or not 0 <= gap < 1:
             raise ConfigError(f"mip_rel_gap must lie in [0, 1), got {gap!r}")
+        if not isinstance(self.warm_start, (bool, np.bool_)):
+            raise ConfigError(f"warm_start must be True or False, got {self.warm_start!r}")
         if self.mip_lp_solver not in _highs.LP_SOLVERS:
             raise ConfigError(
                 f"unknown mip_lp_solver {self.mip_lp_solver!r}; valid: {', '.join(_highs.LP_SOLVERS)}"
@@ -133,7 +138,7 @@ def solve_ilp(problem: CoverProblem, options: IlpOptions, time_limit, rng, deadl
     if run.chosen is not None and not run.consistent:
         # Measured on HiGHS 1.16: with a warm start and presolve, about 1 small instance in 150
         # reports a lower objective than its columns cost and stops early as "Optimal".
-        logger.warning(
+        logger.info(
             "HiGHS reported objective %g for a solution costing %g; solving again without "
             "the warm start",
             run.reported,
@@ -165,12 +170,14 @@ def solve_ilp(problem: CoverProblem, options: IlpOptions, time_limit, rng, deadl
     }
     if not problem.is_proven(objective, bound):
         # Stopped early (perhaps before the root LP): a cheap bound of our own may be stronger.
-        own = problem.round_bound(disjoint_bound(problem))
-        details["disjoint_bound"] = own
+        left = time_left()
+        budget = 1.0 if left is None else min(1.0, max(0.05 * time_limit, left))
+        own = problem.round_bound(
+            max(disjoint_bound(problem), lagrangian_bound(problem, objective, time_budget=budget))
+        )
+        details["own_bound"] = own
         bound = max(bound, own)
-    if bound > objective + 1e-9 * max(1.0, objective):
-        logger.warning("HiGHS dual bound %g exceeds the cover's cost %g; clamped", bound, objective)
-        bound = objective
+    bound = clamp_bound(bound, objective, "HiGHS dual")
     if problem.is_proven(objective, bound):
         status = OPTIMAL
     elif last.time_limited:

@@ -6,6 +6,7 @@ candidate (set) ``j`` covers point (element) ``i``: shape ``(n_candidates, n_poi
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, field
 
@@ -13,6 +14,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import ConfigError
+
+logger = logging.getLogger(__name__)
 
 #: The status vocabulary shared by every strategy.
 OPTIMAL = "OPTIMAL"
@@ -48,6 +51,9 @@ class CoverResult:
         Sorted indices of the points no candidate covers; they are excluded from the problem.
     strategy : str
         Name of the strategy that ran.
+    info : dict
+        Strategy-specific diagnostics (HiGHS status, node count, which bound was used...); not
+        part of equality.
     """
 
     chosen: np.ndarray
@@ -142,6 +148,17 @@ class CoverProblem:
             # Tolerance above the floating error of a bound summed from duals.
             bound = float(math.ceil(bound - 1e-7 * max(1.0, bound)))
         return bound
+
+
+def clamp_bound(bound: float, objective: float, what: str) -> float:
+    """``min(bound, objective)``, logging a warning if the bound exceeded the cost beyond rounding.
+
+    A valid lower bound never exceeds the cost of a cover; sums taken in another order can by
+    an ulp, which is clamped silently.
+    """
+    if bound > objective + 1e-9 * max(1.0, abs(objective)):
+        logger.warning("%s bound %g exceeds the cover's cost %g; clamped", what, bound, objective)
+    return min(float(bound), float(objective))
 
 
 def gather(indptr: np.ndarray, indices: np.ndarray, rows: np.ndarray) -> np.ndarray:

@@ -30,16 +30,15 @@ class Strategy:
     name: str
     run: Callable
     options: type
-    randomized: bool = False
 
 
 _STRATEGIES: dict[str, Strategy] = {
     s.name: s
     for s in (
-        Strategy("greedy_random", solve_greedy_random, GreedyRandomOptions, randomized=True),
+        Strategy("greedy_random", solve_greedy_random, GreedyRandomOptions),
         Strategy("greedy", solve_greedy, GreedyOptions),
         Strategy("ilp", solve_ilp, IlpOptions),
-        Strategy("lp", solve_lp_rounding, LpOptions, randomized=True),
+        Strategy("lp", solve_lp_rounding, LpOptions),
     )
 }
 
