@@ -57,6 +57,13 @@ def _add_plan_options(p: argparse.ArgumentParser) -> None:
         "mesh", nargs="?", help="structure mesh (STL/OBJ/PLY/GLB/OFF); default: the bundled tank"
     )
     p.add_argument("--config", help="TOML file (or a plan.json) with options; flags override it")
+    p.add_argument(
+        "--robot", help="robot config TOML (default: the bundled data/robots/mm_ur5e.toml)"
+    )
+    p.add_argument(
+        "--no-verify", action="store_true",
+        help="skip IK and collision checks (the plan then says its viewpoints are unverified)",
+    )  # fmt: skip
     g = p.add_argument_group("options (defaults: optcover config --print-defaults)")
     for flag, key, kind, help_text in FLAGS:
         g.add_argument(flag, dest=key.replace(".", "__"), type=kind, default=None, help=help_text)
@@ -69,6 +76,14 @@ def _options(args) -> tuple[cfg.PlannerOptions, str | None, float]:
     from .configfile import load_config
 
     options, run = (cfg.PlannerOptions(), {}) if not args.config else load_config(args.config)
+    if args.robot:  # reach and shoulder height derived from the robot's model
+        from .robot import load_robot_spec, robot_params
+
+        spec = load_robot_spec(args.robot)
+        derived = robot_params(spec)
+        options = cfg.replace(options, robot=cfg.replace(derived, spec=str(spec.source)))
+    if args.no_verify:
+        options = cfg.replace(options, verify=False)
     mesh = args.mesh if args.mesh is not None else run.get("mesh")
     scale = run.get("scale", 1.0)
     top, sensor, robot = {}, {}, {}
@@ -153,14 +168,27 @@ def cmd_plan(args) -> int:
                 plan.extra.get("linkage"), 2 * options.robot.arm_reach, out / "dendrogram.png"
             )
         )
+        from .scene import write_scene
+
+        pictures.extend(write_scene(plan, surface.mesh, out, face_index=surface.face_index))
     cov = plan.coverage
     c = plan.cover
+    ver = plan.extra.get("verification", {})
+    route = plan.extra.get("route", {})
     print(
         f"plan: {plan.n_viewpoints} viewpoints, {plan.n_bases} bases; "
         f"covered {cov['covered']}/{cov['n_points']} points ({100 * cov['area_fraction']:.1f} % of area); "
         f"{options.strategy}: {c['status']}, lower bound {c['lower_bound']:g}, gap {100 * c['gap']:.1f} %; "
         f"{time.perf_counter() - t0:.1f} s"
     )
+    if ver.get("ik"):
+        print(
+            f"  verified: all {ver['verified']} viewpoints reached by IK without collision "
+            f"({ver['dropped_candidates']} candidates dropped in {ver['rounds']} rounds); "
+            f"route {route.get('length_m', 0):.1f} m through {plan.n_bases} bases"
+        )
+    else:
+        print("  not verified: viewpoints were not checked by IK or collision (--no-verify)")
     if len(cov["uncoverable"]):
         from collections import Counter
 

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from . import config as cfg
+from ._data import data_dir
 from .bases import clustering
 from .errors import ConfigError, SolverError
 from .plan import Base, Plan, Viewpoint
@@ -26,7 +27,7 @@ from .workspace import build_roadmap, footprint
 
 log = logging.getLogger(__name__)
 
-DATA = Path(__file__).resolve().parents[1] / "data"
+DATA = data_dir()
 
 
 def default_mesh_path() -> Path:
@@ -210,6 +211,11 @@ def solve_problem(problem: Problem, strategy: str | None = None, *, time_limit=N
             )
             layout, checks = _without_failed(layout, chosen, dropped, checks)
             break
+
+    if verifier is not None and len(layout.positions) > 1:
+        t0 = time.perf_counter()
+        layout, checks = _consolidate(verifier, pool, chosen, layout, checks)
+        timings["verify"] += time.perf_counter() - t0
 
     t0 = time.perf_counter()
     route = _route(problem, layout)
@@ -464,6 +470,68 @@ def verifier_clearance(verifier, xy) -> float:
         if verifier.footprint is not None
         else float("inf")
     )
+
+
+def _consolidate(verifier, pool, chosen, layout, checks):
+    """Empty bases whose viewpoints another base also serves (each re-verified there).
+
+    Smallest bases first; a base is given up only when every one of its viewpoints passes IK and
+    collision checks from the receiving base.
+    """
+    from .robot import robot_params
+
+    params = robot_params(verifier.spec, verifier.model)
+    reach, height = params.arm_reach, params.arm_base_height
+    merged = 0
+    changed = True
+    while changed and len(layout.positions) > 1:
+        changed = False
+        order = sorted(range(len(layout.members)), key=lambda k: len(layout.members[k]))
+        for a in order:
+            members = layout.members[a]
+            targets = pool.positions[chosen[members]]
+            for b in sorted(
+                (b for b in range(len(layout.positions)) if b != a),
+                key=lambda b: np.linalg.norm(layout.positions[b] - layout.positions[a]),
+            ):
+                shoulder = np.r_[layout.positions[b], height]
+                if (np.linalg.norm(targets - shoulder, axis=1) > reach).any():
+                    continue
+                moved = {}
+                for i in members:
+                    j = int(chosen[i])
+                    c = verifier.check(
+                        j,
+                        layout.positions[b],
+                        layout.yaws[b],
+                        pool.positions[j],
+                        pool.directions[j],
+                    )
+                    if not c.ok:
+                        break
+                    moved[int(i)] = c
+                else:
+                    layout.members[b] = np.sort(np.concatenate([layout.members[b], members]))
+                    layout.members[a] = np.zeros(0, dtype=int)
+                    margins = reach - np.linalg.norm(
+                        pool.positions[chosen[layout.members[b]]] - shoulder, axis=1
+                    )
+                    layout.margins[b] = float(margins.min())
+                    for i, c in moved.items():
+                        checks[i] = (b, c)
+                    changed = True
+                    merged += 1
+                    break
+            if changed:
+                break
+        if changed:
+            _drop_empty_bases(layout)
+            index = {int(i): k for k, m in enumerate(layout.members) for i in m}
+            checks = {i: (index[i], c) for i, c in checks.items() if i in index}
+    layout.merges += merged
+    if merged:
+        log.info("consolidated %d bases into others (every moved viewpoint re-verified)", merged)
+    return layout, checks
 
 
 def _drop_empty_bases(layout) -> None:

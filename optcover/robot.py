@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from ._data import data_dir
 from .config import RobotParams
 from .errors import ConfigError, MeshError, RobotError
 
@@ -40,7 +41,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
 
 logger = logging.getLogger(__name__)
 
-ROBOTS_DIR = Path(__file__).resolve().parents[1] / "data" / "robots"
+ROBOTS_DIR = data_dir() / "robots"
 """Directory of the bundled robot descriptions."""
 
 DEFAULT_ROBOT = ROBOTS_DIR / "mm_ur5e.toml"

@@ -1,0 +1,1 @@
+"""The bundled default structure (tank.stl, made by make_tank.py) and robot (robots/)."""
