@@ -391,19 +391,22 @@ def _verifier(problem, options):
 
 
 def _verify(verifier, pool, chosen, layout, homes=None):
-    """IK and collision of every viewpoint from its base; failures try the other bases.
+    """IK and collision of every viewpoint from its base; a failing one tries the other bases in
+    reach, nearest first, then the base pose it was verified from when it was sampled (``homes``),
+    which becomes a base of its own.
 
-    Returns the checks that passed, keyed by index into ``chosen`` (with their base), and the reason
-    of each viewpoint that no base serves.
+    Returns the passing checks, ``{index into chosen: (base, ViewpointCheck)}``, and the reason of each
+    viewpoint that no base serves, ``{index into chosen: reason}``.
     """
-    robot = None
+    params = verifier.params
+    reach, height = params.arm_reach, params.arm_base_height
     checks: dict[int, tuple[int, object]] = {}
     failed: dict[int, str] = {}
-    reach = verifier.spec.arm_reach or 0.0
-    shoulder_h = None
+    home_of = {}
     for k, members in enumerate(layout.members):
         for i in members:
             j = int(chosen[i])
+            home_of[int(i)] = k
             c = verifier.check(
                 j, layout.positions[k], layout.yaws[k], pool.positions[j], pool.directions[j]
             )
@@ -411,56 +414,38 @@ def _verify(verifier, pool, chosen, layout, homes=None):
                 checks[int(i)] = (k, c)
             else:
                 failed[int(i)] = c.reason
-    if failed:
-        from .robot import robot_params
-
-        robot = robot_params(verifier.spec, verifier.model)
-        shoulder_h = robot.arm_base_height
-        reach = robot.arm_reach
-    moved = {}
-    for i, reason in list(failed.items()):
+    for i in list(failed):
         j = int(chosen[i])
-        v = pool.positions[j]
-        home = next(k for k, m in enumerate(layout.members) if i in m)
-        order = sorted(
-            range(len(layout.positions)),
+        v, u = pool.positions[j], pool.directions[j]
+        others = sorted(
+            (k for k in range(len(layout.positions)) if k != home_of[i]),
             key=lambda k: np.linalg.norm(layout.positions[k] - v[:2]),
         )
-        for k in order:
-            if k == home:
+        poses = [(layout.positions[k], layout.yaws[k], k) for k in others
+                 if np.linalg.norm(np.r_[layout.positions[k], height] - v) <= reach]  # fmt: skip
+        if homes and j in homes:
+            poses.append((*homes[j], None))
+        for xy, yaw, k in poses:
+            c = verifier.check(j, xy, yaw, v, u)
+            if not c.ok:
                 continue
-            b = layout.positions[k]
-            if np.linalg.norm(np.r_[b, shoulder_h] - v) > reach:
-                continue
-            c = verifier.check(j, b, layout.yaws[k], v, pool.directions[j])
-            if c.ok:
-                checks[int(i)] = (k, c)
-                moved[int(i)] = (home, k)
-                del failed[i]
-                break
-        if i in failed and homes and j in homes:  # its own verified base pose: a base of its own
-            xy, yaw = homes[j]
-            c = verifier.check(j, xy, yaw, v, pool.directions[j])
-            if c.ok:
+            if k is None:  # its own verified pose becomes a new base
                 k = len(layout.positions)
-                layout.positions.append(np.asarray(xy, float))
+                layout.positions.append(np.asarray(xy, dtype=float))
                 layout.yaws.append(float(yaw))
                 layout.members.append(np.zeros(0, dtype=int))
                 layout.statuses.append("VERIFIED_POSE")
-                layout.margins.append(float(reach - np.linalg.norm(np.r_[xy, shoulder_h] - v)))
-                layout.clearances.append(float(verifier_clearance(verifier, xy)))
-                checks[int(i)] = (k, c)
-                moved[int(i)] = (home, k)
-                del failed[i]
-    for i, (home, k) in moved.items():
-        layout.members[home] = layout.members[home][layout.members[home] != i]
-        layout.members[k] = np.sort(np.append(layout.members[k], i))
+                layout.margins.append(float(reach - np.linalg.norm(np.r_[xy, height] - v)))
+                layout.clearances.append(verifier_clearance(verifier, xy))
+            home = home_of[i]
+            layout.members[home] = layout.members[home][layout.members[home] != i]
+            layout.members[k] = np.sort(np.append(layout.members[k], i))
+            checks[i] = (k, c)
+            del failed[i]
+            break
     _drop_empty_bases(layout)
-    # keep base indices of the checks in step with the layout after empty bases went away
-    for i in list(checks):
-        k = next(k for k, m in enumerate(layout.members) if i in m) if i not in failed else None
-        if k is not None:
-            checks[i] = (k, checks[i][1])
+    index = {int(i): k for k, m in enumerate(layout.members) for i in m}
+    checks = {i: (index[i], kc[1]) for i, kc in checks.items()}
     return checks, failed
 
 
@@ -478,10 +463,7 @@ def _consolidate(verifier, pool, chosen, layout, checks):
     Smallest bases first; a base is given up only when every one of its viewpoints passes IK and
     collision checks from the receiving base.
     """
-    from .robot import robot_params
-
-    params = robot_params(verifier.spec, verifier.model)
-    reach, height = params.arm_reach, params.arm_base_height
+    reach, height = verifier.params.arm_reach, verifier.params.arm_base_height
     merged = 0
     changed = True
     while changed and len(layout.positions) > 1:
@@ -527,7 +509,7 @@ def _consolidate(verifier, pool, chosen, layout, checks):
         if changed:
             _drop_empty_bases(layout)
             index = {int(i): k for k, m in enumerate(layout.members) for i in m}
-            checks = {i: (index[i], c) for i, c in checks.items() if i in index}
+            checks = {i: (index[i], kc[1]) for i, kc in checks.items() if i in index}
     layout.merges += merged
     if merged:
         log.info("consolidated %d bases into others (every moved viewpoint re-verified)", merged)

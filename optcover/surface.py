@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import numbers
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,6 +22,13 @@ log = logging.getLogger(__name__)
 
 #: File types we read (trimesh loaders).
 MESH_TYPES = ("stl", "obj", "ply", "glb", "gltf", "off")
+
+#: Largest vertex coordinate accepted, metres (after scaling): beyond it the geometry's float
+#: arithmetic (areas, ray distances) loses the precision the planner needs.
+MAX_COORDINATE = 1e6
+
+#: Most inspection points that subdividing to ``max_edge`` may make.
+MAX_POINTS = 2_000_000
 
 
 @dataclass(frozen=True)
@@ -130,12 +139,24 @@ def load_mesh(path: str | Path, scale: float = 1.0):
     except OSError as exc:
         raise MeshError(f"cannot read mesh file {path}: {exc.strerror or exc}") from None
     try:
-        # process=False first: trimesh would silently drop non-finite vertices
-        loaded = trimesh.load(str(path), force="mesh", process=False)
+        # process=False first: trimesh would silently drop non-finite vertices; its face normals of
+        # NaN/inf vertices warn on stderr, which validate_mesh reports as one error instead
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore")
+            loaded = trimesh.load(str(path), force="mesh", process=False)
     except Exception as exc:  # trimesh raises many types for garbage input
-        raise MeshError(f"{path} is not a readable {ext.upper()} mesh: {exc}") from None
+        raise MeshError(
+            f"{path} is not a readable {ext.upper()} mesh ({type(exc).__name__}: {exc})"
+        ) from None
     if not isinstance(loaded, trimesh.Trimesh):
         raise MeshError(f"{path} holds no triangle mesh (got {type(loaded).__name__})")
+    if len(loaded.faces) == 0:
+        if path.stat().st_size == 0:
+            raise MeshError(f"{path} is an empty file")
+        raise MeshError(
+            f"{path}: the mesh is empty: no triangles could be read "
+            f"(not a valid {ext.upper()} file, or one without faces)"
+        )
     return validate_mesh(loaded, scale=scale, name=str(path))
 
 
@@ -143,21 +164,41 @@ def validate_mesh(mesh, scale: float = 1.0, name: str = "mesh"):
     """Check a trimesh mesh and return a cleaned copy (see :func:`load_mesh`)."""
     import trimesh
 
+    if isinstance(scale, (bool, str)) or not isinstance(scale, numbers.Real):
+        raise MeshError(f"scale must be a positive finite number, got {scale!r}")
     scale = float(scale)
     if not np.isfinite(scale) or scale <= 0:
         raise MeshError(f"scale must be a positive finite number, got {scale}")
-    vertices = np.asarray(mesh.vertices, dtype=float)
-    faces = np.asarray(mesh.faces)
+    if not isinstance(mesh, trimesh.Trimesh):
+        raise MeshError(
+            f"{name} must be a trimesh.Trimesh or a mesh file, got {type(mesh).__name__}"
+        )
+    try:
+        vertices = np.asarray(mesh.vertices, dtype=float)
+        faces = np.asarray(mesh.faces)
+    except (TypeError, ValueError) as exc:
+        raise MeshError(f"{name}: vertices and faces must be numeric arrays ({exc})") from None
+    if vertices.ndim != 2 or (len(vertices) and vertices.shape[1] != 3):
+        raise MeshError(f"{name}: vertices must be 3D points, got shape {vertices.shape}")
     if faces.ndim != 2 or (len(faces) and faces.shape[1] != 3):
         raise MeshError(f"{name}: faces must be triangles, got shape {faces.shape}")
     if len(faces) == 0 or len(vertices) == 0:
         raise MeshError(f"{name}: the mesh is empty (no faces)")
+    if not np.issubdtype(faces.dtype, np.integer):
+        raise MeshError(f"{name}: faces must hold integer vertex indices, got {faces.dtype}")
     if not np.isfinite(vertices).all():
         bad = int((~np.isfinite(vertices)).any(axis=1).sum())
         raise MeshError(f"{name}: {bad} vertices are NaN or infinite")
     if faces.min() < 0 or faces.max() >= len(vertices):
         raise MeshError(f"{name}: faces index vertices that do not exist")
-    clean = trimesh.Trimesh(vertices * scale, faces, process=True, validate=False)
+    with np.errstate(over="ignore", invalid="ignore"):
+        scaled = vertices * scale
+    if not np.isfinite(scaled).all() or np.abs(scaled).max() > MAX_COORDINATE:
+        raise MeshError(
+            f"{name}: vertex coordinates reach {np.abs(vertices).max():.3g} x scale {scale:g}, "
+            f"beyond {MAX_COORDINATE:g} m: check the mesh's units (--scale)"
+        )
+    clean = trimesh.Trimesh(scaled, faces, process=True, validate=False)
     if len(clean.faces) != len(faces):  # pragma: no cover - process=True keeps faces
         raise MeshError(f"{name}: faces changed while merging vertices")
     kept = np.flatnonzero(clean.nondegenerate_faces(height=1e-9 * max(clean.scale, 1e-12)))
@@ -180,6 +221,18 @@ def closed_bodies(mesh) -> tuple:
         return (mesh,)
     parts = mesh.split(only_watertight=False)
     return tuple(p for p in parts if p.is_watertight and p.volume > 0)
+
+
+def subdivided_faces(mesh, max_edge: float) -> float:
+    """How many faces subdividing ``mesh`` until no edge exceeds ``max_edge`` makes (an estimate).
+
+    Each split quarters a face and halves its edges, so a face whose longest edge is ``e`` becomes
+    ``4 ** ceil(log2(e / max_edge))`` faces (trimesh splits a little less: neighbours are not forced).
+    """
+    tris = np.asarray(mesh.triangles, dtype=float)
+    longest = np.linalg.norm(tris - np.roll(tris, 1, axis=1), axis=2).max(axis=1)
+    splits = np.ceil(np.log2(np.maximum(longest / float(max_edge), 1.0)))
+    return float(np.sum(4.0 ** np.minimum(splits, 60)))
 
 
 def inspection_points(mesh, max_edge: float | None = None):
@@ -248,8 +301,18 @@ def load_surface(path: str | Path | None = None, *, mesh=None, scale: float = 1.
     else:
         clean, kept, n_source = validate_mesh(mesh, scale=scale)
         sha, name = None, None
-    if max_edge is not None and (not np.isfinite(max_edge) or max_edge <= 0):
-        raise MeshError(f"max_edge must be a positive number of metres, got {max_edge}")
+    if max_edge is not None:
+        if isinstance(max_edge, (bool, str)) or not isinstance(max_edge, numbers.Real):
+            raise MeshError(f"max_edge must be a positive number of metres, got {max_edge!r}")
+        if not np.isfinite(max_edge) or max_edge <= 0:
+            raise MeshError(f"max_edge must be a positive number of metres, got {max_edge}")
+        n = subdivided_faces(clean, max_edge)
+        if n > MAX_POINTS:
+            raise MeshError(
+                f"max_edge {max_edge:g} m would subdivide the mesh into about {n:.3g} inspection "
+                f"points (at most {MAX_POINTS} allowed): pass a larger max_edge, or check the "
+                "mesh's units (--scale)"
+            )
     points, normals, areas, face_index = inspection_points(clean, max_edge=max_edge)
     log.info("%s: %d faces, %d inspection points", name or "mesh", len(clean.faces), len(points))
     return Surface(

@@ -101,12 +101,22 @@ class Verifier:
         self.seed = int(seed)
         self._cache: dict = {}
         self.footprint = None
+        self._params = None
         self.n_checks = 0
         self.seconds = 0.0
 
     @property
     def spec(self):
         return self.model.spec
+
+    @property
+    def params(self):
+        """The robot's reach and shoulder height as derived from its model."""
+        if self._params is None:
+            from .robot import robot_params
+
+            self._params = robot_params(self.spec, self.model)
+        return self._params
 
     def base_clear(self, base_xy, yaw) -> bool:
         """Whether the base alone (body, wheels) is clear of the structure at this pose."""
@@ -187,11 +197,7 @@ class Verifier:
 
         position = np.asarray(position, dtype=float)
         direction = np.asarray(direction, dtype=float)
-        from .robot import robot_params
-
-        if not hasattr(self, "_params"):
-            self._params = robot_params(self.spec, self.model)
-        reach, height = self._params.arm_reach, self._params.arm_base_height
+        reach, height = self.params.arm_reach, self.params.arm_base_height
         nodes = roadmap.nodes
         if len(nodes) == 0:
             return None
@@ -203,13 +209,13 @@ class Verifier:
         behind = offset @ direction[:2]
         horizontal = np.linalg.norm(offset, axis=1)
         score = (reach - d[near]) + 0.5 * np.clip(behind, 0, None) + 0.3 * (horizontal > 0.45)
-        if position[2] < self._params.body_height + 0.1:  # low cameras: keep clear of the body
+        if position[2] < self.params.body_height + 0.1:  # low cameras: keep clear of the body
             score = np.where(horizontal > 0.65, score, -np.inf)
             if not np.isfinite(score).any():
                 return None
         key = int.from_bytes(hashlib.sha256(position.tobytes()).digest()[:6], "little")
-        ranked = near[np.argsort(-score)]
-        ranked = ranked[np.isfinite(np.sort(-score) * -1)] if np.isinf(score).any() else ranked
+        order = np.argsort(-score)
+        ranked = near[order][np.isfinite(score[order])]
         for n in ranked[:tries]:
             xy = nodes[n]
             yaw = heading(xy, position[None])

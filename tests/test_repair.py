@@ -1,0 +1,99 @@
+"""The repair loop: viewpoints the robot cannot reach never stay in a plan."""
+
+import types
+
+import numpy as np
+import pytest
+import trimesh
+from conftest import reach_all_options
+
+from optcover import planner
+from optcover.check import check_plan
+from optcover.config import PlannerOptions, replace
+from optcover.verify import ViewpointCheck
+
+
+class FakeVerifier:
+    """Passes every viewpoint except the candidates in ``bad`` (as if IK failed for them)."""
+
+    def __init__(self, robot, bad):
+        self.params = robot
+        self.bad = set(bad)
+        self.footprint = None
+        self.spec = types.SimpleNamespace(
+            urdf="fake.urdf", camera_frame="cam", optical_axis="z", source=None
+        )
+        self.n_checks = 0
+
+    def check(self, key, base_xy, yaw, position, direction, q_init=None, quick=False):
+        self.n_checks += 1
+        ok = int(key) not in self.bad
+        return ViewpointCheck(
+            ok, np.zeros(6), 0.0 if ok else 1.0, 0.0, True, "" if ok else "no IK solution"
+        )
+
+    def find_base(self, roadmap, position, direction, tries=2):
+        return None
+
+
+@pytest.fixture
+def cube():
+    box = trimesh.creation.box(extents=[1.0, 1.0, 1.0])
+    box.apply_translation([0, 0, 1.5])
+    return box
+
+
+def test_repair_drops_unreachable_viewpoints_and_still_covers_the_rest(cube, monkeypatch):
+    options = replace(reach_all_options(), verify=True)
+    problem = planner.build_problem(cube, options)
+    first = planner.solve_problem(replace_verify(problem, False))
+    bad = {v.extra["candidate"] for v in first.viewpoints[:2]}
+    monkeypatch.setattr(planner, "_verifier", lambda p, o: FakeVerifier(o.robot, bad))
+    plan = planner.solve_problem(problem)
+    used = {v.extra["candidate"] for v in plan.viewpoints}
+    assert not used & bad
+    assert all(v.extra["ik"]["ok"] for v in plan.viewpoints)
+    # every point some remaining candidate sees is still covered
+    matrix = problem.pool.matrix
+    good = np.setdiff1d(np.arange(matrix.shape[0]), sorted(bad))
+    reachable = np.flatnonzero(np.asarray(matrix[good].sum(axis=0)).ravel() > 0)
+    seen = set().union(*(set(v.sees) for v in plan.viewpoints))
+    assert set(reachable) <= seen
+    lost = set(plan.coverage["uncoverable"]) - set(problem.pool.uncoverable)
+    reasons = dict(zip(plan.coverage["uncoverable"], plan.coverage["uncoverable_reason"]))
+    assert all("failed robot checks" in reasons[i] for i in lost)
+    assert plan.extra["verification"]["dropped_candidates"] >= len(bad)
+
+
+def replace_verify(problem, verify):
+    import dataclasses
+
+    return dataclasses.replace(problem, options=replace(problem.options, verify=verify))
+
+
+def test_bundled_robot_plan_is_ik_verified_and_rechecks(tmp_path):
+    box = trimesh.creation.box(extents=[0.6, 0.6, 0.6])
+    box.apply_translation([0, 0, 0.9])
+    path = tmp_path / "box.stl"
+    box.export(path)
+    options = PlannerOptions(samples=60, roadmap_samples=500, seed=2)
+    plan = planner.plan(path, options)
+    assert plan.n_viewpoints > 0 and plan.coverage["covered"] > 0
+    for v in plan.viewpoints:
+        ik = v.extra["ik"]
+        assert ik["ok"] and ik["collision_free"]
+        assert ik["position_error_m"] <= 1e-3 and ik["angle_error_deg"] <= 1.0
+    assert plan.extra["verification"]["ik"] is True
+    assert plan.robot["urdf"].endswith("mm_ur5e.urdf")
+    route = plan.extra["route"]
+    assert sorted(route["order"]) == list(range(plan.n_bases))
+    assert route["length_m"] >= 0
+    plan.save(tmp_path / "plan.json")
+    report = check_plan(tmp_path / "plan.json")
+    assert report.ok, report.format_report()
+
+
+def test_unverified_plan_says_so(cube):
+    plan = planner.plan(cube, reach_all_options())
+    assert plan.extra["verification"] == {"ik": False, "collision": False}
+    assert all("ik" not in v.extra for v in plan.viewpoints)
