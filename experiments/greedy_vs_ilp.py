@@ -204,11 +204,12 @@ def plot(rows: list[dict], strategies, seeds, out: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     meshes = list(dict.fromkeys(r["mesh"] for r in rows))
     ncols = min(3, len(meshes))
     nrows = -(-len(meshes) // ncols)
-    fig, axes = plt.subplots(nrows, ncols, figsize=(4.6 * ncols, 3.6 * nrows), squeeze=False)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.6 * ncols, 3.8 * nrows), squeeze=False)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     offsets = np.linspace(-0.22, 0.22, len(seeds)) if len(seeds) > 1 else np.zeros(1)
     for ax, mesh in zip(axes.flat, meshes):
@@ -234,11 +235,17 @@ def plot(rows: list[dict], strategies, seeds, out: Path) -> None:
         pad = max(1.0, 0.08 * (hi - lo))
         ax.set_ylim(lo - pad, hi + pad)
         ax.set_xticks(range(len(strategies)), strategies, fontsize=9)
-        r0 = mine[0]
+
+        def span(key, mine=mine):
+            lo, hi = min(r[key] for r in mine), max(r[key] for r in mine)
+            return f"{lo}" if lo == hi else f"{lo}-{hi}"
+
         ax.set_title(
-            f"{mesh}: {r0['coverable_points']}/{r0['points']} pts, {r0['candidates']} cand",
-            fontsize=10,
+            f"{mesh}\n{span('coverable_points')}/{mine[0]['points']} coverable points, "
+            f"{span('candidates')} cand.",
+            fontsize=9.5,
         )
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_ylabel("viewpoints")
         ax.grid(axis="y", alpha=0.3)
     for ax in list(axes.flat)[len(meshes) :]:

@@ -8,7 +8,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from .errors import ConfigError
 
@@ -127,11 +130,25 @@ class PlannerOptions:
     verify: bool = True
 
 
+#: Largest accepted value of each count option: beyond these a run exhausts memory or never ends.
+MAX_COUNTS = {
+    "samples": 1_000_000,
+    "roadmap_samples": 1_000_000,
+    "roadmap_neighbors": 1_000,
+    "keep_per_seed": 1_000_000,
+}
+
+
+def _is_int(value) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+
+
 def _finite(name: str, value) -> float:
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{name} must be a number, got {value!r}") from None
+    # a string or a bool is no number here, even when float() would convert it: the option would
+    # keep its non-numeric value and fail far from here
+    if isinstance(value, (bool, str)) or not isinstance(value, numbers.Real):
+        raise ConfigError(f"{name} must be a number, got {value!r}")
+    value = float(value)
     if not math.isfinite(value):
         raise ConfigError(f"{name} must be finite, got {value}")
     return value
@@ -170,7 +187,15 @@ def validate_robot(robot: RobotParams) -> None:
     b = _finite("body_height", robot.body_height)
     if b < 0:
         raise ConfigError(f"body_height must be >= 0, got {b}")
-    if robot.optical_axis not in ("x", "y", "z", "-x", "-y", "-z"):
+    for name in ("urdf", "spec"):
+        value = getattr(robot, name)
+        if value is not None and not isinstance(value, str):
+            raise ConfigError(f"robot {name} must be a file path (str) or None, got {value!r}")
+    if not isinstance(robot.camera_frame, str) or not robot.camera_frame:
+        raise ConfigError(f"camera_frame must be a frame name, got {robot.camera_frame!r}")
+    if not isinstance(robot.optical_axis, str) or robot.optical_axis not in (
+        "x", "y", "z", "-x", "-y", "-z"
+    ):  # fmt: skip
         raise ConfigError(
             f"optical_axis must be one of x, y, z, -x, -y, -z; got {robot.optical_axis!r}"
         )
@@ -180,18 +205,26 @@ def validate_options(options: PlannerOptions) -> None:
     """Raise :class:`ConfigError` naming the first option that is out of range."""
     if not isinstance(options, PlannerOptions):
         raise ConfigError(f"options must be PlannerOptions, got {type(options).__name__}")
+    if not isinstance(options.sensor, SensorModel):
+        raise ConfigError(f"sensor must be a SensorModel, got {type(options.sensor).__name__}")
+    if not isinstance(options.robot, RobotParams):
+        raise ConfigError(f"robot must be RobotParams, got {type(options.robot).__name__}")
     validate_sensor(options.sensor)
     validate_robot(options.robot)
     lo = _finite("min_height", options.min_height)
     hi = _finite("max_height", options.max_height)
     if lo >= hi:
         raise ConfigError(f"min_height ({lo}) must be smaller than max_height ({hi})")
-    for name in ("samples", "roadmap_samples", "roadmap_neighbors", "keep_per_seed"):
+    if not isinstance(options.strategy, str):
+        raise ConfigError(f"strategy must be a strategy name, got {options.strategy!r}")
+    for name, most in MAX_COUNTS.items():
         value = getattr(options, name)
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        if not _is_int(value) or value < 1:
             raise ConfigError(f"{name} must be a positive integer, got {value!r}")
+        if value > most:
+            raise ConfigError(f"{name} must be at most {most}, got {value}")
     if options.max_candidates is not None and (
-        not isinstance(options.max_candidates, int) or options.max_candidates < 1
+        not _is_int(options.max_candidates) or options.max_candidates < 1
     ):
         raise ConfigError(
             f"max_candidates must be a positive integer or None, got {options.max_candidates!r}"
@@ -203,9 +236,9 @@ def validate_options(options: PlannerOptions) -> None:
         raise ConfigError(f"clearance must be >= 0, got {c}")
     if options.time_limit is not None:
         _positive("time_limit", options.time_limit)
-    if not isinstance(options.verify, bool):
+    if not isinstance(options.verify, (bool, np.bool_)):
         raise ConfigError(f"verify must be true or false, got {options.verify!r}")
-    if isinstance(options.seed, bool) or not isinstance(options.seed, int) or options.seed < 0:
+    if not _is_int(options.seed) or options.seed < 0:
         raise ConfigError(f"seed must be a non-negative integer, got {options.seed!r}")
 
 

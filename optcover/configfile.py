@@ -69,8 +69,16 @@ def options_from_mapping(data: dict, where: str = "config") -> tuple[cfg.Planner
     run : dict
         ``mesh`` and ``scale`` when the mapping gives them.
     """
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where} must be a table of options, got {type(data).__name__}")
     data = dict(data)
     run = {k: data.pop(k) for k in ("mesh", "scale") if k in data}
+    if "mesh" in run and not isinstance(run["mesh"], str):
+        raise ConfigError(f"mesh in {where} must be a file path (a string), got {run['mesh']!r}")
+    if "scale" in run:
+        scale = run["scale"]
+        if isinstance(scale, bool) or not isinstance(scale, (int, float)):
+            raise ConfigError(f"scale in {where} must be a number, got {scale!r}")
     sensor = _build(cfg.SensorModel, data.pop("sensor", {}), f"[sensor] of {where}")
     robot = _build(cfg.RobotParams, data.pop("robot", {}), f"[robot] of {where}")
     options = _build(cfg.PlannerOptions, {**data, "sensor": sensor, "robot": robot}, where)

@@ -138,6 +138,17 @@ def load_mesh(path: str | Path, scale: float = 1.0):
             f.read(1)
     except OSError as exc:
         raise MeshError(f"cannot read mesh file {path}: {exc.strerror or exc}") from None
+    if path.stat().st_size == 0:
+        raise MeshError(f"{path} is an empty file")
+    if ext == "gltf":  # trimesh reads garbage glTF as a reference to a missing file: say what it is
+        import json
+
+        try:
+            json.loads(path.read_bytes())
+        except (ValueError, UnicodeDecodeError) as exc:
+            raise MeshError(
+                f"{path} is not a readable GLTF mesh (not JSON: {_one_line(exc)})"
+            ) from None
     try:
         # process=False first: trimesh would silently drop non-finite vertices; its face normals of
         # NaN/inf vertices warn on stderr, which validate_mesh reports as one error instead
@@ -146,18 +157,22 @@ def load_mesh(path: str | Path, scale: float = 1.0):
             loaded = trimesh.load(str(path), force="mesh", process=False)
     except Exception as exc:  # trimesh raises many types for garbage input
         raise MeshError(
-            f"{path} is not a readable {ext.upper()} mesh ({type(exc).__name__}: {exc})"
+            f"{path} is not a readable {ext.upper()} mesh ({type(exc).__name__}: {_one_line(exc)})"
         ) from None
     if not isinstance(loaded, trimesh.Trimesh):
         raise MeshError(f"{path} holds no triangle mesh (got {type(loaded).__name__})")
     if len(loaded.faces) == 0:
-        if path.stat().st_size == 0:
-            raise MeshError(f"{path} is an empty file")
         raise MeshError(
             f"{path}: the mesh is empty: no triangles could be read "
             f"(not a valid {ext.upper()} file, or one without faces)"
         )
     return validate_mesh(loaded, scale=scale, name=str(path))
+
+
+def _one_line(exc, limit: int = 200) -> str:
+    """An exception's message on one line, shortened: the CLI prints errors as one line."""
+    text = " ".join(str(exc).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def validate_mesh(mesh, scale: float = 1.0, name: str = "mesh"):
@@ -196,7 +211,8 @@ def validate_mesh(mesh, scale: float = 1.0, name: str = "mesh"):
     if not np.isfinite(scaled).all() or np.abs(scaled).max() > MAX_COORDINATE:
         raise MeshError(
             f"{name}: vertex coordinates reach {np.abs(vertices).max():.3g} x scale {scale:g}, "
-            f"beyond {MAX_COORDINATE:g} m: check the mesh's units (--scale)"
+            f"beyond {MAX_COORDINATE:g} m from the origin: check the mesh's units (--scale) "
+            "or move it near the origin"
         )
     clean = trimesh.Trimesh(scaled, faces, process=True, validate=False)
     if len(clean.faces) != len(faces):  # pragma: no cover - process=True keeps faces

@@ -821,7 +821,10 @@ def _local_grown_footprint(ctx: _Context, grow: float):
     pts = ctx.xy + ctx.origin
     lo = (pts - ctx.reach[:, None]).max(axis=0) - 2 * grow - 1e-3
     hi = (pts + ctx.reach[:, None]).min(axis=0) + 2 * grow + 1e-3
-    near = shapely.clip_by_rect(ctx.footprint.geometry, lo[0], lo[1], hi[0], hi[1])
+    try:
+        near = shapely.clip_by_rect(ctx.footprint.geometry, lo[0], lo[1], hi[0], hi[1])
+    except shapely.errors.GEOSException:  # GEOS's fast clip trips on near-degenerate rings
+        near = shapely.intersection(ctx.footprint.geometry, shapely.box(lo[0], lo[1], hi[0], hi[1]))
     return near.buffer(grow, quad_segs=16)
 
 
