@@ -28,7 +28,10 @@ def main() -> None:
     parser.add_argument("--strategy", default=PlannerOptions().strategy)
     parser.add_argument("--out", default=str(OUT / "bench_bases.csv"))
     args = parser.parse_args()
-    paths = [Path(p) for p in args.meshes] or [planner.default_mesh_path(), benchmark_mesh("ElevatedTank.stl")]
+    paths = [Path(p) for p in args.meshes] or [
+        planner.default_mesh_path(),
+        benchmark_mesh("ElevatedTank.stl"),
+    ]
     rows = []
     for path in paths:
         for seed in args.seeds:

@@ -212,10 +212,12 @@ def solve_problem(problem: Problem, strategy: str | None = None, *, time_limit=N
             layout, checks = _without_failed(layout, chosen, dropped, checks)
             break
 
-    if verifier is not None and len(layout.positions) > 1:
+    if len(layout.positions) > 1:
         t0 = time.perf_counter()
-        layout, checks = _consolidate(verifier, pool, chosen, layout, checks)
-        timings["verify"] += time.perf_counter() - t0
+        layout, checks = _fewest_bases(
+            replace_pool(problem, pool), options, chosen, layout, checks, verifier
+        )
+        timings["bases"] += time.perf_counter() - t0
 
     t0 = time.perf_counter()
     route = _route(problem, layout)
@@ -457,63 +459,153 @@ def verifier_clearance(verifier, xy) -> float:
     )
 
 
-def _consolidate(verifier, pool, chosen, layout, checks):
-    """Empty bases whose viewpoints another base also serves (each re-verified there).
+def _fewest_bases(problem, options, chosen, layout, checks, verifier):
+    """Serve the viewpoints from as few bases as possible: a set cover of viewpoints by bases.
 
-    Smallest bases first; a base is given up only when every one of its viewpoints passes IK and
-    collision checks from the receiving base.
+    Candidate bases are the placed ones and the free roadmap nodes; a base covers a viewpoint it
+    reaches (and, with a verifier, that passes IK and collision checks from it: pairs that fail are
+    removed and the cover solved again). The minimum is found with the ILP strategy; each group is
+    then re-placed by the cvxpy program and keeps that position only if every one of its viewpoints
+    still verifies there. The result is kept only if it uses fewer bases than ``layout``.
     """
-    reach, height = verifier.params.arm_reach, verifier.params.arm_base_height
-    merged = 0
-    changed = True
-    while changed and len(layout.positions) > 1:
-        changed = False
-        order = sorted(range(len(layout.members)), key=lambda k: len(layout.members[k]))
-        for a in order:
-            members = layout.members[a]
-            targets = pool.positions[chosen[members]]
-            for b in sorted(
-                (b for b in range(len(layout.positions)) if b != a),
-                key=lambda b: np.linalg.norm(layout.positions[b] - layout.positions[a]),
-            ):
-                shoulder = np.r_[layout.positions[b], height]
-                if (np.linalg.norm(targets - shoulder, axis=1) > reach).any():
+    from scipy import sparse
+
+    from . import cover
+    from .bases import placement
+
+    pool, robot = problem.pool, options.robot
+    if verifier is not None:
+        robot = cfg.replace(robot, arm_reach=verifier.params.arm_reach,
+                            arm_base_height=verifier.params.arm_base_height)  # fmt: skip
+    targets = pool.positions[chosen]
+    k = len(chosen)
+    member_of = {int(i): b for b, m in enumerate(layout.members) for i in m}
+    nodes = problem.roadmap.nodes
+    reach_nodes = clustering.arm_distances(nodes, targets, robot.arm_base_height) <= robot.arm_reach
+    useful = np.flatnonzero(reach_nodes.any(axis=1))
+    columns = [np.asarray(x, dtype=float) for x in layout.positions] + [nodes[n] for n in useful]
+    yaws = list(layout.yaws) + [0.0] * len(useful)
+    reach = np.vstack([
+        clustering.arm_distances(np.array(layout.positions), targets, robot.arm_base_height)
+        <= robot.arm_reach,
+        reach_nodes[useful],
+    ])  # fmt: skip
+    for c in range(len(layout.positions), len(columns)):
+        yaws[c] = clustering.heading(columns[c], targets[reach[c]])
+    good = {(member_of[i], i) for i in range(k) if i in member_of}  # verified already
+    for c, i in good:  # a base serves its own viewpoints, whatever rounding says
+        reach[c, i] = True
+    for c in range(len(layout.positions)):
+        for i in np.flatnonzero(reach[c]):
+            if (c, int(i)) not in good and verifier is None:
+                good.add((c, int(i)))
+    bad: set = set()
+    cached = {(member_of[i], i): checks[i][1] for i in checks if i in member_of}
+    best = None
+    # placed bases cost a little less: among equally small covers, keep the verified ones
+    costs = np.ones(len(columns))
+    costs[: len(layout.positions)] = 1.0 - 1e-3
+    for _ in range(40):
+        allowed = reach.copy()
+        for c, i in bad:
+            allowed[c, i] = False
+        result = cover.solve(
+            sparse.csr_matrix(allowed), strategy="ilp", costs=costs, time_limit=10.0
+        )
+        picked = np.asarray(result.chosen, dtype=int)
+        if len(result.uncoverable):
+            break
+        assign = {}
+        for i in range(k):
+            options_i = [c for c in picked if allowed[c, i]]
+            # prefer a pair known to pass, then the largest reach margin
+            margin = lambda c, i=i: (
+                robot.arm_reach
+                - np.linalg.norm(  # noqa: E731
+                    np.r_[columns[c], robot.arm_base_height] - targets[i]
+                )
+            )
+            assign[i] = max(options_i, key=lambda c, i=i: ((c, i) in good, margin(c)))
+        failures = []
+        if verifier is not None:
+            for i, c in assign.items():
+                if (c, i) in good:
                     continue
-                moved = {}
-                for i in members:
-                    j = int(chosen[i])
-                    c = verifier.check(
-                        j,
-                        layout.positions[b],
-                        layout.yaws[b],
-                        pool.positions[j],
-                        pool.directions[j],
-                    )
-                    if not c.ok:
-                        break
-                    moved[int(i)] = c
+                j = int(chosen[i])
+                check = verifier.check(
+                    j, columns[c], yaws[c], pool.positions[j], pool.directions[j], quick=True
+                )
+                if check.ok:
+                    good.add((c, i))
+                    cached[(c, i)] = check
                 else:
-                    layout.members[b] = np.sort(np.concatenate([layout.members[b], members]))
-                    layout.members[a] = np.zeros(0, dtype=int)
-                    margins = reach - np.linalg.norm(
-                        pool.positions[chosen[layout.members[b]]] - shoulder, axis=1
-                    )
-                    layout.margins[b] = float(margins.min())
-                    for i, c in moved.items():
-                        checks[i] = (b, c)
-                    changed = True
-                    merged += 1
+                    failures.append((c, i))
+        if failures:
+            bad.update(failures)
+            continue
+        best = (picked, assign)
+        break
+    if best is None or len(best[0]) >= len(layout.positions):
+        log.info("bases: no cover by fewer than %d verified bases found", len(layout.positions))
+        return layout, checks
+    picked, assign = best
+    new = _Layout([], [], [], [], [], [], [], layout.linkage, layout.n_clusters,
+                  layout.n_bases_clustering, layout.splits, layout.merges)  # fmt: skip
+    new_checks = {}
+    popts = _placement_options(options)
+    obstacles = placement.as_footprint(problem.footprint)
+    for c in picked:
+        members = np.array(sorted(i for i, cc in assign.items() if cc == c), dtype=int)
+        if len(members) == 0:
+            continue
+        position, yaw = columns[c], yaws[c]
+        status = layout.statuses[c] if c < len(layout.positions) else "ROADMAP_NODE"
+        group_checks = {int(i): cached.get((c, int(i))) for i in members}
+        refined = placement.place_base(targets[members], robot, obstacles, options=popts)
+        if refined.feasible:
+            trial = {}
+            for i in members:
+                j = int(chosen[i])
+                if verifier is None:
+                    trial[int(i)] = None
+                    continue
+                check = verifier.check(
+                    j,
+                    refined.position,
+                    refined.yaw,
+                    pool.positions[j],
+                    pool.directions[j],
+                    quick=True,
+                )
+                if not check.ok:
                     break
-            if changed:
-                break
-        if changed:
-            _drop_empty_bases(layout)
-            index = {int(i): k for k, m in enumerate(layout.members) for i in m}
-            checks = {i: (index[i], kc[1]) for i, kc in checks.items() if i in index}
-    layout.merges += merged
-    if merged:
-        log.info("consolidated %d bases into others (every moved viewpoint re-verified)", merged)
-    return layout, checks
+                trial[int(i)] = check
+            else:
+                position, yaw, status = (
+                    np.asarray(refined.position, float),
+                    float(refined.yaw),
+                    refined.status,
+                )
+                group_checks = trial
+        b = len(new.positions)
+        new.positions.append(np.asarray(position, dtype=float))
+        new.yaws.append(float(yaw))
+        new.members.append(members)
+        new.statuses.append(status)
+        shoulder = np.r_[position, robot.arm_base_height]
+        new.margins.append(
+            float(robot.arm_reach - np.linalg.norm(targets[members] - shoulder, axis=1).max())
+        )
+        new.clearances.append(float(problem.footprint.clearance([position])[0]))
+        if verifier is not None:
+            new_checks.update({i: (b, ch) for i, ch in group_checks.items()})
+    new.merges += len(layout.positions) - len(new.positions)
+    log.info(
+        "bases: %d -> %d by a set cover of viewpoints by bases",
+        len(layout.positions),
+        len(new.positions),
+    )
+    return new, new_checks
 
 
 def _drop_empty_bases(layout) -> None:

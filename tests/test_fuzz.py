@@ -1,0 +1,261 @@
+"""Fuzzing: random small meshes and random valid options either plan (and the plan checks) or raise
+an OptcoverError. Also random bytes to the mesh loader and random option values to the validator.
+
+Set ``OPTCOVER_FUZZ_EXAMPLES`` to run more examples than the default (for a long hunt).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import trimesh
+from hypothesis import HealthCheck, example, given, settings
+from hypothesis import strategies as st
+
+from optcover import planner
+from optcover.check import check_plan
+from optcover.config import PlannerOptions, RobotParams, SensorModel, validate_options
+from optcover.errors import OptcoverError
+from optcover.surface import load_surface
+
+N_PLAN = int(os.environ.get("OPTCOVER_FUZZ_EXAMPLES", "30"))
+N_FAST = max(N_PLAN, 60)
+HUNT = "OPTCOVER_FUZZ_EXAMPLES" in os.environ
+FUZZ = settings(
+    deadline=None,
+    derandomize=not HUNT,  # the same examples on every run: a failure in CI is a failure here too
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+)
+
+# ---------------------------------------------------------------------------------------------
+# meshes
+
+
+def _box(extents, center):
+    box = trimesh.creation.box(extents=extents)
+    box.apply_translation(center)
+    return np.asarray(box.vertices), np.asarray(box.faces)
+
+
+_coord = st.floats(-3.0, 3.0, allow_nan=False)
+_height = st.floats(0.0, 4.0, allow_nan=False)
+
+_boxes = st.builds(
+    lambda ext, x, y, z: _box(ext, (x, y, z + ext[2] / 2)),
+    st.tuples(*[st.floats(0.05, 2.5)] * 3),
+    _coord,
+    _coord,
+    st.floats(0.0, 3.0),
+)
+
+_triangles = st.builds(
+    lambda pts: (np.asarray(pts, float).reshape(-1, 3), np.arange(len(pts)).reshape(-1, 3)),
+    st.integers(1, 6).flatmap(
+        lambda n: st.lists(st.tuples(_coord, _coord, _height), min_size=3 * n, max_size=3 * n)
+    ),
+)
+
+_walls = st.builds(  # a thin vertical quad (two triangles): projects to a segment on the floor
+    lambda x0, y0, x1, y1, z0, h: (
+        np.array([[x0, y0, z0], [x1, y1, z0], [x1, y1, z0 + h], [x0, y0, z0 + h]], float),
+        np.array([[0, 1, 2], [0, 2, 3]]),
+    ),
+    _coord,
+    _coord,
+    _coord,
+    _coord,
+    st.floats(0.0, 2.0),
+    st.floats(0.1, 2.5),
+)
+
+
+@st.composite
+def meshes(draw):
+    """A small triangle soup: boxes, walls and random triangles, with defects mixed in."""
+    parts = draw(st.lists(st.one_of(_boxes, _triangles, _walls), min_size=1, max_size=3))
+    vertices, faces = [], []
+    offset = 0
+    for v, f in parts:
+        vertices.append(v)
+        faces.append(f + offset)
+        offset += len(v)
+    vertices = np.vstack(vertices)
+    faces = np.vstack(faces)
+    n = len(faces)
+    rows = st.integers(0, n - 1)
+    flip = draw(st.lists(rows, max_size=n, unique=True))
+    faces[flip] = faces[flip][:, ::-1]  # flipped normals
+    dup = draw(st.lists(rows, max_size=3))
+    faces = np.vstack([faces, faces[dup]])  # duplicated faces
+    n_zero = draw(st.integers(0, 2))  # zero-area faces: a repeated vertex, or three on a line
+    for k in range(n_zero):
+        a, b = faces[k % n][:2]
+        if k % 2:
+            vertices = np.vstack([vertices, 0.5 * (vertices[a] + vertices[b])])
+            faces = np.vstack([faces, [a, b, len(vertices) - 1]])
+        else:
+            faces = np.vstack([faces, [a, a, b]])
+    # snap to float32: the STL file stores float32, so the planner and the checker see the same mesh
+    return vertices.astype(np.float32).astype(float), faces
+
+
+# ---------------------------------------------------------------------------------------------
+# options
+
+
+@st.composite
+def options(draw, verify=False):
+    d_min = draw(st.floats(0.0, 1.5))
+    sensor = SensorModel(
+        d_min=d_min,
+        d_max=d_min + draw(st.floats(0.2, 2.5)),
+        incidence_deg=draw(st.floats(5.0, 85.0)),
+        fov_deg=draw(st.floats(20.0, 170.0)),
+    )
+    if verify:  # the bundled robot: its model decides reach and shoulder height
+        robot = RobotParams()
+    else:
+        robot = RobotParams(
+            radius=draw(st.floats(0.2, 1.0)),
+            arm_reach=draw(st.floats(0.4, 2.5)),
+            arm_base_height=draw(st.floats(0.1, 1.5)),
+            body_height=draw(st.floats(0.0, 1.0)),
+        )
+    lo = draw(st.floats(0.0, 1.0))
+    return PlannerOptions(
+        sensor=sensor,
+        robot=robot,
+        min_height=lo,
+        max_height=lo + draw(st.floats(0.3, 3.5)),
+        samples=draw(st.integers(20, 60)),
+        roadmap_samples=draw(st.integers(200, 400)),
+        roadmap_neighbors=draw(st.integers(1, 12)),
+        keep_per_seed=draw(st.integers(1, 10)),
+        strategy=draw(st.sampled_from(["greedy_random", "greedy", "ilp", "lp"])),
+        seed=draw(st.integers(0, 2**32)),
+        max_edge=draw(st.one_of(st.none(), st.floats(0.4, 2.0))),
+        clearance=draw(st.floats(0.0, 0.3)),
+        max_candidates=draw(st.one_of(st.none(), st.integers(1, 200))),
+        time_limit=5.0,
+        verify=verify,
+    )
+
+
+def _plan_and_check(mesh, opts, suffix=".stl"):
+    vertices, faces = mesh
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"fuzz{suffix}"
+        trimesh.Trimesh(vertices, faces, process=False).export(path)
+        try:
+            plan = planner.plan(path, opts)
+        except OptcoverError:
+            return None
+        out = plan.save(Path(tmp) / "plan.json")  # strict JSON: no NaN may slip through
+        report = check_plan(out, path)
+        assert report.ok, report.format_report()
+        cov = plan.coverage
+        assert 0 <= cov["covered"] <= cov["n_points"]
+        assert len(cov["uncoverable"]) == cov["n_points"] - cov["covered"]
+        assert len(cov["uncoverable_reason"]) == len(cov["uncoverable"])
+        return plan
+
+
+# a floating box that every option set can see part of, and one far above the robot
+_CUBE = _box((1.0, 1.0, 1.0), (0.0, 0.0, 1.5))
+_HIGH = _box((1.0, 1.0, 1.0), (0.0, 0.0, 30.0))
+
+
+@settings(FUZZ, max_examples=N_PLAN)
+@given(mesh=meshes(), opts=options(), suffix=st.sampled_from([".stl", ".ply", ".obj"]))
+@example(
+    mesh=_CUBE, opts=PlannerOptions(samples=30, roadmap_samples=200, verify=False), suffix=".stl"
+)
+@example(
+    mesh=_HIGH, opts=PlannerOptions(samples=30, roadmap_samples=200, verify=False), suffix=".stl"
+)
+def test_random_meshes_plan_or_raise(mesh, opts, suffix):
+    _plan_and_check(mesh, opts, suffix)
+
+
+@settings(FUZZ, max_examples=max(2, N_PLAN // 10))
+@given(mesh=meshes(), opts=options(verify=True))
+@example(mesh=_CUBE, opts=PlannerOptions(samples=30, roadmap_samples=200, verify=True))
+def test_random_meshes_with_robot_verification(mesh, opts):
+    _plan_and_check(mesh, opts)
+
+
+# ---------------------------------------------------------------------------------------------
+# the loader and the validator alone (fast: many examples)
+
+_GOOD = {}
+
+
+def _good_file(suffix: str) -> bytes:
+    if suffix not in _GOOD:
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / f"box{suffix}"
+            trimesh.creation.box().export(path)
+            _GOOD[suffix] = path.read_bytes()
+    return _GOOD[suffix]
+
+
+@settings(FUZZ, max_examples=N_FAST)
+@given(
+    suffix=st.sampled_from([".stl", ".ply", ".obj", ".off", ".glb"]),
+    cut=st.floats(0.0, 1.0),
+    noise=st.lists(st.tuples(st.floats(0.0, 1.0), st.integers(0, 255)), max_size=8),
+    garbage=st.booleans(),
+    raw=st.binary(max_size=300),
+)
+def test_corrupted_files_load_or_raise_mesh_error(suffix, cut, noise, garbage, raw):
+    data = bytearray(raw if garbage else _good_file(suffix))
+    if not garbage:
+        data = data[: max(1, int(len(data) * cut))] if cut < 0.95 else data
+        for where, value in noise:
+            if data:
+                data[int(where * (len(data) - 1))] = value
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"f{suffix}"
+        path.write_bytes(bytes(data))
+        try:
+            surface = load_surface(path)
+        except OptcoverError:
+            return
+    assert surface.n_points > 0
+    assert np.isfinite(surface.points).all() and np.isfinite(surface.normals).all()
+    assert (surface.areas > 0).all()
+    assert np.allclose(np.linalg.norm(surface.normals, axis=1), 1.0)
+
+
+_anything = st.one_of(
+    st.none(),
+    st.booleans(),
+    st.integers(-(2**40), 2**40),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=5),
+    st.lists(st.integers(), max_size=2),
+)
+
+
+@settings(FUZZ, max_examples=N_FAST * 3)
+@given(
+    target=st.sampled_from(["options", "sensor", "robot"]),
+    name=st.data(),
+    value=_anything,
+)
+def test_any_option_value_validates_or_raises_config_error(target, name, value):
+    import dataclasses
+
+    cls = {"options": PlannerOptions, "sensor": SensorModel, "robot": RobotParams}[target]
+    names = [f.name for f in dataclasses.fields(cls) if f.name not in ("sensor", "robot")]
+    field = name.draw(st.sampled_from(names))
+    obj = cls(**{field: value})
+    opts = obj if target == "options" else PlannerOptions(**{target: obj})
+    try:
+        validate_options(opts)
+    except OptcoverError as exc:
+        assert field.split("_")[0] in str(exc) or target in str(exc), str(exc)
