@@ -68,10 +68,10 @@ class RobotParams:
     shoulder height from its URDF.
     """
 
-    radius: float = 0.75
+    radius: float = 0.6
     arm_reach: float = 0.92
     arm_base_height: float = 0.5
-    body_height: float = 0.43
+    body_height: float = 0.25
     urdf: str | None = None
     camera_frame: str = "camera_optical_frame"
     optical_axis: str = "z"

@@ -322,6 +322,7 @@ class _Layout:
     n_bases_clustering: int
     splits: int = 0
     merges: int = 0
+    before_cover: int | None = None
 
 
 def _place_bases(problem, options, chosen) -> _Layout:
@@ -483,6 +484,9 @@ def _fewest_bases(problem, options, chosen, layout, checks, verifier):
     nodes = problem.roadmap.nodes
     reach_nodes = clustering.arm_distances(nodes, targets, robot.arm_base_height) <= robot.arm_reach
     useful = np.flatnonzero(reach_nodes.any(axis=1))
+    # one roadmap node per 0.25 m cell: candidate bases a few cm apart behave alike
+    _, first = np.unique(np.floor(nodes[useful] / 0.25).astype(int), axis=0, return_index=True)
+    useful = useful[np.sort(first)]
     columns = [np.asarray(x, dtype=float) for x in layout.positions] + [nodes[n] for n in useful]
     yaws = list(layout.yaws) + [0.0] * len(useful)
     reach = np.vstack([
@@ -500,12 +504,14 @@ def _fewest_bases(problem, options, chosen, layout, checks, verifier):
             if (c, int(i)) not in good and verifier is None:
                 good.add((c, int(i)))
     bad: set = set()
+    settled: set = set()  # bases whose every pair has been checked
     cached = {(member_of[i], i): checks[i][1] for i in checks if i in member_of}
     best = None
     # placed bases cost a little less: among equally small covers, keep the verified ones
     costs = np.ones(len(columns))
     costs[: len(layout.positions)] = 1.0 - 1e-3
-    for _ in range(40):
+    deadline = time.perf_counter() + 20.0
+    while time.perf_counter() < deadline:
         allowed = reach.copy()
         for c, i in bad:
             allowed[c, i] = False
@@ -515,34 +521,38 @@ def _fewest_bases(problem, options, chosen, layout, checks, verifier):
         picked = np.asarray(result.chosen, dtype=int)
         if len(result.uncoverable):
             break
+        failures = []
+        if verifier is not None:  # learn every pair of each picked base, so the next cover knows
+            for c in picked:
+                if c in settled:
+                    continue
+                settled.add(c)
+                for i in np.flatnonzero(allowed[c]):
+                    i = int(i)
+                    if (c, i) in good:
+                        continue
+                    j = int(chosen[i])
+                    check = verifier.check(
+                        j, columns[c], yaws[c], pool.positions[j], pool.directions[j], quick=True
+                    )
+                    if check.ok:
+                        good.add((c, i))
+                        cached[(c, i)] = check
+                    else:
+                        failures.append((c, i))
+        if failures:
+            bad.update(failures)
+            continue
         assign = {}
         for i in range(k):
             options_i = [c for c in picked if allowed[c, i]]
-            # prefer a pair known to pass, then the largest reach margin
             margin = lambda c, i=i: (
                 robot.arm_reach
                 - np.linalg.norm(  # noqa: E731
                     np.r_[columns[c], robot.arm_base_height] - targets[i]
                 )
             )
-            assign[i] = max(options_i, key=lambda c, i=i: ((c, i) in good, margin(c)))
-        failures = []
-        if verifier is not None:
-            for i, c in assign.items():
-                if (c, i) in good:
-                    continue
-                j = int(chosen[i])
-                check = verifier.check(
-                    j, columns[c], yaws[c], pool.positions[j], pool.directions[j], quick=True
-                )
-                if check.ok:
-                    good.add((c, i))
-                    cached[(c, i)] = check
-                else:
-                    failures.append((c, i))
-        if failures:
-            bad.update(failures)
-            continue
+            assign[i] = max(options_i, key=margin)
         best = (picked, assign)
         break
     if best is None or len(best[0]) >= len(layout.positions):
@@ -600,6 +610,7 @@ def _fewest_bases(problem, options, chosen, layout, checks, verifier):
         if verifier is not None:
             new_checks.update({i: (b, ch) for i, ch in group_checks.items()})
     new.merges += len(layout.positions) - len(new.positions)
+    new.before_cover = len(layout.positions)
     log.info(
         "bases: %d -> %d by a set cover of viewpoints by bases",
         len(layout.positions),
@@ -790,6 +801,7 @@ def _assemble(
                 "n_bases_clustering": layout.n_bases_clustering,
                 "placement_splits": layout.splits,
                 "placement_merges": layout.merges,
+                "n_bases_before_base_cover": layout.before_cover or len(layout.positions),
             },
             "linkage": None if layout.linkage is None else layout.linkage.tolist(),
         },

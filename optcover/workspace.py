@@ -76,6 +76,10 @@ class Footprint:
 def footprint(mesh, height: float) -> Footprint:
     """The part of ``mesh`` below ``height`` projected to the floor.
 
+    Every face with a vertex at ``z <= height`` is clipped to that half-space and projected; a face
+    that only touches the plane (a wall standing on the floor when ``height`` is 0, say) leaves a
+    segment or a point. Faces lying in the plane count in full.
+
     Parameters
     ----------
     mesh : trimesh.Trimesh
@@ -86,34 +90,61 @@ def footprint(mesh, height: float) -> Footprint:
     Footprint
     """
     import shapely
-    import trimesh
 
-    vertices = np.asarray(mesh.vertices, dtype=float)
-    faces = np.asarray(mesh.faces)
-    low = vertices[faces][:, :, 2].min(axis=1) <= height
+    tri = np.asarray(mesh.triangles, dtype=float)
+    z = tri[:, :, 2] if len(tri) else np.zeros((0, 3))
+    below = z <= height
+    low = below.any(axis=1)
     if not low.any():
         return Footprint(shapely.GeometryCollection(), np.zeros((0, 3, 2)), float(height))
-    sub_v, sub_f, *_ = trimesh.intersections.slice_faces_plane(
-        vertices, faces[low], plane_normal=[0.0, 0.0, -1.0], plane_origin=[0.0, 0.0, height]
-    )
-    if len(sub_f) == 0:
-        return Footprint(shapely.GeometryCollection(), np.zeros((0, 3, 2)), float(height))
-    tris = sub_v[sub_f][:, :, :2]
+    tris = _clip_below(tri[low], z[low], below[low], float(height))
     e1, e2 = tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0]
     area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
     scale = max(float(np.ptp(tris.reshape(-1, 2), axis=0).max()), 1e-9)
     flat = area > 1e-10 * scale**2
     geoms = list(shapely.polygons(tris[flat]))
     if (~flat).any():
-        # vertical walls project to segments: keep each as its longest edge
+        # vertical walls project to segments: keep each as its longest edge (a point if none)
         walls = tris[~flat]
         ends = np.stack([walls, np.roll(walls, -1, axis=1)], axis=2)  # (w, 3, 2, 2)
         lengths = np.linalg.norm(ends[:, :, 1] - ends[:, :, 0], axis=2)
         longest = ends[np.arange(len(walls)), lengths.argmax(axis=1)]
-        geoms += list(shapely.linestrings(longest))
+        line = lengths.max(axis=1) > 1e-12 * scale
+        geoms += list(shapely.linestrings(longest[line]))
+        geoms += list(shapely.points(longest[~line, 0]))
     geometry = shapely.union_all(geoms, grid_size=None)
     shapely.prepare(geometry)
     return Footprint(geometry, tris, float(height))
+
+
+def _clip_below(tri, z, below, height: float) -> np.ndarray:
+    """Faces clipped to ``z <= height``, projected to the floor and fanned into triangles.
+
+    ``tri`` (f, 3, 3) with at least one vertex below. A clipped triangle has 1 to 4 corners (1 or 2
+    when it only touches the plane: repeated corners make a degenerate triangle); returns (k, 2)
+    triangles (k, 3, 2).
+    """
+    coords, mask = [], []
+    for a in range(3):  # Sutherland-Hodgman against one plane: corners in order around the face
+        b = (a + 1) % 3
+        coords.append(tri[:, a, :2])
+        mask.append(below[:, a])
+        cross = below[:, a] != below[:, b]
+        dz = z[:, b] - z[:, a]
+        s = np.divide(height - z[:, a], dz, out=np.zeros_like(dz), where=cross)
+        coords.append(tri[:, a, :2] + s[:, None] * (tri[:, b, :2] - tri[:, a, :2]))
+        mask.append(cross)
+    coords = np.stack(coords, axis=1)  # (f, 6, 2)
+    mask = np.stack(mask, axis=1)
+    m = mask.sum(axis=1)  # 1..4 corners
+    order = np.argsort(~mask, axis=1, kind="stable")  # kept corners first, in order
+    poly = np.take_along_axis(coords, order[:, :, None], axis=1)[:, :4]
+    last = poly[np.arange(len(poly)), m - 1]
+    pad = np.arange(4)[None, :] >= m[:, None]
+    poly[pad] = np.repeat(last, (pad).sum(axis=1), axis=0)  # repeat the last corner
+    first = poly[:, [0, 1, 2]]
+    second = poly[m == 4][:, [0, 2, 3]]
+    return np.concatenate([first, second], axis=0)
 
 
 @dataclass(frozen=True)

@@ -404,7 +404,7 @@ def test_arm_below_the_floor_and_through_the_base(robot):
 
 def test_folded_arm_hits_the_base_body(robot):
     # the forearm folded down over the base body
-    q = np.array([0.0, -0.3, 2.6, 0.0, 1.57, 0.0])
+    q = np.array([0.0, 0.3, 2.0, 0.0, 1.57, 0.0])
     report = in_collision(robot, q, [0.0, 0.0], 0.0)
     assert report.collides
     assert any(what == "base_link" for _, what in report.contacts)
@@ -413,12 +413,12 @@ def test_folded_arm_hits_the_base_body(robot):
 
 def test_base_in_collision(robot):
     wall = trimesh.creation.box(extents=(0.2, 4.0, 2.0))
-    wall.apply_translation([0.58, 0.0, 1.0])  # its face at x = 0.48, the body's front at 0.5
+    wall.apply_translation([0.495, 0.0, 1.0])  # its face at x = 0.395, the body's front at 0.4
     structure = structure_bvh(wall)
     report = base_in_collision(robot, [0.0, 0.0], 0.0, structure)
     assert report.collides and ("base_link", "structure") in report.contacts
     assert not base_in_collision(robot, [-0.2, 0.0], 0.0, structure).collides
-    # turned by 90 degrees the wheels (y up to 0.46) face the wall
+    # turned by 90 degrees the wheels (y up to 0.39) face the wall
     assert not base_in_collision(robot, [0.0, 0.0], math.pi / 2, structure).collides
     assert base_in_collision(robot, [0.03, 0.0], math.pi / 2, structure).collides
     # a base standing inside a closed body collides although no surface touches it

@@ -7,20 +7,20 @@
   * Root link `base_link`: frame on the floor (z = 0) at the centre of the base, x forward, z up.
     The base moves as a rigid body, so every joint except the six arm joints is fixed:
     pinocchio.buildModelFromUrdf gives nq == nv == 6 (the arm).
-  * Base body: a 1.0 x 0.7 x 0.38 m box from z = 0.05 to z = 0.43 (its top is the `body_height` of
-    mm_ur5e.toml); four wheels of radius 0.125 m just outside its sides. The whole footprint
-    (x +-0.5, y +-0.46) lies in a disc of radius 0.68 m about the base centre.
-  * Arm: mounted at the base centre (x = y = 0). Its pedestal stands in a recess of the body top,
-    its mounting face at z = 0.3375 so that the shoulder (the intersection of the shoulder pan and
+  * Base body: a low 0.8 x 0.56 x 0.2 m box from z = 0.05 to z = 0.25 (its top is the `body_height`
+    of mm_ur5e.toml); four wheels of radius 0.125 m just outside its sides. The whole footprint
+    (x +-0.4, y +-0.39) lies in a disc of radius 0.56 m about the base centre. A low, compact body
+    leaves the arm room to reach down and out under a structure (an earlier 1.0 x 0.7 x 0.38 m body
+    made every camera pose below 0.4 m looking up collide with the body).
+  * Arm: mounted at the base centre (x = y = 0) on a pedestal (radius 0.08 m) rising from the body
+    top to its mounting face at z = 0.3375, so that the shoulder (the intersection of the shoulder pan and
     shoulder lift axes) is at z = 0.3375 + d1 = 0.5 m. The reach sphere therefore has its centre
     on the vertical through the base centre and does not depend on the base yaw.
     Kinematics are UR5e's nominal ones as in Universal Robots' ur_description
     (d1 0.1625, a2 -0.425, a3 -0.3922, d4 0.1333, d5 0.0997, d6 0.0996), with the same joint
     frames; the arm's base frame is turned by pi about z as in ur_description, so at q = 0 the
     arm stretches forward (+x of base_link). Joint limits: +-2 pi, elbow +-pi; velocity pi rad/s.
-  * Collision geometry: primitives only (boxes and cylinders) sized like the UR5e links. The
-    pedestal and the shoulder stand in the recess of the base body; optcover does not check them
-    against the body box (the box is the body's envelope).
+  * Collision geometry: primitives only (boxes and cylinders) sized like the UR5e links.
   * Camera: a 0.10 x 0.04 x 0.03 m body on the flange (tool0), and `camera_optical_frame` 3.5 cm
     beyond the flange whose z axis is the optical axis, looking out of the flange.
   No mesh files: visual geometry is omitted.
@@ -30,8 +30,12 @@
   <!-- ===================== mobile base ===================== -->
   <link name="base_link">
     <collision name="base_body">
-      <origin xyz="0 0 0.24" rpy="0 0 0"/>
-      <geometry><box size="1.0 0.7 0.38"/></geometry>
+      <origin xyz="0 0 0.15" rpy="0 0 0"/>
+      <geometry><box size="0.8 0.56 0.2"/></geometry>
+    </collision>
+    <collision name="arm_pedestal">
+      <origin xyz="0 0 0.29375" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.08" length="0.0875"/></geometry>
     </collision>
   </link>
 
@@ -44,7 +48,7 @@
   <joint name="front_left_wheel_joint" type="fixed">
     <parent link="base_link"/>
     <child link="front_left_wheel_link"/>
-    <origin xyz="0.32 0.41 0.125" rpy="0 0 0"/>
+    <origin xyz="0.26 0.34 0.125" rpy="0 0 0"/>
   </joint>
 
   <link name="front_right_wheel_link">
@@ -56,7 +60,7 @@
   <joint name="front_right_wheel_joint" type="fixed">
     <parent link="base_link"/>
     <child link="front_right_wheel_link"/>
-    <origin xyz="0.32 -0.41 0.125" rpy="0 0 0"/>
+    <origin xyz="0.26 -0.34 0.125" rpy="0 0 0"/>
   </joint>
 
   <link name="rear_left_wheel_link">
@@ -68,7 +72,7 @@
   <joint name="rear_left_wheel_joint" type="fixed">
     <parent link="base_link"/>
     <child link="rear_left_wheel_link"/>
-    <origin xyz="-0.32 0.41 0.125" rpy="0 0 0"/>
+    <origin xyz="-0.26 0.34 0.125" rpy="0 0 0"/>
   </joint>
 
   <link name="rear_right_wheel_link">
@@ -80,7 +84,7 @@
   <joint name="rear_right_wheel_joint" type="fixed">
     <parent link="base_link"/>
     <child link="rear_right_wheel_link"/>
-    <origin xyz="-0.32 -0.41 0.125" rpy="0 0 0"/>
+    <origin xyz="-0.26 -0.34 0.125" rpy="0 0 0"/>
   </joint>
 
   <!-- ===================== UR5e arm ===================== -->
