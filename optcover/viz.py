@@ -66,12 +66,21 @@ def plot_3d(plan, mesh, path: str | Path, face_index=None) -> Path:
     if route:
         r = np.array(route)
         ax.plot(r[:, 0], r[:, 1], np.zeros(len(r)), "k--", lw=1)
-    lo, hi = mesh.bounds
-    span = (hi - lo).max() / 2 + d["sensor"]["d_max"] * 0.6
-    mid = (hi + lo) / 2
-    ax.set_xlim(mid[0] - span, mid[0] + span)
-    ax.set_ylim(mid[1] - span, mid[1] + span)
-    ax.set_zlim(0, 2 * span)
+    extent = [np.asarray(mesh.bounds)]
+    if d["viewpoints"]:
+        extent.append(np.array([pos.min(axis=0), pos.max(axis=0)]))
+    for b in d["bases"]:
+        extent.append(np.array([[*b["position"], 0.0]] * 2))
+    box = np.vstack(extent)
+    lo, hi = box.min(axis=0), box.max(axis=0)
+    lo[2] = 0.0
+    pad = 0.05 * (hi - lo).max()
+    lo, hi = lo - pad, hi + pad
+    lo[2] = 0.0
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_zlim(lo[2], hi[2])
+    ax.set_box_aspect(hi - lo)  # equal scale on every axis
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
