@@ -165,6 +165,8 @@ class Verifier:
                 + ", ".join(sorted({f"{a} with {b}" for a, b in report.contacts})[:3])
                 + ")"
             )
+        elif not ik.ok:
+            reason = "no IK solution within the joint limits"
         else:
             reason = ""
         result = ViewpointCheck(
