@@ -475,7 +475,7 @@ def _rank(cands, dirs, seed, local, covered, points, normals, sensor, caster, fe
     to_center = center - points[targets]
     reach_ok = np.linalg.norm(to_center, axis=1) <= sensor.d_max + rho
     facing_ok = np.einsum("ij,ij->i", normals[targets], to_center) + rho > 0
-    targets = targets[reach_ok & facing_ok]
+    targets = np.union1d(targets[reach_ok & facing_ok], [seed])  # the seed always counts
     r_all, k_all = geometric_pairs(
         cands, dirs, points[targets], normals[targets], sensor, exact=False
     )
