@@ -170,6 +170,7 @@ def solve_problem(problem: Problem, strategy: str | None = None, *, time_limit=N
     builder = problem.builder.fork() if verifier is not None and problem.builder else None
     homes: dict[int, tuple] = {}  # candidate -> a base pose from which it was verified
     reseeded = np.zeros(pool.matrix.shape[1], dtype=bool)
+    budget = [_RESEED_SECONDS]  # seconds left for sampling again, over all rounds
     allowed = np.ones(pool.matrix.shape[0], dtype=bool)
     dropped: dict[int, str] = {}
     rounds = 0
@@ -200,7 +201,7 @@ def solve_problem(problem: Problem, strategy: str | None = None, *, time_limit=N
         if new:
             allowed[new] = False
             if builder is not None:
-                pool, allowed = _reseed(builder, verifier, pool, allowed, reseeded, homes)
+                pool, allowed = _reseed(builder, verifier, pool, allowed, reseeded, homes, budget)
         timings["verify"] += time.perf_counter() - t0
         if not new:
             break
@@ -236,7 +237,7 @@ def replace_pool(problem: Problem, pool) -> Problem:
     return problem if pool is problem.pool else dataclasses.replace(problem, pool=pool)
 
 
-def _reseed(builder, verifier, pool, allowed, reseeded, homes):
+def _reseed(builder, verifier, pool, allowed, reseeded, homes, budget):
     """Sample again, once each, around points that lost every candidate to failed robot checks.
 
     New candidates are kept only if the robot, standing behind them on free floor, reaches them
@@ -262,13 +263,19 @@ def _reseed(builder, verifier, pool, allowed, reseeded, homes):
 
     covered = alive.copy()
     order = builder.rng.permutation(lost)
+    start = time.perf_counter()
     for s in order:
         if covered[s]:
             continue
+        if budget[0] - (time.perf_counter() - start) <= 0:
+            log.info("repair: reseeding budget of %.0f s spent; %d points left", _RESEED_SECONDS,
+                     int((~covered[order]).sum()))  # fmt: skip
+            break
         reseeded[s] = True
         for j in builder.seed(int(s), covered=covered, accept=accept, keep=2):
             covered[builder.cols[j]] = True
             homes[j] = found[tuple(builder.positions[j])]
+    budget[0] -= time.perf_counter() - start
     grown = builder.pool()
     if grown.matrix.shape[0] == m.shape[0]:
         return pool, allowed
@@ -290,6 +297,9 @@ def _keep_reasons(grown, pool):
 
 
 _MAX_ROUNDS = 25
+#: Seconds the repair loop may spend, over all rounds, sampling robot-verified candidates for points
+#: that lost theirs (points left then are reported uncoverable, with the reason).
+_RESEED_SECONDS = 60.0
 
 
 def _check_cover(matrix, rows, chosen, strategy) -> None:
