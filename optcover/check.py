@@ -385,7 +385,12 @@ def _parse(plan: dict, t: _Tally) -> _Plan:
     # mesh
     mesh = plan.get("mesh")
     if isinstance(mesh, dict):
-        path = need(mesh, "path", "mesh", str)
+        # a plan of an in-memory mesh has no file: path and sha256 are null (give the mesh to check)
+        path = (
+            mesh.get("path")
+            if mesh.get("path") is None and "path" in mesh
+            else need(mesh, "path", "mesh", str)
+        )
         p.mesh_path = path
         n_faces = need(mesh, "n_faces", "mesh")
         if n_faces is not None and t.check(
@@ -393,7 +398,10 @@ def _parse(plan: dict, t: _Tally) -> _Plan:
             f"mesh.n_faces must be a positive integer, got {n_faces!r}",
         ):
             p.n_faces = n_faces
-        sha = need(mesh, "sha256", "mesh", str)
+        sha = (
+            None if mesh.get("sha256") is None and "sha256" in mesh
+            else need(mesh, "sha256", "mesh", str)
+        )  # fmt: skip
         if sha is not None and t.check(
             len(sha) == 64 and all(ch in "0123456789abcdefABCDEF" for ch in sha),
             f"mesh.sha256 is not 64 hex digits: {sha!r}",

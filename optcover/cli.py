@@ -145,6 +145,12 @@ def cmd_plan(args) -> int:
     options, mesh, scale = _options(args)
     _check_strategy(options.strategy)
     out = Path(args.out)
+    try:  # fail before the work, not after it
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OptcoverError(
+            f"cannot use {out} as the output folder: {exc.strerror or exc}"
+        ) from None
     progress = _Progress(not args.no_progress)
     t0 = time.perf_counter()
     try:
@@ -219,7 +225,7 @@ def cmd_compare(args) -> int:
         f"{'strategy':<14} {'viewpoints':>10} {'lower bound':>12} {'gap %':>7} {'status':>10} {'time s':>8}"
     )
     for name in cover.strategies():
-        r = cover.solve(m, strategy=name, time_limit=args.time_limit, seed=options.seed)
+        r = cover.solve(m, strategy=name, time_limit=options.time_limit, seed=options.seed)
         print(
             f"{name:<14} {r.objective:>10g} {r.lower_bound:>12g} {100 * r.gap:>7.1f} "
             f"{r.status:>10} {r.time_s:>8.2f}"

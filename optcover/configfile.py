@@ -94,6 +94,8 @@ def load_config(path: str | Path) -> tuple[cfg.PlannerOptions, dict]:
         text = path.read_text()
     except OSError as exc:
         raise ConfigError(f"cannot read config {path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path} is not a text file (TOML or plan.json)") from None
     if path.suffix.lower() == ".json":
         try:
             plan = json.loads(text)

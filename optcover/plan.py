@@ -216,7 +216,7 @@ def _plain(obj):
     if isinstance(obj, np.ndarray):
         return _plain(obj.tolist())
     if isinstance(obj, np.generic):
-        return obj.item()
+        return _plain(obj.item())
     if isinstance(obj, float) and not np.isfinite(obj):
         return None
     return obj

@@ -170,10 +170,11 @@ def solve_problem(problem: Problem, strategy: str | None = None, *, time_limit=N
     builder = problem.builder.fork() if verifier is not None and problem.builder else None
     homes: dict[int, tuple] = {}  # candidate -> a base pose from which it was verified
     reseeded = np.zeros(pool.matrix.shape[1], dtype=bool)
-    budget = [_RESEED_SECONDS]  # seconds left for sampling again, over all rounds
+    budget = [_RESEED_CHECKS]  # robot checks left for sampling again, over all rounds
     allowed = np.ones(pool.matrix.shape[0], dtype=bool)
     dropped: dict[int, str] = {}
     rounds = 0
+    capped = False
     while True:
         rounds += 1
         t0 = time.perf_counter()
@@ -211,6 +212,7 @@ def solve_problem(problem: Problem, strategy: str | None = None, *, time_limit=N
                 "repair loop stopped after %d rounds; failing viewpoints are left out", rounds
             )
             layout, checks = _without_failed(layout, chosen, dropped, checks)
+            capped = True
             break
 
     if len(layout.positions) > 1:
@@ -225,9 +227,12 @@ def solve_problem(problem: Problem, strategy: str | None = None, *, time_limit=N
     timings["route"] = time.perf_counter() - t0
     timings["total"] = sum(v for k, v in timings.items() if k != "total")
     problem = replace_pool(problem, pool)
-    return _assemble(
+    plan = _assemble(
         problem, options, result, chosen, layout, checks, route, dropped, rounds, timings, verifier
     )
+    if capped:
+        plan.extra["verification"]["stopped_after_rounds"] = rounds
+    return plan
 
 
 def replace_pool(problem: Problem, pool) -> Problem:
@@ -263,19 +268,19 @@ def _reseed(builder, verifier, pool, allowed, reseeded, homes, budget):
 
     covered = alive.copy()
     order = builder.rng.permutation(lost)
-    start = time.perf_counter()
+    start = verifier.n_checks
     for s in order:
         if covered[s]:
             continue
-        if budget[0] - (time.perf_counter() - start) <= 0:
-            log.info("repair: reseeding budget of %.0f s spent; %d points left", _RESEED_SECONDS,
-                     int((~covered[order]).sum()))  # fmt: skip
+        if budget[0] - (verifier.n_checks - start) <= 0:
+            log.info("repair: reseeding budget of %d robot checks spent; %d points left",
+                     _RESEED_CHECKS, int((~covered[order]).sum()))  # fmt: skip
             break
         reseeded[s] = True
         for j in builder.seed(int(s), covered=covered, accept=accept, keep=2):
             covered[builder.cols[j]] = True
             homes[j] = found[tuple(builder.positions[j])]
-    budget[0] -= time.perf_counter() - start
+    budget[0] -= verifier.n_checks - start
     grown = builder.pool()
     if grown.matrix.shape[0] == m.shape[0]:
         return pool, allowed
@@ -296,10 +301,14 @@ def _keep_reasons(grown, pool):
     return dataclasses.replace(grown, reasons=merged)
 
 
-_MAX_ROUNDS = 25
-#: Seconds the repair loop may spend, over all rounds, sampling robot-verified candidates for points
-#: that lost theirs (points left then are reported uncoverable, with the reason).
-_RESEED_SECONDS = 60.0
+#: Safety cap on repair rounds (each drops at least one candidate and points are reseeded once, so
+#: the loop ends anyway).
+_MAX_ROUNDS = 200
+#: Robot checks the repair loop may spend, over all rounds, on sampling verified candidates for
+#: points that lost theirs (a work limit, not a clock, so the same seed gives the same plan anywhere).
+_RESEED_CHECKS = 6000
+#: Rounds of the set cover of viewpoints by verified bases.
+_BASE_COVER_ROUNDS = 150
 
 
 def _check_cover(matrix, rows, chosen, strategy) -> None:
@@ -397,8 +406,32 @@ def _verifier(problem, options):
     from .robot import load_robot_spec
     from .verify import Verifier
 
-    spec = load_robot_spec(options.robot.spec)
+    robot = options.robot
+    spec = load_robot_spec(robot.spec)
+    for name, given, model in (
+        ("urdf", robot.urdf and str(Path(robot.urdf).resolve()), str(spec.urdf)),
+        ("camera_frame", robot.camera_frame, spec.camera_frame),
+        ("optical_axis", robot.optical_axis, spec.optical_axis),
+    ):
+        if given and given != model:
+            raise ConfigError(
+                f"robot {name} {given!r} differs from the robot config's {model!r}: choose the robot "
+                "with --robot TOML (robot.spec), which names its URDF, camera frame and optical axis"
+            )
     verifier = Verifier(spec, problem.surface.mesh, seed=options.seed)
+    model = verifier.params
+    if abs(model.arm_base_height - robot.arm_base_height) > 1e-3:
+        log.warning(
+            "the robot model's shoulder is %.3f m high, the options say %.3f m: planning with the "
+            "options; IK verifies every viewpoint", model.arm_base_height, robot.arm_base_height,
+        )  # fmt: skip
+    if robot.arm_reach > model.arm_reach + 1e-9:
+        log.warning(
+            "arm_reach %.3f m exceeds the %.3f m the robot model reaches reliably: expect viewpoints "
+            "to fail IK", robot.arm_reach, model.arm_reach,
+        )  # fmt: skip
+    # the planner's geometry (reach, shoulder) is the options' everywhere, so plans re-check
+    verifier.use_params(robot)
     verifier.footprint = problem.footprint
     return verifier
 
@@ -411,8 +444,7 @@ def _verify(verifier, pool, chosen, layout, homes=None):
     Returns the passing checks, ``{index into chosen: (base, ViewpointCheck)}``, and the reason of each
     viewpoint that no base serves, ``{index into chosen: reason}``.
     """
-    params = verifier.params
-    reach, height = params.arm_reach, params.arm_base_height
+    reach, height = verifier.params.arm_reach, verifier.params.arm_base_height
     checks: dict[int, tuple[int, object]] = {}
     failed: dict[int, str] = {}
     home_of = {}
@@ -485,11 +517,7 @@ def _fewest_bases(problem, options, chosen, layout, checks, verifier):
     from .bases import placement
 
     pool, robot = problem.pool, options.robot
-    if verifier is not None:
-        robot = cfg.replace(robot, arm_reach=verifier.params.arm_reach,
-                            arm_base_height=verifier.params.arm_base_height)  # fmt: skip
     targets = pool.positions[chosen]
-    k = len(chosen)
     member_of = {int(i): b for b, m in enumerate(layout.members) for i in m}
     nodes = problem.roadmap.nodes
     reach_nodes = clustering.arm_distances(nodes, targets, robot.arm_base_height) <= robot.arm_reach
@@ -506,13 +534,14 @@ def _fewest_bases(problem, options, chosen, layout, checks, verifier):
     ])  # fmt: skip
     for c in range(len(layout.positions), len(columns)):
         yaws[c] = clustering.heading(columns[c], targets[reach[c]])
-    good = {(member_of[i], i) for i in range(k) if i in member_of}  # verified already
+    good = {(b, i) for i, b in member_of.items()}  # verified already
     for c, i in good:  # a base serves its own viewpoints, whatever rounding says
         reach[c, i] = True
     for c in range(len(layout.positions)):
         for i in np.flatnonzero(reach[c]):
             if (c, int(i)) not in good and verifier is None:
                 good.add((c, int(i)))
+    alive = np.array(sorted(member_of), dtype=int)  # viewpoints still in the plan
     bad: set = set()
     settled: set = set()  # bases whose every pair has been checked
     cached = {(member_of[i], i): checks[i][1] for i in checks if i in member_of}
@@ -520,13 +549,12 @@ def _fewest_bases(problem, options, chosen, layout, checks, verifier):
     # placed bases cost a little less: among equally small covers, keep the verified ones
     costs = np.ones(len(columns))
     costs[: len(layout.positions)] = 1.0 - 1e-3
-    deadline = time.perf_counter() + 20.0
-    while time.perf_counter() < deadline:
+    for _ in range(_BASE_COVER_ROUNDS):
         allowed = reach.copy()
         for c, i in bad:
             allowed[c, i] = False
         result = cover.solve(
-            sparse.csr_matrix(allowed), strategy="ilp", costs=costs, time_limit=10.0
+            sparse.csr_matrix(allowed[:, alive]), strategy="ilp", costs=costs, time_limit=10.0
         )
         picked = np.asarray(result.chosen, dtype=int)
         if len(result.uncoverable):
@@ -537,7 +565,7 @@ def _fewest_bases(problem, options, chosen, layout, checks, verifier):
                 if c in settled:
                     continue
                 settled.add(c)
-                for i in np.flatnonzero(allowed[c]):
+                for i in alive[allowed[c, alive]]:
                     i = int(i)
                     if (c, i) in good:
                         continue
@@ -554,15 +582,13 @@ def _fewest_bases(problem, options, chosen, layout, checks, verifier):
             bad.update(failures)
             continue
         assign = {}
-        for i in range(k):
-            options_i = [c for c in picked if allowed[c, i]]
-            margin = lambda c, i=i: (
-                robot.arm_reach
-                - np.linalg.norm(  # noqa: E731
-                    np.r_[columns[c], robot.arm_base_height] - targets[i]
-                )
-            )
-            assign[i] = max(options_i, key=margin)
+        for i in alive:
+            served = [c for c in picked if allowed[c, i]]
+            gaps = [
+                np.linalg.norm(np.r_[columns[c], robot.arm_base_height] - targets[i])
+                for c in served
+            ]
+            assign[int(i)] = served[int(np.argmin(gaps))]  # the largest reach margin
         best = (picked, assign)
         break
     if best is None or len(best[0]) >= len(layout.positions):
@@ -709,12 +735,15 @@ def _assemble(
                     extra=extra,
                 )
             )
+        shoulder = np.r_[layout.positions[k], options.robot.arm_base_height]
+        served = pool.positions[chosen[np.asarray(members, dtype=int)]]
+        margin = options.robot.arm_reach - np.linalg.norm(served - shoulder, axis=1).max()
         bases.append(
             Base(
                 position=tuple(layout.positions[k]),
                 yaw=float(layout.yaws[k]),
                 viewpoints=tuple(range(first, len(viewpoints))),
-                margin=float(layout.margins[k]),
+                margin=float(margin),
                 extra={"status": layout.statuses[k], "clearance_m": float(layout.clearances[k])},
             )
         )
@@ -840,8 +869,15 @@ def _lost_reasons(pool, dropped, uncoverable, pool_reason) -> dict:
             continue
         rows = m.indices[m.indptr[i] : m.indptr[i + 1]]
         why = [dropped[int(j)] for j in rows if int(j) in dropped]
-        if why:
-            out[i] = "every camera position that sees it failed robot checks: " + _short(why[0])
+        if why and len(why) == len(rows):
+            kind = (
+                "was unreachable"
+                if why[0].startswith("no base position")
+                else "failed robot checks"
+            )
+            out[i] = f"every camera position that sees it {kind}: " + _short(why[0])
+        elif why:
+            out[i] = "the repair loop stopped before covering it again"
     return out
 
 

@@ -401,8 +401,16 @@ def build_pool(surface, roadmap, options: PlannerOptions, rng, caster=None, prog
     return PoolBuilder(surface, roadmap, options, rng, caster).run(progress)
 
 
+#: Filters in the order a sample meets them: the reason kept is the furthest any sample got.
+_STAGES = ("height", "reach", "inside")
+
+
 def _draw(point, normal, sensor, options, feasible, rng, max_rounds: int = 4):
-    """Up to ``options.samples`` feasible cone samples (at most ``max_rounds`` draws of that many)."""
+    """Up to ``options.samples`` feasible cone samples (at most ``max_rounds`` draws of that many).
+
+    Returns the samples, the reason none passed (the furthest filter any sample reached, over all
+    draws), and the number drawn.
+    """
     mu = options.samples
     kept, why, drawn = [], "height", 0
     for _ in range(max_rounds):
@@ -410,10 +418,10 @@ def _draw(point, normal, sensor, options, feasible, rng, max_rounds: int = 4):
         drawn += mu
         if len(got):
             kept.append(got)
-        elif not kept:
+        elif _STAGES.index(reason) > _STAGES.index(why):
             why = reason
         if sum(len(k) for k in kept) >= mu or (
-            not kept and reason == "height" and _out_of_band(point, normal, sensor, options)
+            not kept and why == "height" and _out_of_band(point, normal, sensor, options)
         ):
             break
     if not kept:

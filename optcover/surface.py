@@ -217,13 +217,14 @@ def validate_mesh(mesh, scale: float = 1.0, name: str = "mesh"):
     clean = trimesh.Trimesh(scaled, faces, process=True, validate=False)
     if len(clean.faces) != len(faces):  # pragma: no cover - process=True keeps faces
         raise MeshError(f"{name}: faces changed while merging vertices")
-    kept = np.flatnonzero(clean.nondegenerate_faces(height=1e-9 * max(clean.scale, 1e-12)))
+    kept = np.flatnonzero(nondegenerate(clean))
     if len(kept) == 0:
-        raise MeshError(f"{name}: all {len(faces)} faces are degenerate (zero area)")
+        raise MeshError(f"{name}: all {len(faces)} faces are degenerate (zero area or slivers)")
     if len(kept) < len(faces):
         log.warning(
-            "%s: dropped %d degenerate faces of %d", name, len(faces) - len(kept), len(faces)
-        )
+            "%s: dropped %d degenerate faces (zero area or slivers) of %d",
+            name, len(faces) - len(kept), len(faces),
+        )  # fmt: skip
         clean.update_faces(kept)
         clean.remove_unreferenced_vertices()
     if not clean.is_watertight:
@@ -231,12 +232,47 @@ def validate_mesh(mesh, scale: float = 1.0, name: str = "mesh"):
     return clean, kept, len(faces)
 
 
-def closed_bodies(mesh) -> tuple:
+#: A face whose height (twice its area over its longest edge) is below this fraction of its longest
+#: edge is a sliver: its normal is rounding noise, and closest-point tests on it are unstable.
+SLIVER_RATIO = 1e-5
+
+
+def nondegenerate(mesh) -> np.ndarray:
+    """Mask of the faces that are neither of zero area nor slivers (see :data:`SLIVER_RATIO`)."""
+    tris = np.asarray(mesh.triangles, dtype=float)
+    longest = np.linalg.norm(tris - np.roll(tris, 1, axis=1), axis=2).max(axis=1)
+    cross = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+    height = np.divide(
+        np.linalg.norm(cross, axis=1), longest, out=np.zeros(len(tris)), where=longest > 0
+    )
+    floor = 1e-9 * max(float(mesh.scale), 1e-12)
+    return (height > floor) & (height > SLIVER_RATIO * longest)
+
+
+def closed_bodies(mesh, parts=None) -> tuple:
     """The watertight connected components of ``mesh`` (possibly overlapping bodies)."""
     if mesh.is_watertight:
         return (mesh,)
-    parts = mesh.split(only_watertight=False)
-    return tuple(p for p in parts if p.is_watertight and p.volume > 0)
+    parts = _closed_parts(mesh) if parts is None else parts
+    return tuple(p for p, volume in parts if volume > 0)
+
+
+def _closed_parts(mesh) -> list:
+    """``(part, signed volume)`` of each watertight connected component of ``mesh``."""
+    parts = [mesh] if mesh.is_watertight else mesh.split(only_watertight=False)
+    with np.errstate(all="ignore"):  # a flat closed part (two faces back to back) has no volume
+        return [(p, float(p.volume)) for p in parts if p.is_watertight]
+
+
+def _warn_inside_out(parts, name) -> None:
+    """Log closed parts whose faces point inwards: their points face into the solid, unseen."""
+    inverted = [p for p, volume in parts if volume < 0]
+    if inverted:
+        log.warning(
+            "%s: %d closed part(s) with %d faces are inside out (normals point inwards): no camera "
+            "outside can see them; fix the mesh's face winding",
+            name, len(inverted), sum(len(p.faces) for p in inverted),
+        )  # fmt: skip
 
 
 def subdivided_faces(mesh, max_edge: float) -> float:
@@ -329,6 +365,8 @@ def load_surface(path: str | Path | None = None, *, mesh=None, scale: float = 1.
                 f"points (at most {MAX_POINTS} allowed): pass a larger max_edge, or check the "
                 "mesh's units (--scale)"
             )
+    parts = _closed_parts(clean)
+    _warn_inside_out(parts, name or "mesh")
     points, normals, areas, face_index = inspection_points(clean, max_edge=max_edge)
     log.info("%s: %d faces, %d inspection points", name or "mesh", len(clean.faces), len(points))
     return Surface(
@@ -341,6 +379,6 @@ def load_surface(path: str | Path | None = None, *, mesh=None, scale: float = 1.
         path=name,
         sha256=sha,
         scale=float(scale),
-        closed_bodies=closed_bodies(clean),
+        closed_bodies=closed_bodies(clean, parts),
         n_source_faces=n_source,
     )

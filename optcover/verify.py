@@ -111,12 +111,16 @@ class Verifier:
 
     @property
     def params(self):
-        """The robot's reach and shoulder height as derived from its model."""
+        """Reach and shoulder height used for geometry (the model's, unless :meth:`use_params`)."""
         if self._params is None:
             from .robot import robot_params
 
             self._params = robot_params(self.spec, self.model)
         return self._params
+
+    def use_params(self, params) -> None:
+        """Use these reach and shoulder numbers (``RobotParams``) for geometric pre-checks."""
+        self._params = params
 
     def base_clear(self, base_xy, yaw) -> bool:
         """Whether the base alone (body, wheels) is clear of the structure at this pose."""

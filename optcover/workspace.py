@@ -73,6 +73,11 @@ class Footprint:
         return shapely.distance(self.geometry, lines)
 
 
+#: Half-width given to walls seen edge-on (segments) and to faces that touch the cut plane at a point,
+#: as a fraction of the structure's extent.
+WALL_WIDTH = 1e-7
+
+
 def footprint(mesh, height: float) -> Footprint:
     """The part of ``mesh`` below ``height`` projected to the floor.
 
@@ -102,7 +107,7 @@ def footprint(mesh, height: float) -> Footprint:
     area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
     scale = max(float(np.ptp(tris.reshape(-1, 2), axis=0).max()), 1e-9)
     flat = area > 1e-10 * scale**2
-    geoms = list(shapely.polygons(tris[flat]))
+    geometry = shapely.union_all(shapely.polygons(tris[flat]), grid_size=None)
     if (~flat).any():
         # vertical walls project to segments: keep each as its longest edge (a point if none)
         walls = tris[~flat]
@@ -110,11 +115,31 @@ def footprint(mesh, height: float) -> Footprint:
         lengths = np.linalg.norm(ends[:, :, 1] - ends[:, :, 0], axis=2)
         longest = ends[np.arange(len(walls)), lengths.argmax(axis=1)]
         line = lengths.max(axis=1) > 1e-12 * scale
-        geoms += list(shapely.linestrings(longest[line]))
-        geoms += list(shapely.points(longest[~line, 0]))
-    geometry = shapely.union_all(geoms, grid_size=None)
+        thin = np.concatenate(
+            [shapely.linestrings(longest[line]), shapely.points(longest[~line, 0])]
+        )
+        thin = thin[~shapely.covers(geometry, thin)]
+        if len(thin):
+            # a hair's width makes them polygons: the footprint stays a (Multi)Polygon, whose
+            # boundary placement needs (a mixed GeometryCollection has none); clearances shrink
+            # by the width
+            extent = max(float(np.ptp(tri.reshape(-1, 3), axis=0).max()), 1e-6)
+            wide = shapely.buffer(thin, WALL_WIDTH * extent, quad_segs=2)
+            geometry = _fill_slits(shapely.union_all([geometry, *wide]), extent)
     shapely.prepare(geometry)
     return Footprint(geometry, tris, float(height))
+
+
+def _fill_slits(geometry, scale: float):
+    """``geometry`` without the hairline holes that unions of buffered walls leave."""
+    import shapely
+
+    def fill(poly):
+        keep = [r for r in poly.interiors if shapely.Polygon(r).area > 1e-5 * scale**2]
+        return shapely.Polygon(poly.exterior, keep)
+
+    parts = [fill(p) for p in shapely.get_parts(geometry) if isinstance(p, shapely.Polygon)]
+    return shapely.union_all(parts)
 
 
 def _clip_below(tri, z, below, height: float) -> np.ndarray:
