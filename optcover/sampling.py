@@ -190,16 +190,30 @@ def surface_distance_at_least(mesh, positions, distance: float) -> np.ndarray:
         tris = np.asarray(mesh.triangles, dtype=float)
         centers = tris.mean(axis=1)
         radii = np.linalg.norm(tris - centers[:, None], axis=2).max(axis=1)
-        cache = (cKDTree(centers), radii, tris)
+        # faces in groups of similar size, one KD-tree each: a few huge faces must not widen the
+        # search around every position
+        bounds = np.unique(np.quantile(radii, [0.5, 0.9, 0.99, 1.0]))
+        groups, lo = [], -1.0
+        for hi in bounds:
+            idx = np.flatnonzero((radii > lo) & (radii <= hi))
+            if len(idx):
+                groups.append((cKDTree(centers[idx]), idx, float(radii[idx].max())))
+            lo = hi
+        cache = (groups, radii, tris, centers)
         mesh._cache.cache["optcover_face_tree"] = cache
-    tree, radii, tris = cache
-    near = tree.query_ball_point(positions, distance + radii.max())
+    groups, radii, tris, centers = cache
+    positions = np.asarray(positions, dtype=float)
+    near = [[] for _ in range(len(positions))]
+    for tree, idx, rmax in groups:
+        for i, found in enumerate(tree.query_ball_point(positions, distance + rmax)):
+            if found:
+                near[i].append(idx[found])
     ok = np.ones(len(positions), dtype=bool)
-    for i, faces in enumerate(near):
-        if not faces:
+    for i, parts in enumerate(near):
+        if not parts:
             continue
-        faces = np.asarray(faces)
-        d_center = np.linalg.norm(tree.data[faces] - positions[i], axis=1)
+        faces = np.concatenate(parts)
+        d_center = np.linalg.norm(centers[faces] - positions[i], axis=1)
         faces = faces[d_center - radii[faces] < distance]
         if len(faces) == 0:
             continue
