@@ -105,6 +105,8 @@ def load_config(path: str | Path) -> tuple[cfg.PlannerOptions, dict]:
             raise ConfigError(f"{path} is not a plan with recorded options")
         options, run = options_from_mapping(plan["options"], where=str(path))
         mesh = plan.get("mesh") or {}
+        if not isinstance(mesh, dict):
+            raise ConfigError(f"{path}: 'mesh' must be an object, got {type(mesh).__name__}")
         if mesh.get("path"):
             run.setdefault("mesh", mesh["path"])
         if mesh.get("scale") is not None:

@@ -349,7 +349,7 @@ def load_surface(path: str | Path | None = None, *, mesh=None, scale: float = 1.
     if path is not None:
         clean, kept, n_source = load_mesh(path, scale=scale)
         sha = file_sha256(path)
-        name = str(path)
+        name = str(Path(path).resolve())  # absolute: a plan must point at its mesh from anywhere
     else:
         clean, kept, n_source = validate_mesh(mesh, scale=scale)
         sha, name = None, None
