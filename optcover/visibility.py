@@ -62,7 +62,18 @@ class RayCaster:
                 "Embree is not available (install embreex): trimesh's pure-Python ray engine is "
                 "orders of magnitude slower"
             )
-        self._intersector = self.mesh.ray
+        # trimesh's intersects_first rounds ray origins to float32 in the mesh's own frame (before
+        # its Embree wrapper shifts and scales them): far from the origin (site coordinates) that
+        # moves a camera by 0.1 mm at 2.5 km, and grazing rays then miss occluders near their
+        # edges. Cast in a frame centred on the structure instead.
+        centre = np.asarray(self.mesh.bounds, dtype=float).mean(axis=0)
+        if np.abs(centre).max() > max(float(self.mesh.scale), 1e-9):
+            self._shift = centre
+            local = trimesh.Trimesh(self.mesh.vertices - centre, self.mesh.faces, process=False)
+            self._intersector = local.ray
+        else:
+            self._shift = np.zeros(3)
+            self._intersector = self.mesh.ray
         tris = np.asarray(self.mesh.triangles, dtype=float)
         self._v0 = tris[:, 0]
         self._fn = np.asarray(self.mesh.face_normals, dtype=float)
@@ -94,7 +105,7 @@ class RayCaster:
         dist = np.linalg.norm(delta, axis=1)
         dirs = delta / dist[:, None]
         t0 = time.perf_counter()
-        hit = self._intersector.intersects_first(origins, dirs)
+        hit = self._intersector.intersects_first(origins - self._shift, dirs)
         self.ray_seconds += time.perf_counter() - t0
         self.n_rays += len(origins)
         if self.record:  # for benchmarks: the same rays can be cast again alone

@@ -103,6 +103,9 @@ def footprint(mesh, height: float) -> Footprint:
     if not low.any():
         return Footprint(shapely.GeometryCollection(), np.zeros((0, 3, 2)), float(height))
     tris = _clip_below(tri[low], z[low], below[low], float(height))
+    # flush specks (a cut at a height of 1e-200, say): GEOS divides by their underflowing squares
+    extent = max(float(np.abs(tri).max()), 1e-6)
+    tris[np.abs(tris) < 1e-12 * extent] = 0.0
     e1, e2 = tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0]
     area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
     scale = max(float(np.ptp(tris.reshape(-1, 2), axis=0).max()), 1e-9)

@@ -423,3 +423,28 @@ def test_bad_mesh_real_stderr_is_one_line(name, bad_dir, tmp_path):
 def test_every_library_error_is_an_optcover_error():
     assert issubclass(MeshError, OptcoverError) and issubclass(ConfigError, OptcoverError)
     assert issubclass(OptcoverError, ValueError)
+
+
+def test_inside_out_structure_is_named(tmp_path, caplog):
+    """Faces wound inwards make every point unseeable: the run says why instead of "occluded"."""
+    box = trimesh.creation.box()
+    box.apply_translation([0.0, 0.0, 1.5])
+    box.invert()
+    with caplog.at_level("WARNING", logger="optcover"):
+        load_surface(mesh=box)
+    assert "inside out" in caplog.text
+
+
+def test_gltf_that_is_not_json(bad_dir):
+    path = _write(bad_dir, "scene.gltf", "{ not json")
+    with pytest.raises(MeshError, match="not JSON"):
+        load_surface(path)
+
+
+def test_valid_files_of_every_type_still_load(tmp_path):
+    box = trimesh.creation.box()
+    box.apply_translation([0.0, 0.0, 1.5])
+    for suffix in (".stl", ".obj", ".ply", ".off", ".glb", ".gltf"):
+        path = tmp_path / f"box{suffix}"
+        box.export(path)
+        assert load_surface(path).n_points == 12, suffix

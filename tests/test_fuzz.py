@@ -382,3 +382,39 @@ def test_any_option_value_validates_or_raises_config_error(target, name, value):
         validate_options(opts)
     except OptcoverError as exc:
         assert field.split("_")[0] in str(exc) or target in str(exc), str(exc)
+
+
+def test_found_by_fuzzing_rays_far_from_the_origin_hit_occluders_near_their_edges():
+    """At 2.5 km from the origin, trimesh rounded camera positions to float32 (0.1 mm) before
+    casting: rays passing within a few mm of an occluder's edge went through it."""
+    from optcover.visibility import RayCaster
+
+    occluder = np.array(
+        [[-2500.0, -2500.0, 1.0], [-2500.0, -2500.0, 0.75], [-2502.3965, -2498.4316, 2.78125]]
+    )
+    target = np.array(
+        [
+            [-2498.0, -2500.0, 1.7305],
+            [-2502.7734, -2500.0, 3.2807],
+            [-2501.7273, -2498.7568, 3.3705],
+        ]
+    )
+    mesh = trimesh.Trimesh(np.vstack([occluder, target]), [[0, 1, 2], [3, 4, 5]], process=False)
+    rng = np.random.default_rng(0)
+    n = 400_000
+    origins = np.array([-2501.99255, -2498.4117, 0.706899]) + rng.uniform(-0.05, 0.05, (n, 3))
+    targets = rng.dirichlet([1, 1, 1], n) @ target
+    # where each segment crosses the occluder's plane, in float64; keep those clearly inside it
+    normal = np.cross(occluder[1] - occluder[0], occluder[2] - occluder[0])
+    delta = targets - origins
+    s = ((occluder[0] - origins) @ normal) / (delta @ normal)
+    cross = origins + s[:, None] * delta
+    bary = trimesh.triangles.points_to_barycentric(np.repeat(occluder[None], n, 0), cross)
+    edge = np.linalg.norm(occluder - np.roll(occluder, -1, axis=0), axis=1)
+    # distance to each edge from the barycentric coordinate opposite it: b_k * 2 area / |edge|
+    area2 = np.linalg.norm(normal)
+    margin = (bary * (area2 / np.roll(edge, -1))[None, :]).min(axis=1)
+    blocked = (s > 0.01) & (s < 0.99) & (bary.min(axis=1) > 0) & (margin > 3e-4)
+    assert blocked.sum() > 1000
+    caster = RayCaster(mesh)
+    assert not caster.unoccluded(origins[blocked], targets[blocked]).any()
