@@ -855,8 +855,15 @@ def structure_footprint(triangles: np.ndarray, height: float):
     import shapely
 
     tri = np.asarray(triangles, dtype=float)
+    # the planner drops zero-area faces and slivers (height under 1e-5 of the longest edge) when
+    # it loads a mesh: they are no obstacle there, so none here either
+    longest = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
+    area2 = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    span = float(np.linalg.norm(np.ptp(tri.reshape(-1, 3), axis=0))) if len(tri) else 0.0
+    heights = np.divide(area2, longest, out=np.zeros(len(tri)), where=longest > 0)
+    solid = (heights > 1e-9 * max(span, 1e-12)) & (heights > 1e-5 * longest)
     z = tri[:, :, 2]
-    below = z <= height
+    below = (z <= height) & solid[:, None]
     faces = np.flatnonzero(below.any(axis=1))
     if len(faces) == 0:
         return np.empty(0, dtype=object), faces

@@ -202,7 +202,14 @@ def cmd_plan(args) -> int:
             print(f"  uncoverable: {n} points: {reason}")
     print(f"wrote {out / 'plan.json'}" + "".join(f", {p.name}" for p in pictures))
     if cov["covered"] == 0 and cov["n_points"] > 0:
-        print("optcover: no point of the structure can be covered by this robot", file=sys.stderr)
+        from collections import Counter
+
+        reason, n = Counter(cov["uncoverable_reason"]).most_common(1)[0]
+        print(
+            f"optcover: no point of the structure can be covered by this robot "
+            f"({n} of {cov['n_points']} points: {reason})",
+            file=sys.stderr,
+        )
         return EXIT_UNCOVERABLE
     return EXIT_OK
 
@@ -297,6 +304,10 @@ def main(argv=None) -> int:
         return args.func(args)
     except OptcoverError as exc:
         print(f"optcover: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:  # writing outputs: a full disk, a read-only folder
+        name = f" {exc.filename}" if getattr(exc, "filename", None) else ""
+        print(f"optcover: error: cannot write{name}: {exc.strerror or exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("optcover: interrupted", file=sys.stderr)

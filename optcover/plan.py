@@ -217,6 +217,8 @@ def _plain(obj):
         return _plain(obj.tolist())
     if isinstance(obj, np.generic):
         return _plain(obj.item())
+    if isinstance(obj, os.PathLike):
+        return os.fspath(obj)
     if isinstance(obj, float) and not np.isfinite(obj):
         return None
     return obj

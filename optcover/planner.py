@@ -133,7 +133,7 @@ def _check_size(surface, options) -> None:
     """Warn when the structure's size makes no sense for the robot (wrong units, say)."""
     size = surface.size
     reach = options.robot.arm_reach + options.sensor.d_max
-    if size > 500 * reach:
+    if size > 100 * reach:
         log.warning(
             "the structure is %.0f m across, %.0fx the robot's reach: is the mesh in millimetres? "
             "pass --scale 0.001",

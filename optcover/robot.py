@@ -193,6 +193,8 @@ def load_robot_spec(path: str | Path | None = None) -> RobotSpec:
             raw = tomllib.load(f)
     except tomllib.TOMLDecodeError as exc:
         raise RobotError(f"{where}: not valid TOML: {exc}") from None
+    except UnicodeDecodeError:
+        raise RobotError(f"{where}: not a text (TOML) file") from None
     except OSError as exc:
         raise RobotError(f"{where}: cannot read: {exc}") from None
 

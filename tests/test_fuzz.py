@@ -159,39 +159,12 @@ def _plan_and_check(mesh, opts, suffix=".stl"):
             return None
         out = plan.save(Path(tmp) / "plan.json")  # strict JSON: no NaN may slip through
         report = check_plan(out, path)
-        failed = set(report.failed)
-        if failed == {"base_clearance"} and _clear_of_real_faces(plan, path):
-            failed = set()  # known: see _clear_of_real_faces
-        assert not failed, report.format_report()
+        assert report.ok, report.format_report()
         cov = plan.coverage
         assert 0 <= cov["covered"] <= cov["n_points"]
         assert len(cov["uncoverable"]) == cov["n_points"] - cov["covered"]
         assert len(cov["uncoverable_reason"]) == len(cov["uncoverable"])
         return plan
-
-
-def _clear_of_real_faces(plan, path) -> bool:
-    """Whether every base keeps the robot radius from the footprint of the faces of nonzero area.
-
-    Known disagreement (reported with issue 5): the planner drops degenerate faces (zero area or
-    slivers) before it builds the footprint, while ``optcover check`` counts every face of the file
-    as an obstacle, so a base may stand on a segment-like degenerate face low down. Remove this once
-    the two agree.
-    """
-    import shapely
-
-    from optcover.check import CLEARANCE_EPS, structure_footprint
-    from optcover.surface import nondegenerate
-
-    mesh = trimesh.load(str(path), force="mesh", process=True)
-    tri = np.asarray(mesh.triangles, dtype=float)[nondegenerate(mesh)]
-    geoms, _ = structure_footprint(tri, plan.robot["body_height"])
-    if len(geoms) == 0:
-        return True
-    union = shapely.union_all(geoms)
-    xy = np.array([b.position for b in plan.bases], dtype=float).reshape(-1, 2)
-    clearance = shapely.distance(union, shapely.points(xy))
-    return bool((clearance >= plan.robot["radius"] - CLEARANCE_EPS).all())
 
 
 # a floating box that every option set can see part of, and one far above the robot

@@ -582,7 +582,10 @@ def _away_from_structure(footprint: Footprint, point: np.ndarray) -> np.ndarray 
     if shapely.distance(footprint.geometry, p) > 0:
         q = nearest_points(footprint.geometry, p)[0]
         return _unit(point - np.array([q.x, q.y]))
-    q = nearest_points(footprint.geometry.boundary, p)[0]
+    # the nearest edge of the polygonal parts (a GeometryCollection has no boundary)
+    polygons = [g for g in shapely.get_parts(footprint.geometry) if g.geom_type == "Polygon"]
+    edges = shapely.boundary(shapely.multipolygons(polygons)) if polygons else footprint.geometry
+    q = nearest_points(edges, p)[0]
     return _unit(np.array([q.x, q.y]) - point)
 
 
