@@ -306,7 +306,7 @@ def _keep_reasons(grown, pool):
 _MAX_ROUNDS = 200
 #: Robot checks the repair loop may spend, over all rounds, on sampling verified candidates for
 #: points that lost theirs (a work limit, not a clock, so the same seed gives the same plan anywhere).
-_RESEED_CHECKS = 6000
+_RESEED_CHECKS = 15000
 #: Rounds of the set cover of viewpoints by verified bases.
 _BASE_COVER_ROUNDS = 150
 
