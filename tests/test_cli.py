@@ -45,3 +45,43 @@ def test_bad_input_is_one_line_and_exit_code_2(tmp_path, capsys, args, message):
 def test_console_script_runs_as_module():
     r = subprocess.run([sys.executable, "-m", "optcover", "--help"], capture_output=True, text=True)
     assert r.returncode == 0 and "plan" in r.stdout
+
+
+def test_config_from_plan_reproduces_the_plan(tmp_path, capsys):
+    import trimesh
+
+    box = trimesh.creation.box(extents=[0.8, 0.8, 0.8])
+    box.apply_translation([0, 0, 1.0])
+    mesh = tmp_path / "box.stl"
+    box.export(mesh)
+    flags = [
+        "--samples",
+        "40",
+        "--roadmap-samples",
+        "300",
+        "--seed",
+        "4",
+        "--no-progress",
+        "--no-pictures",
+    ]
+    assert main(["plan", str(mesh), "--out", str(tmp_path / "a"), *flags]) == 0
+    first = tmp_path / "a" / "plan.json"
+    assert (
+        main(["plan", "--config", str(first), "--out", str(tmp_path / "b"), "--no-pictures"]) == 0
+    )
+    a, b = (json.loads(p.read_text()) for p in (first, tmp_path / "b" / "plan.json"))
+    for d in (a, b):
+        d.pop("timings_s")
+        d["cover"].pop("time_s")
+    assert a == b and a["seed"] == 4 and a["options"]["samples"] == 40
+
+
+def test_print_defaults_is_a_complete_config(tmp_path, capsys):
+    from optcover.config import PlannerOptions
+    from optcover.configfile import load_config
+
+    assert main(["config", "--print-defaults"]) == 0
+    path = tmp_path / "defaults.toml"
+    path.write_text(capsys.readouterr().out)
+    options, run = load_config(path)
+    assert options == PlannerOptions() and run == {"scale": 1.0}
