@@ -12,10 +12,9 @@ stage took. Writes ``experiments/out/bench_bases.csv``.
 from __future__ import annotations
 
 import argparse
-import csv
 from pathlib import Path
 
-from common import OUT, benchmark_mesh
+from common import OUT, benchmark_mesh, write_csv
 
 from optcover import planner
 from optcover.config import PlannerOptions, replace
@@ -66,12 +65,7 @@ def main() -> None:
                 f"verify {t['verify']:.2f} s, route {t['route']:.2f} s, total {t['total']:.1f} s",
                 flush=True,
             )
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    keys = list(dict.fromkeys(k for r in rows for k in r))
-    with open(args.out, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=keys)
-        w.writeheader()
-        w.writerows(rows)
+    write_csv(rows, args.out)
     print(f"wrote {args.out}")
 
 

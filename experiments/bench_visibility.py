@@ -13,12 +13,11 @@ both, and writes ``experiments/out/bench_visibility.csv``.
 from __future__ import annotations
 
 import argparse
-import csv
 import time
 from pathlib import Path
 
 import numpy as np
-from common import OUT, REPORT, benchmark_mesh
+from common import OUT, REPORT, benchmark_mesh, write_csv
 
 from optcover import planner
 from optcover.visibility import RayCaster, visibility_matrix
@@ -104,11 +103,7 @@ def main() -> None:
             f"{row['matrix_pure_ray_s']:>6.3f} s (x{row['matrix_ratio']})",
             flush=True,
         )
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    with open(args.out, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv(rows, args.out)
     print(f"wrote {args.out}")
 
 

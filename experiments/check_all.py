@@ -12,11 +12,9 @@ points and area, time, and the checker's verdict (with the failed checks, if any
 from __future__ import annotations
 
 import argparse
-import csv
 import time
-from pathlib import Path
 
-from common import MESHES, OUT, PLACEMENT, benchmark_mesh
+from common import MESHES, OUT, PLACEMENT, benchmark_mesh, write_csv
 
 from optcover import planner
 from optcover.check import check_plan
@@ -61,11 +59,7 @@ def main() -> None:
             f"{row['failed_checks']}",
             flush=True,
         )
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    with open(args.out, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_csv(rows, args.out)
     print(f"wrote {args.out}")
 
 

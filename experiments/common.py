@@ -63,3 +63,17 @@ def benchmark_mesh(name: str) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
     mesh.export(out)
     return out
+
+
+def write_csv(rows: list[dict], path) -> Path:
+    """Write rows (dicts, keys in first-seen order) as CSV, creating the folder."""
+    import csv
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=keys)
+        writer.writeheader()
+        writer.writerows(rows)
+    return path

@@ -481,7 +481,7 @@ def _verify(verifier, pool, chosen, layout, homes=None):
                 layout.members.append(np.zeros(0, dtype=int))
                 layout.statuses.append("VERIFIED_POSE")
                 layout.margins.append(float(reach - np.linalg.norm(np.r_[xy, height] - v)))
-                layout.clearances.append(verifier_clearance(verifier, xy))
+                layout.clearances.append(_clearance(verifier, xy))
             home = home_of[i]
             layout.members[home] = layout.members[home][layout.members[home] != i]
             layout.members[k] = np.sort(np.append(layout.members[k], i))
@@ -494,7 +494,7 @@ def _verify(verifier, pool, chosen, layout, homes=None):
     return checks, failed
 
 
-def verifier_clearance(verifier, xy) -> float:
+def _clearance(verifier, xy) -> float:
     return (
         float(verifier.footprint.clearance([xy])[0])
         if verifier.footprint is not None

@@ -24,15 +24,12 @@ class VerifyOptions:
 
     Attributes
     ----------
-    max_rounds : int
-        Rounds of the repair loop (drop failing candidates, solve the cover again).
     collision_margin : float, metres
         Inflate the robot's collision shapes by this much.
     restarts : int
         Random IK restarts per viewpoint and base.
     """
 
-    max_rounds: int = 25
     collision_margin: float = 0.0
     restarts: int = 8
 
