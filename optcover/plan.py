@@ -3,24 +3,37 @@
 Keys and what they mean (a contract other tools re-check; units metres, angles in degrees unless a key
 says radians):
 
-- ``mesh``: ``path``, ``n_faces`` (faces as trimesh loads the file), ``sha256`` of the file's bytes,
-  ``scale`` applied to its vertices.
+- ``mesh``: ``path`` (absolute; null for an in-memory mesh), ``n_faces`` (faces as trimesh loads the
+  file), ``sha256`` of the file's bytes (null for an in-memory mesh), ``scale`` applied to its
+  vertices, ``watertight``.
 - ``sensor``: ``d_min``, ``d_max``, ``incidence_deg``, ``fov_deg`` (full apex angle of the view cone).
-- ``robot``: ``radius``, ``arm_reach``, ``arm_base_height``, ``body_height``, ``urdf``,
-  ``camera_frame``, ``optical_axis``.
-- ``strategy``, ``seed``; ``cover``: the set cover's ``status``, ``objective``, ``lower_bound`` (proven),
-  ``gap``, ``solver``, ``n_candidates`` (size of the candidate pool it chose from).
+- ``robot``: ``radius``, ``arm_reach``, ``arm_base_height``, ``body_height`` (the geometry every check
+  uses), ``urdf``, ``camera_frame``, ``optical_axis``, ``spec`` (robot config TOML).
+- ``strategy``, ``seed``; ``cover``: the set cover's ``status`` (``OPTIMAL``, ``FEASIBLE``,
+  ``TIME_LIMIT``), ``objective``, ``lower_bound`` (proven, over the candidates allowed in the last
+  round), ``gap``, ``solver``, ``time_s``, ``n_candidates`` (the pool, including candidates the repair
+  loop added) and ``n_candidates_allowed`` (those not dropped).
 - ``points``: ``positions``, ``normals`` (unit), ``face`` (face index as trimesh loads the file),
   ``area`` (m^2 each point stands for).
-- ``viewpoints``: ``position``, ``direction`` (unit optical axis), ``base`` (index into ``bases``),
-  ``sees`` (every point visible from it under the sensor model, not only those it newly covers),
-  ``seed_point`` (the point whose view cone it was sampled in).
-- ``bases``: ``position`` [x, y], ``yaw`` (radians about z), ``viewpoints`` (indices), ``margin``
-  (smallest ``arm_reach - distance`` to its viewpoints).
+- ``viewpoints``, in execution order: ``position``, ``direction`` (unit optical axis), ``base`` (index
+  into ``bases``), ``sees`` (every point visible from it under the sensor model, not only those it
+  newly covers), ``seed_point`` (the point whose view cone it was sampled in), ``candidate`` (its row
+  in the visibility matrix), and when verified ``ik``: ``ok``, ``q`` (configuration of the model
+  ``pinocchio.buildModelFromUrdf(urdf)`` builds), ``position_error_m``, ``angle_error_deg`` (by forward
+  kinematics), ``collision_free``.
+- ``bases``, in route order: ``position`` [x, y], ``yaw`` (radians about z; the robot's root frame
+  stands at (x, y, 0) turned by yaw), ``viewpoints`` (indices), ``margin`` (smallest ``arm_reach -
+  distance`` from the shoulder to its viewpoints, m), ``status`` (how it was placed: a cvxpy status,
+  ``ROADMAP_NODE`` or ``VERIFIED_POSE``), ``clearance_m`` (distance to the footprint).
+- ``route``: ``order`` (base indices), ``path`` (floor polyline through the bases), ``length_m``,
+  ``legs`` (``from``, ``to``, ``length_m``, ``path`` between consecutive bases), ``complete``.
 - ``coverage``: ``n_points``, ``covered`` (points seen by at least one viewpoint), ``uncoverable``
   (indices of the points no viewpoint sees), ``uncoverable_reason`` (one string per uncoverable point),
   ``area_fraction`` (covered area / total area).
-- ``timings_s``: seconds per stage; ``options``: the full effective configuration.
+- ``verification``: ``ik`` and ``collision`` (whether viewpoints were verified by the robot model),
+  ``verified``, ``rounds``, ``dropped_candidates``, ``dropped_reasons``, ``ik_checks``.
+- ``timings_s``: seconds per stage; ``options``: the full effective configuration; ``stats``: pool
+  and base counts; ``linkage``: the complete-linkage matrix (scipy) of the last clustering.
 """
 
 from __future__ import annotations
