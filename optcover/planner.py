@@ -571,7 +571,7 @@ def _fewest_bases(problem, options, chosen, layout, checks, verifier):
                         continue
                     j = int(chosen[i])
                     check = verifier.check(
-                        j, columns[c], yaws[c], pool.positions[j], pool.directions[j], quick=True
+                        j, columns[c], yaws[c], pool.positions[j], pool.directions[j], quick=False
                     )
                     if check.ok:
                         good.add((c, i))
