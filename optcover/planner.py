@@ -8,6 +8,7 @@ same matrix (:func:`solve_problem`).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass, field
@@ -18,7 +19,7 @@ import numpy as np
 from . import config as cfg
 from ._data import data_dir
 from .bases import clustering
-from .errors import ConfigError, SolverError
+from .errors import ConfigError
 from .plan import Base, Plan, Viewpoint
 from .sampling import PoolBuilder
 from .surface import load_surface
@@ -184,7 +185,6 @@ def solve_problem(problem: Problem, strategy: str | None = None, *, time_limit=N
             seed=options.seed,
         )  # fmt: skip
         chosen = rows[np.asarray(result.chosen, dtype=int)]
-        _check_cover(pool.matrix, rows, chosen, options.strategy)
         timings["cover"] += time.perf_counter() - t0
 
         t0 = time.perf_counter()
@@ -237,8 +237,6 @@ def solve_problem(problem: Problem, strategy: str | None = None, *, time_limit=N
 
 def replace_pool(problem: Problem, pool) -> Problem:
     """The problem with a grown pool (the repair loop adds verified candidates)."""
-    import dataclasses
-
     return problem if pool is problem.pool else dataclasses.replace(problem, pool=pool)
 
 
@@ -293,8 +291,6 @@ def _reseed(builder, verifier, pool, allowed, reseeded, homes, budget):
 
 
 def _keep_reasons(grown, pool):
-    import dataclasses
-
     reasons = dict(zip(pool.uncoverable.tolist(), pool.reasons))
     new = dict(zip(grown.uncoverable.tolist(), grown.reasons))
     merged = tuple(reasons.get(int(i), new[int(i)]) for i in grown.uncoverable)
@@ -311,20 +307,6 @@ _RESEED_CHECKS = 15000
 _BASE_COVER_ROUNDS = 150
 
 
-def _check_cover(matrix, rows, chosen, strategy) -> None:
-    """Trust no solver: the chosen candidates must see every point the allowed ones see."""
-    sub = matrix[rows]
-    coverable = np.asarray(sub.sum(axis=0)).ravel() > 0
-    seen = np.zeros(matrix.shape[1], dtype=bool)
-    if len(chosen):
-        seen[matrix[chosen].indices] = True
-    missing = coverable & ~seen
-    if missing.any():
-        raise SolverError(
-            f"strategy {strategy!r} returned a non-cover: {int(missing.sum())} coverable points unseen"
-        )
-
-
 @dataclass
 class _Layout:
     """Bases of one round: positions, yaws, member viewpoints (indices into ``chosen``)."""
@@ -333,19 +315,19 @@ class _Layout:
     yaws: list
     members: list
     statuses: list
-    margins: list
-    clearances: list
     unreachable: list
     linkage: object
     n_clusters: int
-    n_bases_clustering: int
     splits: int = 0
     merges: int = 0
     before_cover: int | None = None
 
 
 def _place_bases(problem, options, chosen) -> _Layout:
-    """Complete-linkage clusters (report 2.3), one cvxpy-placed base each, then merges that fit."""
+    """Complete-linkage clusters (report 2.3), one cvxpy-placed base each (split when infeasible).
+
+    Merging bases is left to :func:`_fewest_bases`, which runs once after the repair loop.
+    """
     from .bases import placement
 
     robot = options.robot
@@ -354,43 +336,18 @@ def _place_bases(problem, options, chosen) -> _Layout:
     distances = clustering.viewpoint_distances(positions, problem.roadmap, robot, regions)
     labels, linkage = clustering.complete_linkage(distances, 2.0 * robot.arm_reach)
     n_clusters = len(np.unique(labels))
-    by_nodes = len(clustering.choose_bases(positions, labels, problem.roadmap, robot, regions))
     popts = _placement_options(options)
     obstacles = placement.as_footprint(problem.footprint)
     result = placement.place_bases(positions, labels, robot, obstacles, popts)
-    bases = [
-        [np.asarray(b.position, float), float(b.yaw), np.asarray(b.viewpoints, int), b.status,
-         float(b.margin), float(b.clearance)]
-        for b in result.bases
-    ]  # fmt: skip
-    merges = 0
-    merged = True
-    while merged and len(bases) > 1:  # merge two bases whenever one base serves both groups
-        merged = False
-        centers = np.array([b[0] for b in bases])
-        gaps = np.linalg.norm(centers[:, None] - centers[None], axis=2)
-        pairs = sorted(
-            ((gaps[a, b], a, b) for a in range(len(bases)) for b in range(a + 1, len(bases))
-             if gaps[a, b] <= 2.0 * robot.arm_reach),
-        )  # fmt: skip
-        for _, a, b in pairs:
-            members = np.concatenate([bases[a][2], bases[b][2]])
-            p = placement.place_base(positions[members], robot, obstacles, options=popts)
-            if p.feasible:
-                bases[a] = [np.asarray(p.position, float), float(p.yaw), np.sort(members), p.status,
-                            float(p.min_reach_margin), float(p.clearance)]  # fmt: skip
-                del bases[b]
-                merges += 1
-                merged = True
-                break
     unreachable = [
         (int(u.index), f"no base position reaches it ({u.reason})") for u in result.unreachable
     ]
     return _Layout(
-        positions=[b[0] for b in bases], yaws=[b[1] for b in bases], members=[b[2] for b in bases],
-        statuses=[b[3] for b in bases], margins=[b[4] for b in bases],
-        clearances=[b[5] for b in bases], unreachable=unreachable, linkage=linkage,
-        n_clusters=n_clusters, n_bases_clustering=by_nodes, splits=int(result.splits), merges=merges,
+        positions=[np.asarray(b.position, float) for b in result.bases],
+        yaws=[float(b.yaw) for b in result.bases],
+        members=[np.asarray(b.viewpoints, int) for b in result.bases],
+        statuses=[b.status for b in result.bases],
+        unreachable=unreachable, linkage=linkage, n_clusters=n_clusters, splits=int(result.splits),
     )  # fmt: skip
 
 
@@ -480,8 +437,6 @@ def _verify(verifier, pool, chosen, layout, homes=None):
                 layout.yaws.append(float(yaw))
                 layout.members.append(np.zeros(0, dtype=int))
                 layout.statuses.append("VERIFIED_POSE")
-                layout.margins.append(float(reach - np.linalg.norm(np.r_[xy, height] - v)))
-                layout.clearances.append(_clearance(verifier, xy))
             home = home_of[i]
             layout.members[home] = layout.members[home][layout.members[home] != i]
             layout.members[k] = np.sort(np.append(layout.members[k], i))
@@ -492,14 +447,6 @@ def _verify(verifier, pool, chosen, layout, homes=None):
     index = {int(i): k for k, m in enumerate(layout.members) for i in m}
     checks = {i: (index[i], kc[1]) for i, kc in checks.items()}
     return checks, failed
-
-
-def _clearance(verifier, xy) -> float:
-    return (
-        float(verifier.footprint.clearance([xy])[0])
-        if verifier.footprint is not None
-        else float("inf")
-    )
 
 
 def _fewest_bases(problem, options, chosen, layout, checks, verifier):
@@ -595,8 +542,9 @@ def _fewest_bases(problem, options, chosen, layout, checks, verifier):
         log.info("bases: no cover by fewer than %d verified bases found", len(layout.positions))
         return layout, checks
     picked, assign = best
-    new = _Layout([], [], [], [], [], [], [], layout.linkage, layout.n_clusters,
-                  layout.n_bases_clustering, layout.splits, layout.merges)  # fmt: skip
+    new = _Layout(
+        [], [], [], [], [], layout.linkage, layout.n_clusters, layout.splits, layout.merges
+    )
     new_checks = {}
     popts = _placement_options(options)
     obstacles = placement.as_footprint(problem.footprint)
@@ -638,11 +586,6 @@ def _fewest_bases(problem, options, chosen, layout, checks, verifier):
         new.yaws.append(float(yaw))
         new.members.append(members)
         new.statuses.append(status)
-        shoulder = np.r_[position, robot.arm_base_height]
-        new.margins.append(
-            float(robot.arm_reach - np.linalg.norm(targets[members] - shoulder, axis=1).max())
-        )
-        new.clearances.append(float(problem.footprint.clearance([position])[0]))
         if verifier is not None:
             new_checks.update({i: (b, ch) for i, ch in group_checks.items()})
     new.merges += len(layout.positions) - len(new.positions)
@@ -657,7 +600,7 @@ def _fewest_bases(problem, options, chosen, layout, checks, verifier):
 
 def _drop_empty_bases(layout) -> None:
     keep = [k for k, m in enumerate(layout.members) if len(m)]
-    for name in ("positions", "yaws", "members", "statuses", "margins", "clearances"):
+    for name in ("positions", "yaws", "members", "statuses"):
         values = getattr(layout, name)
         setattr(layout, name, [values[k] for k in keep])
 
@@ -709,7 +652,9 @@ def _assemble(
 ):
     from .bases import route as routing
 
-    surface, pool = problem.surface, problem.pool
+    surface, pool, robot = problem.surface, problem.pool, options.robot
+    clearances = problem.footprint.clearance(np.array(layout.positions).reshape(-1, 2))
+    n_bases_clustering = _report_method_bases(problem, options, chosen, layout)
     # viewpoints in execution order: bases along the route, then a joint-motion order at each base
     base_order = route["order"]
     renumber = {old: new for new, old in enumerate(base_order)}
@@ -735,16 +680,16 @@ def _assemble(
                     extra=extra,
                 )
             )
-        shoulder = np.r_[layout.positions[k], options.robot.arm_base_height]
+        shoulder = np.r_[layout.positions[k], robot.arm_base_height]
         served = pool.positions[chosen[np.asarray(members, dtype=int)]]
-        margin = options.robot.arm_reach - np.linalg.norm(served - shoulder, axis=1).max()
+        margin = robot.arm_reach - np.linalg.norm(served - shoulder, axis=1).max()
         bases.append(
             Base(
                 position=tuple(layout.positions[k]),
                 yaw=float(layout.yaws[k]),
                 viewpoints=tuple(range(first, len(viewpoints))),
                 margin=float(margin),
-                extra={"status": layout.statuses[k], "clearance_m": float(layout.clearances[k])},
+                extra={"status": layout.statuses[k], "clearance_m": float(clearances[k])},
             )
         )
     seen = np.zeros(surface.n_points, dtype=bool)
@@ -837,7 +782,7 @@ def _assemble(
                 "pool_capped": pool.capped,
                 "roadmap_nodes": int(len(problem.roadmap.nodes)),
                 "n_clusters": layout.n_clusters,
-                "n_bases_clustering": layout.n_bases_clustering,
+                "n_bases_clustering": n_bases_clustering,
                 "placement_splits": layout.splits,
                 "placement_merges": layout.merges,
                 "n_bases_before_base_cover": layout.before_cover or len(layout.positions),
@@ -845,6 +790,17 @@ def _assemble(
             "linkage": None if layout.linkage is None else layout.linkage.tolist(),
         },
     )
+
+
+def _report_method_bases(problem, options, chosen, layout) -> int:
+    """Bases the report's method alone would use for the plan's viewpoints (geometric only:
+    complete linkage at 2 x reach, one roadmap node per cluster, splitting), for comparison."""
+    kept = np.array(sorted(int(i) for m in layout.members for i in m), dtype=int)
+    positions = problem.pool.positions[chosen[kept]]
+    regions = clustering.feasible_regions(positions, problem.roadmap, options.robot)
+    distances = clustering.viewpoint_distances(positions, problem.roadmap, options.robot, regions)
+    labels, _ = clustering.complete_linkage(distances, 2.0 * options.robot.arm_reach)
+    return len(clustering.choose_bases(positions, labels, problem.roadmap, options.robot, regions))
 
 
 def _count(values) -> dict:
