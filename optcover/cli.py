@@ -1,6 +1,7 @@
 """Command line: ``optcover plan``, ``compare``, ``check`` and ``config``.
 
-Errors in the input give a one-line message on stderr and exit code 2; a plan in which no point at all
+Errors in the input give a one-line message on stderr and exit code 2 (a solver that returns no
+usable answer: exit code 3); a plan in which no point at all
 can be covered exits with code 1 and says why. Progress bars (tqdm) go to stderr; stdout carries only
 the summary.
 """
@@ -14,11 +15,11 @@ import time
 from pathlib import Path
 
 from . import config as cfg
-from .errors import OptcoverError
+from .errors import OptcoverError, SolverError
 
 log = logging.getLogger("optcover")
 
-EXIT_OK, EXIT_UNCOVERABLE, EXIT_USAGE = 0, 1, 2
+EXIT_OK, EXIT_UNCOVERABLE, EXIT_USAGE, EXIT_SOLVER = 0, 1, 2, 3
 
 
 class _Parser(argparse.ArgumentParser):
@@ -302,6 +303,9 @@ def main(argv=None) -> int:
     )
     try:
         return args.func(args)
+    except SolverError as exc:  # not the user's input: a solver gave no usable answer
+        print(f"optcover: solver failure: {exc}", file=sys.stderr)
+        return EXIT_SOLVER
     except OptcoverError as exc:
         print(f"optcover: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy import sparse
@@ -199,9 +200,10 @@ class Roadmap:
     footprint: Footprint
     radius: float
 
-    @property
+    @cached_property
     def tree(self) -> cKDTree:
-        return _tree(self)
+        """KD-tree over ``nodes`` (built once per roadmap)."""
+        return cKDTree(self.nodes)
 
     def components(self) -> np.ndarray:
         """Connected-component label of each node."""
@@ -303,17 +305,6 @@ class Roadmap:
         free = self.footprint.segment_clearance(np.repeat(xy[None], len(idx), 0), self.nodes[idx])
         ok = free >= self.radius - 1e-9
         return idx[ok], d[ok]
-
-
-_TREES: dict[int, cKDTree] = {}
-
-
-def _tree(roadmap: Roadmap) -> cKDTree:
-    key = id(roadmap.nodes)
-    tree = _TREES.get(key)
-    if tree is None or tree.n != len(roadmap.nodes):
-        tree = _TREES[key] = cKDTree(roadmap.nodes)
-    return tree
 
 
 def build_roadmap(

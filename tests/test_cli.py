@@ -85,3 +85,16 @@ def test_print_defaults_is_a_complete_config(tmp_path, capsys):
     path.write_text(capsys.readouterr().out)
     options, run = load_config(path)
     assert options == PlannerOptions() and run == {"scale": 1.0}
+
+
+def test_solver_failure_is_not_reported_as_bad_input(tmp_path, capsys, monkeypatch):
+    from optcover import planner
+    from optcover.errors import SolverError
+
+    def broken(*args, **kwargs):
+        raise SolverError("HiGHS returned no solution")
+
+    monkeypatch.setattr(planner, "solve_problem", broken)
+    code = main(["plan", "--out", str(tmp_path / "o"), "--samples", "20", "--no-progress"])
+    err = capsys.readouterr().err.strip()
+    assert code == 3 and err == "optcover: solver failure: HiGHS returned no solution"
