@@ -129,14 +129,22 @@ class Verifier:
     def check(
         self, key: int, base_xy, yaw, position, direction, q_init=None, quick: bool = False
     ) -> ViewpointCheck:
-        """IK and collision for viewpoint ``key`` (a stable id, e.g. its candidate index)."""
+        """IK and collision for viewpoint ``key`` (a stable id, e.g. its candidate index).
+
+        ``quick`` tries fewer IK restarts (screening). Answers are cached per pose; a quick failure
+        is not taken as the answer of a full check.
+        """
         import time
 
         base_xy = np.asarray(base_xy, dtype=float)
-        cache_key = (int(key), *np.round(base_xy, 9), round(float(yaw), 9))
-        hit = self._cache.get(cache_key)
-        if hit is not None:
+        pose = (int(key), *np.round(base_xy, 9), round(float(yaw), 9))
+        full = self._cache.get((*pose, False))
+        if full is not None:
+            return full
+        hit = self._cache.get((*pose, True))
+        if hit is not None and (quick or hit.ok):
             return hit
+        cache_key = (*pose, quick)
         t0 = time.perf_counter()
         robot, margin = self.robot, self.options.collision_margin
 
