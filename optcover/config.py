@@ -79,6 +79,67 @@ class RobotParams:
 
 
 @dataclass(frozen=True)
+class PoolOptions:
+    """The dense candidate pool of the joint planner (:mod:`optcover.dense`).
+
+    Attributes
+    ----------
+    candidates_per_patch : int
+        Camera poses kept per surface patch (those the capability map says some base reaches).
+    patch_size : float, metres
+        Side of the cubic cells that, with 26 normal bins, cut the surface into patches.
+    """
+
+    candidates_per_patch: int = 96
+    patch_size: float = 0.25
+
+
+@dataclass(frozen=True)
+class TimeModel:
+    """Mission time of a plan: the objective ``time`` and the plan's ``mission`` figures.
+
+    ``time = stop_s * bases + view_s * views + route length / drive_speed``. The joint model weighs
+    the first two terms; the route is planned after the bases are chosen (a second pass) and its
+    drive time added.
+
+    Attributes
+    ----------
+    stop_s : float, seconds
+        One base stop: drive in, settle, localise, unfold the arm.
+    view_s : float, seconds
+        One view: move the arm there, settle, capture.
+    drive_speed : float, m/s
+        Base speed along the roadmap.
+    """
+
+    stop_s: float = 20.0
+    view_s: float = 4.0
+    drive_speed: float = 0.5
+
+
+@dataclass(frozen=True)
+class JointOptions:
+    """The joint choice of bases and views (:mod:`optcover.joint`).
+
+    Attributes
+    ----------
+    base_step : float, metres
+        Spacing of the grid of candidate base cells.
+    yaw_bins : int
+        Base yaws per cell when the robot's reach depends on the base yaw.
+    max_rounds : int
+        Most solves of the lazy verification loop.
+    mip_rel_gap : float
+        HiGHS's relative gap tolerance for the joint ILP.
+    """
+
+    base_step: float = 0.15
+    yaw_bins: int = 8
+    max_rounds: int = 100
+    mip_rel_gap: float = 1e-4
+
+
+@dataclass(frozen=True)
 class PlannerOptions:
     """Every option of a planning run.
 
@@ -115,6 +176,15 @@ class PlannerOptions:
     verify : bool
         Verify every viewpoint with the robot model (Pinocchio IK, fcl collision) and repair the
         plan until all are verified. Off: the plan says its viewpoints are not verified.
+    pipeline : {"joint", "sequential"}
+        ``joint`` (default): bases and views chosen together on the capability map, verified
+        lazily. ``sequential``: the report's path (lazy pool, set cover, clustering, placement,
+        repair loop), kept for comparison.
+    objective : {"time", "views", "bases"}
+        What the joint planner minimises: the mission time of ``time_model``; the fewest views,
+        then the fewest bases (the report's order); or the fewest bases, then views.
+    pool, time_model, joint :
+        Options of the dense pool, the time model and the joint model.
     """
 
     sensor: SensorModel = field(default_factory=SensorModel)
@@ -132,6 +202,11 @@ class PlannerOptions:
     max_candidates: int | None = None
     time_limit: float | None = 60.0
     verify: bool = True
+    pipeline: str = "joint"
+    objective: str = "time"
+    pool: PoolOptions = field(default_factory=PoolOptions)
+    time_model: TimeModel = field(default_factory=TimeModel)
+    joint: JointOptions = field(default_factory=JointOptions)
 
 
 #: Largest accepted value of each count option: beyond these a run exhausts memory or never ends.
@@ -244,6 +319,52 @@ def validate_options(options: PlannerOptions) -> None:
         raise ConfigError(f"verify must be true or false, got {options.verify!r}")
     if not _is_int(options.seed) or options.seed < 0:
         raise ConfigError(f"seed must be a non-negative integer, got {options.seed!r}")
+    validate_joint(options)
+
+
+PIPELINES = ("joint", "sequential")
+OBJECTIVES = ("time", "views", "bases")
+
+
+def _count(name: str, value, most: int) -> None:
+    if not _is_int(value) or value < 1:
+        raise ConfigError(f"{name} must be a positive integer, got {value!r}")
+    if value > most:
+        raise ConfigError(f"{name} must be at most {most}, got {value}")
+
+
+def validate_joint(options: PlannerOptions) -> None:
+    """Raise :class:`ConfigError` naming the first joint-planner option out of range."""
+    if options.pipeline not in PIPELINES:
+        raise ConfigError(f"pipeline must be one of {', '.join(PIPELINES)}; got {options.pipeline!r}")
+    if options.objective not in OBJECTIVES:
+        raise ConfigError(
+            f"objective must be one of {', '.join(OBJECTIVES)}; got {options.objective!r}"
+        )
+    for name, kind in (("pool", PoolOptions), ("time_model", TimeModel), ("joint", JointOptions)):
+        if not isinstance(getattr(options, name), kind):
+            raise ConfigError(f"{name} must be a {kind.__name__}, got {getattr(options, name)!r}")
+    pool, tm, joint = options.pool, options.time_model, options.joint
+    _count("pool.candidates_per_patch", pool.candidates_per_patch, 100_000)
+    _positive("pool.patch_size", pool.patch_size)
+    _positive("time_model.stop_s", tm.stop_s)
+    _positive("time_model.view_s", tm.view_s)
+    _positive("time_model.drive_speed", tm.drive_speed)
+    _positive("joint.base_step", joint.base_step)
+    _count("joint.yaw_bins", joint.yaw_bins, 360)
+    _count("joint.max_rounds", joint.max_rounds, 100_000)
+    gap = _finite("joint.mip_rel_gap", joint.mip_rel_gap)
+    if not 0 <= gap < 1:
+        raise ConfigError(f"joint.mip_rel_gap must lie in [0, 1), got {gap}")
+    if (
+        options.pipeline == "joint"
+        and options.objective != "views"
+        and options.strategy not in ("ilp",)
+    ):
+        raise ConfigError(
+            f"strategy {options.strategy!r} solves --objective views only (fewest views, then "
+            f"fewest bases); --objective {options.objective} needs --strategy ilp"
+        )
 
 
 def replace(obj, **changes):

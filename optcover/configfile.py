@@ -43,6 +43,17 @@ HELP = {
     "camera_frame": "camera frame in the URDF",
     "optical_axis": "axis of the camera frame it looks along",
     "spec": "robot config TOML (empty: the bundled robot)",
+    "pipeline": "joint (bases and views together, default) or sequential (the report's path)",
+    "objective": "time (mission time, default), views (fewest views, then bases) or bases",
+    "candidates_per_patch": "camera poses kept per surface patch in the dense pool",
+    "patch_size": "side of the cells that cut the surface into patches (m)",
+    "stop_s": "time of one base stop: drive in, settle, localise, unfold (s)",
+    "view_s": "time of one view: move the arm, settle, capture (s)",
+    "drive_speed": "base speed along the roadmap (m/s)",
+    "base_step": "spacing of the grid of candidate base cells (m)",
+    "yaw_bins": "base yaws per cell when the reach depends on the base yaw",
+    "max_rounds": "most solves of the lazy verification loop",
+    "mip_rel_gap": "relative gap at which HiGHS stops the joint ILP",
 }
 
 
@@ -79,10 +90,22 @@ def options_from_mapping(data: dict, where: str = "config") -> tuple[cfg.Planner
         scale = run["scale"]
         if isinstance(scale, bool) or not isinstance(scale, (int, float)):
             raise ConfigError(f"scale in {where} must be a number, got {scale!r}")
-    sensor = _build(cfg.SensorModel, data.pop("sensor", {}), f"[sensor] of {where}")
-    robot = _build(cfg.RobotParams, data.pop("robot", {}), f"[robot] of {where}")
-    options = _build(cfg.PlannerOptions, {**data, "sensor": sensor, "robot": robot}, where)
+    tables = {
+        name: _build(kind, data.pop(name, {}), f"[{name}] of {where}")
+        for name, kind in _tables().items()
+    }
+    options = _build(cfg.PlannerOptions, {**data, **tables}, where)
     return options, run
+
+
+def _tables() -> dict:
+    """The option tables: fields of PlannerOptions that are option dataclasses themselves."""
+    out = {}
+    for f in dataclasses.fields(cfg.PlannerOptions):
+        default = f.default_factory() if f.default_factory is not dataclasses.MISSING else None
+        if dataclasses.is_dataclass(default):
+            out[f.name] = type(default)
+    return out
 
 
 def load_config(path: str | Path) -> tuple[cfg.PlannerOptions, dict]:
@@ -145,10 +168,12 @@ def dump_toml(options: cfg.PlannerOptions, mesh: str | None = None, scale: float
 
     emit("mesh", mesh)
     emit("scale", scale)
+    tables = _tables()
     for name in _fields(cfg.PlannerOptions):
-        if name not in ("sensor", "robot"):
+        if name not in tables:
             emit(name, getattr(options, name))
-    for table, obj in (("sensor", options.sensor), ("robot", options.robot)):
+    for table in tables:
+        obj = getattr(options, table)
         lines += ["", f"[{table}]"]
         for name in _fields(type(obj)):
             emit(name, getattr(obj, name))

@@ -35,3 +35,11 @@ def unknown_option(kind: str, name: object, valid) -> ConfigError:
     """Build the error for an unknown option name, listing the valid ones."""
     valid = sorted(valid)
     return ConfigError(f"unknown {kind} {name!r}; valid: {', '.join(map(str, valid))}")
+
+
+class InternalError(RuntimeError):
+    """A broken invariant of optcover's own (a bug), never a problem with the user's input.
+
+    Deliberately not an :class:`OptcoverError`: tests and callers that accept bad-input errors must
+    not swallow it.
+    """

@@ -25,6 +25,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .config import PlannerOptions, SensorModel
+from .surface import inside_closed_bodies
 from .visibility import RayCaster, geometric_pairs, to_csr, visible_pairs
 
 log = logging.getLogger(__name__)
@@ -134,7 +135,7 @@ class _Feasibility:
         self.reach = robot.arm_reach
         nodes = roadmap.nodes
         self.floor = cKDTree(np.column_stack([nodes, np.full(len(nodes), robot.arm_base_height)]))
-        self.bodies = [(b, b.bounds) for b in surface.closed_bodies]
+        self.bodies = surface.closed_bodies
         self.mesh = surface.mesh
 
     def __call__(self, positions) -> tuple[np.ndarray, str | None]:
@@ -150,12 +151,7 @@ class _Feasibility:
         positions = positions[d <= self.reach]
         if len(positions) == 0:
             return positions, "reach"
-        inside = np.zeros(len(positions), dtype=bool)
-        for body, (lo, hi) in self.bodies:
-            box = ((positions >= lo) & (positions <= hi)).all(axis=1) & ~inside
-            if box.any():
-                inside[np.flatnonzero(box)[body.contains(positions[box])]] = True
-        positions = positions[~inside]
+        positions = positions[~inside_closed_bodies(self.bodies, positions)]
         if len(positions) == 0:
             return positions, "inside"
         return positions, None

@@ -382,3 +382,29 @@ def load_surface(path: str | Path | None = None, *, mesh=None, scale: float = 1.
         closed_bodies=closed_bodies(clean, parts),
         n_source_faces=n_source,
     )
+
+
+def inside_closed_bodies(bodies, positions) -> np.ndarray:
+    """Whether each position lies inside one of the closed bodies of a structure.
+
+    The one definition of "inside the structure" used by every stage.
+
+    Parameters
+    ----------
+    bodies : sequence of trimesh.Trimesh
+        Watertight bodies (:attr:`Surface.closed_bodies`).
+    positions : (k, 3) float, metres
+
+    Returns
+    -------
+    (k,) bool
+    """
+    positions = np.asarray(positions, dtype=float).reshape(-1, 3)
+    inside = np.zeros(len(positions), dtype=bool)
+    for body in bodies:
+        lo, hi = body.bounds
+        box = ((positions >= lo) & (positions <= hi)).all(axis=1) & ~inside
+        if box.any():
+            idx = np.flatnonzero(box)
+            inside[idx[body.contains(positions[idx])]] = True
+    return inside

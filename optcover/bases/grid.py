@@ -1,0 +1,128 @@
+"""Candidate base poses: free floor cells on a regular grid, each clear for the base body.
+
+The joint planner chooses bases among these poses. A cell is a candidate when its centre is at least
+the robot radius from the structure's footprint (the disc of that radius contains the base body, so
+the body is clear at any yaw) and a free straight segment joins it to the roadmap (so the route can
+reach it). Where the robot's reach depends on the base yaw, every cell carries one pose per yaw.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ConfigError
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class BaseGrid:
+    """Candidate base poses.
+
+    Attributes
+    ----------
+    xy : (b, 2) float, metres
+        Base centre of each pose on the floor.
+    yaw : (b,) float, radians
+        Heading of each pose (0 where the robot's reach does not depend on it: the planner then
+        turns a chosen base towards its viewpoints).
+    cell : (b,) int
+        Floor cell of each pose (poses of one cell differ only in yaw).
+    clearance : (b,) float, metres
+        Distance of each pose's centre from the structure's footprint.
+    step : float, metres
+        Grid spacing.
+    yaw_dependent : bool
+        Whether poses of a cell differ in yaw.
+    """
+
+    xy: np.ndarray
+    yaw: np.ndarray
+    cell: np.ndarray
+    clearance: np.ndarray
+    step: float
+    yaw_dependent: bool
+
+    def __len__(self) -> int:
+        return len(self.xy)
+
+    @property
+    def n_cells(self) -> int:
+        return int(len(np.unique(self.cell))) if len(self.cell) else 0
+
+
+def base_grid(
+    footprint,
+    roadmap,
+    radius: float,
+    bounds,
+    step: float,
+    n_yaws: int = 1,
+) -> BaseGrid:
+    """Free floor cells on a grid inside ``bounds``.
+
+    Parameters
+    ----------
+    footprint : optcover.workspace.Footprint
+    roadmap : optcover.workspace.Roadmap
+        Cells must join one of its nodes by a free segment.
+    radius : float, metres
+        Radius of the disc containing the base body: the clearance a cell needs.
+    bounds : (2, 2) float, metres
+        ``[[xmin, ymin], [xmax, ymax]]`` of the region to grid.
+    step : float, metres
+        Grid spacing; cells are aligned to multiples of it (the same cells whatever the bounds).
+    n_yaws : int
+        Poses per cell, at yaws ``2 pi k / n_yaws`` (1: the reach does not depend on yaw).
+
+    Returns
+    -------
+    BaseGrid
+    """
+    if not step > 0:
+        raise ConfigError(f"base grid step must be positive, got {step}")
+    if n_yaws < 1:
+        raise ConfigError(f"n_yaws must be at least 1, got {n_yaws}")
+    bounds = np.asarray(bounds, dtype=float).reshape(2, 2)
+    lo = np.ceil(bounds[0] / step)
+    hi = np.floor(bounds[1] / step)
+    n_cells = np.prod(np.maximum(hi - lo + 1, 0))
+    if n_cells > 5_000_000:
+        raise ConfigError(
+            f"the base grid would have {n_cells:.3g} cells: raise the base grid step ({step} m)"
+        )
+    gx = np.arange(lo[0], hi[0] + 1) * step
+    gy = np.arange(lo[1], hi[1] + 1) * step
+    xy = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
+    clearance = footprint.clearance(xy) if len(xy) else np.zeros(0)
+    keep = clearance >= radius
+    xy, clearance = xy[keep], clearance[keep]
+    if len(xy) and len(roadmap.nodes):
+        k = min(6, len(roadmap.nodes))
+        _, idx = roadmap.tree.query(xy, k=k)
+        idx = np.asarray(idx).reshape(len(xy), k)
+        attached = np.zeros(len(xy), dtype=bool)
+        for col in range(k):
+            todo = np.flatnonzero(~attached)
+            if len(todo) == 0:
+                break
+            free = footprint.segment_clearance(xy[todo], roadmap.nodes[idx[todo, col]])
+            attached[todo[free >= radius - 1e-9]] = True
+        xy, clearance = xy[attached], clearance[attached]
+    elif len(xy):
+        xy, clearance = xy[:0], clearance[:0]
+    cells = np.arange(len(xy))
+    yaws = 2.0 * np.pi * np.arange(n_yaws) / n_yaws
+    grid = BaseGrid(
+        xy=np.repeat(xy, n_yaws, axis=0),
+        yaw=np.tile(yaws, len(xy)),
+        cell=np.repeat(cells, n_yaws),
+        clearance=np.repeat(clearance, n_yaws),
+        step=float(step),
+        yaw_dependent=n_yaws > 1,
+    )
+    log.info("base grid: %d free cells at %.2f m, %d poses", len(xy), step, len(grid))
+    return grid

@@ -1,0 +1,191 @@
+"""Lazy verification: solve the joint model, verify the chosen (base, view) pairs, forbid the
+failing ones, solve again from the previous answer, until every chosen pair verifies.
+
+The loop is one object (:class:`LazyVerification`) that owns its state: the pairs verified (cached
+answers), the pairs forbidden, the rounds run. Its collaborators are passed in: ``check(view, base)``
+answers whether the robot serves a view from a base (IK and collision, in the planner), ``solve(problem,
+warm)`` solves a joint model. It never returns an unverified pair: a view is in the answer only with
+a base whose check passed.
+
+It ends: every round that solves again has forbidden at least one pair that was allowed before (a
+chosen view all of whose chosen bases failed), and there are finitely many pairs. ``max_rounds`` caps
+the rounds anyway; when it is reached, the views without a verified base are left out and the answer
+says so (``stopped``).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .problem import JointProblem, JointSolution
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class VerifiedPlan:
+    """What the lazy verification settled on.
+
+    Attributes
+    ----------
+    solution : JointSolution
+        The last solve.
+    problem : JointProblem
+        The model of the last solve (its reach matrix without the forbidden pairs).
+    assignment : dict
+        ``view -> base``: every view in the answer with the base that serves it (verified).
+    checks : dict
+        ``view -> check`` of the assigned pair (what ``check`` returned).
+    rounds : int
+        Solves run.
+    n_forbidden : int
+        Pairs forbidden after failing.
+    n_checks : int
+        Pairs checked (each at most once).
+    failures : dict
+        ``reason -> count`` over the failed checks (reasons as ``check`` gave them).
+    stopped : bool
+        ``max_rounds`` was reached; views without a verified base were left out.
+    """
+
+    solution: JointSolution
+    problem: JointProblem
+    assignment: dict
+    checks: dict
+    rounds: int
+    n_forbidden: int
+    n_checks: int
+    failures: dict = field(default_factory=dict)
+    stopped: bool = False
+
+    @property
+    def views(self) -> np.ndarray:
+        return np.array(sorted(self.assignment), dtype=int)
+
+    @property
+    def bases(self) -> np.ndarray:
+        return np.array(sorted(set(self.assignment.values())), dtype=int)
+
+
+class LazyVerification:
+    """Solve, verify, forbid, solve again (see the module docstring).
+
+    Parameters
+    ----------
+    problem : JointProblem
+    check : callable
+        ``check(view, base) -> result`` with ``result.ok`` (bool) and ``result.reason`` (str).
+    solve : callable
+        ``solve(problem, warm) -> JointSolution``; ``warm`` is ``(views, bases)`` of the previous
+        answer or None.
+    max_rounds : int
+        Most solves.
+    order : callable, optional
+        ``order(view, bases) -> bases`` in the order to try them (default: as given).
+    """
+
+    def __init__(
+        self,
+        problem: JointProblem,
+        check: Callable,
+        solve: Callable,
+        max_rounds: int = 100,
+        order: Callable | None = None,
+    ):
+        self._problem = problem
+        self._check = check
+        self._solve = solve
+        self._order = order
+        self.max_rounds = int(max_rounds)
+        self._reach = problem.reach.tocsr().astype(bool).copy()
+        self._reach.sort_indices()
+        self.results: dict[tuple[int, int], object] = {}
+        self.forbidden: set[tuple[int, int]] = set()
+        self.rounds = 0
+
+    def _result(self, view: int, base: int):
+        key = (view, base)
+        if key not in self.results:
+            self.results[key] = self._check(view, base)
+        return self.results[key]
+
+    def _current(self) -> JointProblem:
+        p = self._problem
+        return JointProblem(p.matrix, self._reach, p.view_cost, p.base_cost)
+
+    def _forbid(self, pairs) -> None:
+        reach = self._reach.tolil()
+        for view, base in pairs:
+            reach[view, base] = False
+            self.forbidden.add((view, base))
+        self._reach = reach.tocsr()
+        self._reach.eliminate_zeros()
+        self._reach.sort_indices()
+
+    def run(self) -> VerifiedPlan:
+        """Run the loop to its end; returns the verified answer."""
+        warm = None
+        while True:
+            self.rounds += 1
+            problem = self._current()
+            solution = self._solve(problem, warm)
+            assignment, checks, failed, unserved = {}, {}, [], []
+            for view in solution.views:
+                view = int(view)
+                bases = problem.serving(view, solution.bases)
+                if self._order is not None and len(bases) > 1:
+                    bases = self._order(view, bases)
+                # pairs that passed before first: no new check needed
+                bases = sorted(
+                    (int(b) for b in bases),
+                    key=lambda b: 0 if getattr(self.results.get((view, b)), "ok", False) else 1,
+                )
+                for base in bases:
+                    result = self._result(view, base)
+                    if result.ok:
+                        assignment[view], checks[view] = base, result
+                        break
+                    failed.append((view, base))
+                else:
+                    unserved.append(view)
+            if failed:
+                self._forbid(failed)
+            if not unserved:
+                return self._answer(solution, problem, assignment, checks, stopped=False)
+            log.info(
+                "lazy verification round %d: %d of %d views have no verified base; %d pairs "
+                "forbidden in all, solving again",
+                self.rounds, len(unserved), len(solution.views), len(self.forbidden),
+            )  # fmt: skip
+            if self.rounds >= self.max_rounds:
+                log.warning(
+                    "lazy verification stopped after %d rounds: %d views without a verified base "
+                    "are left out",
+                    self.rounds, len(unserved),
+                )  # fmt: skip
+                return self._answer(solution, self._current(), assignment, checks, stopped=True)
+            warm = (np.array(sorted(assignment), dtype=int), solution.bases)
+
+    def _answer(self, solution, problem, assignment, checks, stopped) -> VerifiedPlan:
+        from collections import Counter
+
+        failures = Counter(
+            getattr(r, "reason", "") or "failed" for r in self.results.values() if not r.ok
+        )
+        for view, base in assignment.items():  # the invariant the planner relies on
+            assert self.results[(view, base)].ok
+        return VerifiedPlan(
+            solution=solution,
+            problem=problem,
+            assignment=dict(assignment),
+            checks=dict(checks),
+            rounds=self.rounds,
+            n_forbidden=len(self.forbidden),
+            n_checks=len(self.results),
+            failures=dict(failures.most_common()),
+            stopped=stopped,
+        )

@@ -1,0 +1,334 @@
+"""The joint planner end to end: bases and views chosen together, verified lazily.
+
+Stages (each takes the previous one's typed result):
+
+1. :func:`build_joint_pool`: candidate base poses on a grid of free floor cells
+   (:mod:`optcover.bases.grid`) and the dense candidate pool (:mod:`optcover.dense`), every
+   candidate reached by some base pose on the capability map (:mod:`optcover.reach`).
+2. :func:`solve_joint_plan`: the joint model (:mod:`optcover.joint.problem`) with the objective's
+   costs, solved and verified lazily (:class:`~optcover.joint.lazy.LazyVerification`: IK and
+   collision of every chosen (base, view) pair); the route over the roadmap between the chosen bases
+   (a second pass); the plan with its mission time and a lower bound whose scope is spelled out.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import config as cfg
+from ..bases.grid import BaseGrid, base_grid
+from ..plan import Base, Plan, Viewpoint
+from .lazy import LazyVerification, VerifiedPlan
+from .problem import JointProblem, costs_for, solve_joint
+
+log = logging.getLogger(__name__)
+
+
+def arm_reach_limit(robot: cfg.RobotParams):
+    """The user's optional extra limit on reach: a sphere of ``arm_reach`` about the shoulder
+    (``arm_base_height`` above the base centre), or None when ``arm_reach`` is not set."""
+    if robot.arm_reach is None:
+        return None
+    reach, height = float(robot.arm_reach), float(robot.arm_base_height)
+
+    def limit(base_xy, positions):
+        shoulder = np.column_stack([base_xy, np.full(len(base_xy), height)])
+        return np.linalg.norm(positions - shoulder, axis=1) <= reach
+
+    return limit
+
+
+def build_joint_pool(surface, footprint, roadmap, capmap, options, rng, caster, progress=None):
+    """Candidate base poses and the dense pool.
+
+    Parameters
+    ----------
+    surface : optcover.surface.Surface
+    footprint : optcover.workspace.Footprint
+    roadmap : optcover.workspace.Roadmap
+    capmap : optcover.reach.CapabilityMap
+    options : PlannerOptions
+    rng : numpy.random.Generator
+    caster : optcover.visibility.RayCaster
+    progress : callable, optional
+        ``progress(done, total)`` over the patches.
+
+    Returns
+    -------
+    grid : BaseGrid
+    pool : optcover.dense.DensePool
+    """
+    from ..dense import build_dense_pool
+
+    margin = options.sensor.d_max + float(capmap.max_radius)
+    points = surface.points
+    bounds = np.array([points[:, :2].min(axis=0) - margin, points[:, :2].max(axis=0) + margin])
+    n_yaws = 1 if capmap.yaw_invariant else options.joint.yaw_bins
+    grid = base_grid(
+        footprint, roadmap, options.robot.radius, bounds, options.joint.base_step, n_yaws
+    )
+    if not capmap.yaw_invariant:
+        log.info("the robot's reach depends on the base yaw: %d yaws per base cell", n_yaws)
+    limit = arm_reach_limit(options.robot)
+    pool = build_dense_pool(surface, grid, capmap, options, rng, caster, limit, progress)
+    return grid, pool
+
+
+def base_yaws(grid: BaseGrid, surface) -> np.ndarray:
+    """Yaw of each base pose: its own where the reach depends on it, else turned towards the nearest
+    inspection point (any yaw reaches the same poses then; this one faces the work)."""
+    if grid.yaw_dependent or len(grid) == 0:
+        return np.asarray(grid.yaw, dtype=float)
+    from scipy.spatial import cKDTree
+
+    _, idx = cKDTree(surface.points[:, :2]).query(grid.xy)
+    delta = surface.points[idx, :2] - grid.xy
+    return np.arctan2(delta[:, 1], delta[:, 0])
+
+
+@dataclass(frozen=True)
+class _Unverified:
+    """The answer for a pair when the robot model is not used (``verify = False``)."""
+
+    ok: bool = True
+    reason: str = ""
+
+
+def solve_joint_plan(problem) -> Plan:
+    """Choose, verify and route: the finished plan of the joint planner.
+
+    Parameters
+    ----------
+    problem : optcover.planner.Problem
+        Built with ``pipeline = "joint"`` (it holds the base grid, the capability map and the dense
+        pool).
+
+    Returns
+    -------
+    Plan
+    """
+    options = problem.options
+    pool, grid, surface = problem.pool, problem.grid, problem.surface
+    timings = dict(problem.timings_s)
+    t0 = time.perf_counter()
+    view_cost, base_cost = costs_for(
+        options.objective, options.time_model, int(surface.n_points)
+    )
+    model = JointProblem(pool.matrix, pool.reach, view_cost, base_cost)
+    yaws = base_yaws(grid, surface)
+
+    def solve(p, warm):
+        return solve_joint(
+            p, options.strategy, options.time_limit, options.seed, warm, options.joint.mip_rel_gap
+        )
+
+    verifier = problem.verifier if options.verify else None
+    if verifier is not None:
+
+        def check(view, base):
+            return verifier.check(
+                view, grid.xy[base], yaws[base], pool.positions[view], pool.directions[view]
+            )
+
+    else:
+
+        def check(view, base):
+            return _Unverified()
+
+    def nearest(view, bases):
+        gap = np.linalg.norm(grid.xy[bases] - pool.positions[view, :2], axis=1)
+        return np.asarray(bases)[np.argsort(gap, kind="stable")]
+
+    lazy = LazyVerification(model, check, solve, options.joint.max_rounds, order=nearest)
+    result = lazy.run()
+    timings["solve_verify"] = time.perf_counter() - t0
+    if verifier is not None:
+        timings["verify"] = verifier.seconds
+    t0 = time.perf_counter()
+    route = _route(problem, result, yaws)
+    timings["route"] = time.perf_counter() - t0
+    timings["total"] = sum(v for k, v in timings.items() if k not in ("total", "verify"))
+    return _assemble(problem, result, yaws, route, timings, verifier)
+
+
+def _route(problem, result: VerifiedPlan, yaws) -> dict:
+    from ..bases.route import plan_route
+
+    positions = problem.grid.xy[result.bases]
+    return plan_route(problem.roadmap, positions)
+
+
+def _assemble(problem, result: VerifiedPlan, yaws, route, timings, verifier) -> Plan:
+    from ..assembly import coverage_record, mesh_record
+    from ..bases import route as routing
+    from ..bases.route import route_in_order
+
+    options, pool, grid, surface = problem.options, problem.pool, problem.grid, problem.surface
+    bases_used = result.bases  # grid pose indices
+    order = route["order"]
+    viewpoints, bases = [], []
+    for new, k in enumerate(order):
+        b = int(bases_used[k])
+        members = sorted(v for v, base in result.assignment.items() if base == b)
+        if verifier is not None and len(members) > 1:
+            qs = np.array([result.checks[v].q for v in members])
+            members = [members[t] for t in routing.order_viewpoints(qs)]
+        first = len(viewpoints)
+        for v in members:
+            extra = {"candidate": int(v)}
+            if verifier is not None:
+                extra["ik"] = result.checks[v].to_json()
+            viewpoints.append(
+                Viewpoint(
+                    position=tuple(pool.positions[v]),
+                    direction=tuple(pool.directions[v]),
+                    base=new,
+                    sees=tuple(pool.matrix[v].indices.tolist()),
+                    seed_point=int(pool.seed_points[v]),
+                    extra=extra,
+                )
+            )
+        bases.append(
+            Base(
+                position=tuple(grid.xy[b]),
+                yaw=float(yaws[b]),
+                viewpoints=tuple(range(first, len(viewpoints))),
+                margin=float("nan"),
+                extra={"status": "GRID_CELL", "clearance_m": float(grid.clearance[b]),
+                       "pose": int(b)},
+            )  # fmt: skip
+        )
+    coverage = coverage_record(surface, viewpoints, _reasons(pool, result))
+    tm = options.time_model
+    drive = route["length_m"] / tm.drive_speed if np.isfinite(route["length_m"]) else float("inf")
+    mission = {
+        "stops_s": tm.stop_s * len(bases),
+        "views_s": tm.view_s * len(viewpoints),
+        "drive_s": drive,
+    }
+    mission["time_s"] = mission["stops_s"] + mission["views_s"] + mission["drive_s"]
+    sol = result.solution
+    robot = cfg.to_dict(options.robot)
+    verification = {"ik": False, "collision": False}
+    if verifier is not None:
+        robot.update(
+            urdf=str(verifier.spec.urdf),
+            camera_frame=verifier.spec.camera_frame,
+            optical_axis=verifier.spec.optical_axis,
+            spec=str(verifier.spec.source) if verifier.spec.source else None,
+        )
+        verification = {
+            "ik": True,
+            "collision": True,
+            "verified": len(viewpoints),
+            "rounds": result.rounds,
+            "pairs_checked": result.n_checks,
+            "pairs_forbidden": result.n_forbidden,
+            "failure_reasons": _short_counts(result.failures),
+            "stopped_after_rounds": result.rounds if result.stopped else None,
+            "ik_checks": verifier.n_checks,
+        }
+    scope = {
+        "scope": "candidate pool",
+        "n_candidates": int(pool.n_candidates),
+        "n_candidates_sampled": int(pool.n_before_dominance),
+        "candidates_per_patch": int(options.pool.candidates_per_patch),
+        "n_patches": int(pool.n_patches),
+        "n_base_poses": int(len(grid)),
+        "base_step_m": float(grid.step),
+        "pairs_forbidden": int(result.n_forbidden),
+        "holds_for": (
+            "the joint model over this candidate pool and base grid, on the capability map, less "
+            "the pairs that failed verification; not over every camera pose or base position"
+        ),
+    }
+    objective = {
+        "name": options.objective,
+        "time_model": cfg.to_dict(tm),
+        "route": "second pass: planned after the bases are chosen; its drive time is not in the "
+        "model's objective",
+        "model_view_cost": float(result.problem.view_cost),
+        "model_base_cost": float(result.problem.base_cost),
+        "value": float(sol.objective),
+        "lower_bound": float(sol.lower_bound),
+        "gap": float(sol.gap),
+        "status": sol.status,
+        **scope,
+    }
+    return Plan(
+        mesh=mesh_record(surface),
+        sensor=cfg.to_dict(options.sensor),
+        robot=robot,
+        strategy=options.strategy,
+        seed=options.seed,
+        cover={
+            "status": sol.status,
+            "objective": float(sol.objective),
+            "lower_bound": float(sol.lower_bound),
+            "gap": float(sol.gap),
+            "solver": sol.solver,
+            "time_s": float(sol.time_s),
+            "n_candidates": int(pool.n_candidates),
+            "n_candidates_allowed": int(len(result.problem.usable)),
+            **scope,
+        },
+        points={
+            "positions": surface.points,
+            "normals": surface.normals,
+            "face": surface.source_face,
+            "area": surface.areas,
+        },
+        viewpoints=tuple(viewpoints),
+        bases=tuple(bases),
+        coverage=coverage,
+        timings_s={k: round(v, 4) for k, v in timings.items()},
+        options=cfg.to_dict(options),
+        extra={
+            "objective": objective,
+            "mission": mission,
+            "route": route_in_order(route),
+            "verification": verification,
+            "stats": {
+                "pipeline": "joint",
+                "n_patches": int(pool.n_patches),
+                "n_cone_samples": int(pool.n_sampled),
+                "n_candidates": int(pool.n_candidates),
+                "n_candidates_before_dominance": int(pool.n_before_dominance),
+                "n_base_poses": int(len(grid)),
+                "n_base_cells": int(grid.n_cells),
+                "n_rays": int(problem.n_rays),
+                "roadmap_nodes": int(len(problem.roadmap.nodes)),
+                "capability_map": problem.capmap.summary(),
+                "solver_info": sol.info,
+            },
+        },
+    )
+
+
+def _reasons(pool, result: VerifiedPlan):
+    """Why each point the plan leaves unseen is uncovered."""
+    from ..sampling import REASONS
+
+    pool_reason = dict(zip(pool.uncoverable.tolist(), pool.reasons))
+    coverable = set(result.problem.coverable.tolist())
+
+    def reason(i: int) -> str:
+        if i in pool_reason:
+            return pool_reason[i]
+        if i not in coverable:
+            return REASONS["robot"]
+        return "the lazy verification stopped before covering it again"
+
+    return reason
+
+
+def _short_counts(counts: dict) -> dict:
+    out: dict = {}
+    for reason, n in counts.items():
+        key = reason.split(" (")[0]
+        out[key] = out.get(key, 0) + n
+    return out

@@ -1,0 +1,377 @@
+"""The joint model of bases and views, and its solvers.
+
+With candidate views ``v`` (rows of the visibility matrix ``A``) and candidate base poses ``b``
+(columns of the reach matrix ``R``: ``R[v, b]`` iff base ``b`` reaches view ``v`` on the capability
+map and the pair has not failed verification)::
+
+    min   base_cost * sum_b y_b + view_cost * sum_v x_v
+    s.t.  sum_{v : A[v, i]} x_v >= 1                 every coverable point i
+          x_v <= sum_{b : R[v, b]} y_b               every view v (a view needs a chosen base)
+          sum_{b : b reaches a view of i} y_b >= 1   every coverable point i (implied; tightens the LP)
+          x, y binary
+
+A point is coverable when some view that some base reaches sees it. The objectives
+(:data:`OBJECTIVES`) differ only in the two costs (:func:`costs_for`): ``time`` weighs a base stop
+and a view by the time model's seconds; ``views`` and ``bases`` are lexicographic (the second term's
+unit cost is below ``1 / (number of points + 1)``, so no number of the second kind outweighs one of
+the first). The route between bases is not in this model: it is planned after the bases are chosen
+and its drive time added to the mission (a second pass).
+
+``ilp`` solves the model exactly with HiGHS (branch and cut). The set-cover strategies (``greedy``,
+``greedy_random``, ``lp``) solve it in two stages, the report's order: the fewest views by the
+strategy, then the fewest bases serving them by the same strategy. Every answer is re-checked here
+(:meth:`JointProblem.verify`) and its objective recomputed from its columns.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+from scipy import sparse
+
+from ..cover import highs as _highs
+from ..cover.problem import FEASIBLE, OPTIMAL, TIME_LIMIT
+from ..errors import ConfigError, InternalError, SolverError
+
+log = logging.getLogger(__name__)
+
+OBJECTIVES = ("time", "views", "bases")
+
+#: The point-base rows are added only while they stay this sparse (they are implied constraints).
+POINT_BASE_NNZ = 3_000_000
+
+
+def costs_for(objective: str, time_model, n_points: int) -> tuple[float, float]:
+    """``(view_cost, base_cost)`` of an objective.
+
+    Parameters
+    ----------
+    objective : {"time", "views", "bases"}
+    time_model : optcover.config.TimeModel
+        Seconds per base stop and per view (``time``).
+    n_points : int
+        Points to cover: the lexicographic objectives weigh the second kind by ``1 / (n + 1)``.
+    """
+    eps = 1.0 / (n_points + 1.0)
+    if objective == "time":
+        return float(time_model.view_s), float(time_model.stop_s)
+    if objective == "views":
+        return 1.0, eps
+    if objective == "bases":
+        return eps, 1.0
+    raise ConfigError(f"unknown objective {objective!r}; valid: {', '.join(OBJECTIVES)}")
+
+
+@dataclass(frozen=True)
+class JointProblem:
+    """Candidate views and base poses (see the module docstring).
+
+    Attributes
+    ----------
+    matrix : scipy.sparse.csr_matrix of bool, (n_views, n_points)
+        ``matrix[v, i]`` iff view ``v`` sees point ``i``.
+    reach : scipy.sparse.csr_matrix of bool, (n_views, n_bases)
+        ``reach[v, b]`` iff base ``b`` may serve view ``v``.
+    view_cost, base_cost : float
+        Positive costs of a view and of a base.
+    """
+
+    matrix: object
+    reach: object
+    view_cost: float
+    base_cost: float
+
+    def __post_init__(self):
+        if self.matrix.shape[0] != self.reach.shape[0]:
+            raise ConfigError(
+                f"visibility ({self.matrix.shape[0]} views) and reach ({self.reach.shape[0]} "
+                "views) matrices disagree"
+            )
+        for name in ("view_cost", "base_cost"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"{name} must be a positive number, got {value!r}")
+
+    @property
+    def n_views(self) -> int:
+        return int(self.matrix.shape[0])
+
+    @property
+    def n_points(self) -> int:
+        return int(self.matrix.shape[1])
+
+    @property
+    def n_bases(self) -> int:
+        return int(self.reach.shape[1])
+
+    @cached_property
+    def usable(self) -> np.ndarray:
+        """Views some base may serve, sorted."""
+        return np.flatnonzero(np.diff(self.reach.tocsr().indptr) > 0)
+
+    @cached_property
+    def coverable(self) -> np.ndarray:
+        """Points some usable view sees, sorted."""
+        seen = np.zeros(self.n_points, dtype=bool)
+        seen[self.matrix.tocsr()[self.usable].indices] = True
+        return np.flatnonzero(seen)
+
+    def objective(self, views, bases) -> float:
+        return float(self.view_cost * len(views) + self.base_cost * len(bases))
+
+    def serving(self, view: int, bases) -> np.ndarray:
+        """The bases among ``bases`` that may serve ``view``."""
+        reach = self.reach.tocsr()
+        row = reach.indices[reach.indptr[view] : reach.indptr[view + 1]]
+        return np.intersect1d(row, bases)
+
+    def verify(self, views, bases) -> None:
+        """Raise :class:`InternalError` unless the views cover every coverable point and each has a
+        chosen base that may serve it."""
+        views = np.asarray(views, dtype=int)
+        seen = np.zeros(self.n_points, dtype=bool)
+        if len(views):
+            seen[self.matrix.tocsr()[views].indices] = True
+        missing = np.setdiff1d(self.coverable, np.flatnonzero(seen))
+        if len(missing):
+            raise InternalError(
+                f"joint solution leaves {len(missing)} coverable points uncovered (e.g. point "
+                f"{int(missing[0])})"
+            )
+        for v in views:
+            if len(self.serving(int(v), bases)) == 0:
+                raise InternalError(f"joint solution's view {int(v)} has no chosen base serving it")
+
+
+@dataclass(frozen=True)
+class JointSolution:
+    """An answer of :func:`solve_joint`.
+
+    Attributes
+    ----------
+    views, bases : sorted int arrays
+        Chosen views and base poses.
+    objective : float
+        Recomputed cost of the chosen columns.
+    lower_bound : float
+        Proven lower bound of the model's optimum (the model: this candidate pool and base grid).
+    status : str
+        ``OPTIMAL`` (objective meets the bound), ``FEASIBLE`` or ``TIME_LIMIT``.
+    solver : str
+    time_s : float, seconds
+    uncoverable : sorted int array
+        Points no usable view sees.
+    info : dict
+    """
+
+    views: np.ndarray
+    bases: np.ndarray
+    objective: float
+    lower_bound: float
+    status: str
+    solver: str
+    time_s: float
+    uncoverable: np.ndarray
+    info: dict = field(default_factory=dict, compare=False)
+
+    @property
+    def gap(self) -> float:
+        """Relative gap ``(objective - bound) / objective``."""
+        if self.objective <= 0:
+            return 0.0
+        return max(0.0, (self.objective - self.lower_bound) / self.objective)
+
+
+def solve_joint(
+    problem: JointProblem,
+    strategy: str = "ilp",
+    time_limit: float | None = None,
+    seed: int = 0,
+    warm: tuple | None = None,
+    mip_rel_gap: float = 1e-4,
+) -> JointSolution:
+    """Choose views and bases (see the module docstring).
+
+    Parameters
+    ----------
+    problem : JointProblem
+    strategy : str
+        ``ilp`` (exact, HiGHS), or a set-cover strategy of :mod:`optcover.cover` for two stages.
+    time_limit : float, optional, seconds
+    seed : int
+        Randomness of the randomised set-cover strategies.
+    warm : (views, bases), optional
+        A previous answer: its still-feasible part seeds HiGHS.
+    mip_rel_gap : float
+        HiGHS's relative gap tolerance (``ilp``).
+
+    Returns
+    -------
+    JointSolution, re-checked.
+    """
+    start = time.perf_counter()
+    if len(problem.coverable) == 0:
+        views = bases = np.zeros(0, dtype=int)
+        bound, status, solver, info = 0.0, OPTIMAL, "trivial", {}
+    elif strategy == "ilp":
+        views, bases, bound, status, solver, info = _solve_mip(
+            problem, time_limit, warm, mip_rel_gap, start
+        )
+    else:
+        views, bases, bound, status, solver, info = _solve_two_stage(
+            problem, strategy, time_limit, seed
+        )
+    views, bases = _prune(problem, np.unique(views), np.unique(bases))
+    problem.verify(views, bases)
+    objective = problem.objective(views, bases)
+    if bound > objective * (1 + 1e-9) + 1e-9:
+        raise InternalError(f"joint {strategy}: bound {bound} exceeds its objective {objective}")
+    if objective - bound <= 1e-6 * max(1.0, objective):
+        status = OPTIMAL
+    elif status == OPTIMAL:
+        status = FEASIBLE
+    elapsed = time.perf_counter() - start
+    log.info(
+        "joint %s: %d views, %d bases, objective %.6g, bound %.6g, %s in %.2f s",
+        strategy, len(views), len(bases), objective, bound, status, elapsed,
+    )  # fmt: skip
+    return JointSolution(
+        views=views,
+        bases=bases,
+        objective=objective,
+        lower_bound=float(bound),
+        status=status,
+        solver=solver,
+        time_s=elapsed,
+        uncoverable=np.setdiff1d(np.arange(problem.n_points), problem.coverable),
+        info=info,
+    )
+
+
+def _prune(problem: JointProblem, views, bases):
+    """Drop redundant views (costliest-last order: least coverage first), then unneeded bases."""
+    if len(views) == 0:
+        return views, bases[:0]
+    matrix = problem.matrix.tocsr()
+    count = np.zeros(problem.n_points, dtype=int)
+    sub = matrix[views]
+    np.add.at(count, sub.indices, 1)
+    keep = np.ones(len(views), dtype=bool)
+    for k in np.argsort(np.diff(sub.indptr), kind="stable"):
+        cols = sub.indices[sub.indptr[k] : sub.indptr[k + 1]]
+        if len(cols) == 0 or count[cols].min() > 1:
+            keep[k] = False
+            count[cols] -= 1
+    views = views[keep]
+    reach = problem.reach.tocsr()[views][:, bases].tocsc()
+    served = np.diff(reach.tocsr().indptr)  # chosen bases serving each view
+    need = np.ones(len(bases), dtype=bool)
+    for k in np.argsort(np.diff(reach.indptr), kind="stable"):
+        rows = reach.indices[reach.indptr[k] : reach.indptr[k + 1]]
+        if len(rows) == 0 or served[rows].min() > 1:
+            need[k] = False
+            served[rows] -= 1
+    return views, bases[need]
+
+
+def _solve_two_stage(problem: JointProblem, strategy, time_limit, seed):
+    """The fewest views by ``strategy``, then the fewest bases serving them by ``strategy``."""
+    from .. import cover
+
+    usable = problem.usable
+    matrix = problem.matrix.tocsr()[usable]
+    first = cover.solve(matrix, strategy=strategy, time_limit=time_limit, seed=seed)
+    views = usable[first.chosen]
+    serve = problem.reach.tocsr()[views]
+    used = np.flatnonzero(np.diff(serve.tocsc().indptr) > 0)
+    second = cover.solve(serve[:, used].T.tocsr(), strategy=strategy, time_limit=time_limit, seed=seed)
+    bases = used[second.chosen]
+    # any answer needs at least the first stage's bound in views and one base
+    bound = problem.view_cost * first.lower_bound + problem.base_cost * (1.0 if len(views) else 0.0)
+    info = {"views": first.info, "bases": second.info, "views_bound": first.lower_bound}
+    status = TIME_LIMIT if TIME_LIMIT in (first.status, second.status) else FEASIBLE
+    return views, bases, bound, status, f"{first.solver}; then {second.solver}", info
+
+
+def _solve_mip(problem: JointProblem, time_limit, warm, gap, start):
+    import highspy
+
+    usable, coverable = problem.usable, problem.coverable
+    a = problem.matrix.tocsr()[usable][:, coverable].astype(np.float64)  # (u, c)
+    r_all = problem.reach.tocsr()[usable]
+    used = np.flatnonzero(np.diff(r_all.tocsc().indptr) > 0)  # bases serving some usable view
+    r = r_all[:, used].astype(np.float64)  # (u, q)
+    u, c, q = len(usable), len(coverable), len(used)
+    blocks = [[a.T, None], [sparse.identity(u, format="csr"), -r]]
+    lower = [np.ones(c), np.full(u, -np.inf)]
+    upper = [np.full(c, np.inf), np.zeros(u)]
+    point_base = (a.T @ r).tocsr()
+    if point_base.nnz <= POINT_BASE_NNZ:
+        point_base.data[:] = 1.0
+        blocks.append([None, point_base])
+        lower.append(np.ones(c))
+        upper.append(np.full(c, np.inf))
+    m = sparse.bmat(blocks, format="csc")
+    m.sort_indices()
+    costs = np.r_[np.full(u, problem.view_cost), np.full(q, problem.base_cost)]
+    options = {"mip_rel_gap": float(gap)}
+    if time_limit is not None:
+        left = time_limit - (time.perf_counter() - start)
+        options["time_limit"] = float(max(1e-3, left))
+    h = _highs.new_highs(**options)
+    lp = highspy.HighsLp()
+    lp.num_col_ = u + q
+    lp.num_row_ = m.shape[0]
+    lp.col_cost_ = costs
+    lp.col_lower_ = np.zeros(u + q)
+    lp.col_upper_ = np.ones(u + q)
+    lp.row_lower_ = np.where(np.isinf(np.concatenate(lower)), -highspy.kHighsInf, np.concatenate(lower))
+    lp.row_upper_ = np.where(np.isinf(np.concatenate(upper)), highspy.kHighsInf, np.concatenate(upper))
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.num_col_ = u + q
+    lp.a_matrix_.num_row_ = m.shape[0]
+    lp.a_matrix_.start_ = m.indptr.astype(np.int32)
+    lp.a_matrix_.index_ = m.indices.astype(np.int32)
+    lp.a_matrix_.value_ = m.data.astype(np.float64)
+    lp.integrality_ = [highspy.HighsVarType.kInteger] * (u + q)
+    if h.passModel(lp) != highspy.HighsStatus.kOk:
+        raise SolverError(f"HiGHS rejected the joint model ({u + q} columns, {m.shape[0]} rows)")
+    if warm is not None:
+        values = np.zeros(u + q)
+        values[np.searchsorted(usable, np.intersect1d(warm[0], usable))] = 1.0
+        values[u + np.searchsorted(used, np.intersect1d(warm[1], used))] = 1.0
+        solution = highspy.HighsSolution()
+        solution.col_value = values
+        if h.setSolution(solution) == highspy.HighsStatus.kError:
+            log.info("HiGHS rejected the warm start")
+    name = _highs.run(h)
+    status = h.getModelStatus()
+    info = h.getInfo()
+    sol = h.getSolution()
+    if not sol.value_valid:
+        raise SolverError(f"HiGHS found no joint solution (status {name!r})")
+    values = np.asarray(sol.col_value, dtype=float)
+    views = usable[np.flatnonzero(values[:u] > 0.5)]
+    bases = used[np.flatnonzero(values[u:] > 0.5)]
+    bound = float(info.mip_dual_bound)
+    bound = bound if math.isfinite(bound) else 0.0
+    details = {
+        "highs_status": name,
+        "highs_objective": float(info.objective_function_value),
+        "highs_mip_gap": float(info.mip_gap),
+        "highs_nodes": int(info.mip_node_count),
+        "n_columns": u + q,
+        "n_rows": int(m.shape[0]),
+        "n_nonzeros": int(m.nnz),
+        "point_base_rows": point_base.nnz <= POINT_BASE_NNZ,
+    }
+    if status == highspy.HighsModelStatus.kTimeLimit:
+        label = TIME_LIMIT
+    else:
+        label = OPTIMAL if status == highspy.HighsModelStatus.kOptimal else FEASIBLE
+    return views, bases, bound, label, f"highs-{_highs.version()} mip", details

@@ -1,0 +1,205 @@
+"""The joint model of bases and views: exact against brute force, and the lazy verification loop."""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+from scipy import sparse
+
+from optcover.errors import ConfigError, InternalError
+from optcover.joint import JointProblem, LazyVerification, costs_for, solve_joint
+
+
+def brute_force(matrix: np.ndarray, reach: np.ndarray, view_cost: float, base_cost: float):
+    """Minimum cost over every subset of bases and views (tiny instances only)."""
+    n_views, n_points = matrix.shape
+    n_bases = reach.shape[1]
+    coverable = matrix[reach.any(axis=1)].any(axis=0)
+    best = np.inf
+    for nb in range(n_bases + 1):
+        for bases in itertools.combinations(range(n_bases), nb):
+            served = reach[:, list(bases)].any(axis=1) if bases else np.zeros(n_views, bool)
+            views = np.flatnonzero(served)
+            # the fewest served views covering the coverable points
+            for nv in range(len(views) + 1):
+                if base_cost * nb + view_cost * nv >= best:
+                    break
+                if any(
+                    (matrix[list(c)].any(axis=0) >= coverable).all()
+                    for c in itertools.combinations(views, nv)
+                ):
+                    best = base_cost * nb + view_cost * nv
+                    break
+    return best
+
+
+def random_instance(rng, n_views=7, n_points=6, n_bases=4, density=0.35, reach_density=0.4):
+    matrix = rng.random((n_views, n_points)) < density
+    reach = rng.random((n_views, n_bases)) < reach_density
+    return matrix, reach
+
+
+@pytest.mark.parametrize("objective", ["time", "views", "bases"])
+@pytest.mark.parametrize("seed", range(12))
+def test_ilp_matches_brute_force(objective, seed):
+    rng = np.random.default_rng(seed)
+    matrix, reach = random_instance(rng)
+
+    @dataclass
+    class Tm:
+        stop_s: float = 20.0
+        view_s: float = 4.0
+
+    view_cost, base_cost = costs_for(objective, Tm(), matrix.shape[1])
+    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), view_cost, base_cost)
+    solution = solve_joint(problem, "ilp", mip_rel_gap=0.0)
+    expected = brute_force(matrix, reach, view_cost, base_cost)
+    assert solution.objective == pytest.approx(expected)
+    assert solution.status == "OPTIMAL"
+    assert solution.lower_bound <= solution.objective + 1e-9
+    # the answer is a real cover, every view served by a chosen base
+    coverable = matrix[reach.any(axis=1)].any(axis=0)
+    assert (matrix[solution.views].any(axis=0) >= coverable).all()
+    for v in solution.views:
+        assert reach[v, solution.bases].any()
+
+
+@pytest.mark.parametrize("strategy", ["greedy", "greedy_random", "lp"])
+def test_two_stage_strategies_give_valid_answers(strategy):
+    rng = np.random.default_rng(5)
+    matrix, reach = random_instance(rng, n_views=12, n_points=10, n_bases=5)
+    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 1.0, 0.01)
+    solution = solve_joint(problem, strategy)
+    exact = solve_joint(problem, "ilp", mip_rel_gap=0.0)
+    assert solution.objective >= exact.objective - 1e-9
+    assert solution.lower_bound <= exact.objective + 1e-9
+    coverable = matrix[reach.any(axis=1)].any(axis=0)
+    assert (matrix[solution.views].any(axis=0) >= coverable).all()
+
+
+def test_base_stops_traded_against_views():
+    # two points; views 0 and 1 each see one point from base 0 and base 1 respectively; view 2
+    # sees both but only from base 1: a stop costs more than a view, so base 1 with view 2 alone
+    matrix = np.array([[1, 0], [0, 1], [1, 1]], dtype=bool)
+    reach = np.array([[1, 0], [0, 1], [0, 1]], dtype=bool)
+    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
+    solution = solve_joint(problem, "ilp")
+    assert solution.bases.tolist() == [1]
+    assert solution.views.tolist() == [2]
+    assert solution.objective == pytest.approx(24.0)
+
+
+def test_uncoverable_points_are_reported_not_covered():
+    matrix = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=bool)
+    reach = np.array([[1], [1], [0]], dtype=bool)  # nothing reaches the view of point 2
+    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 1.0, 1.0)
+    solution = solve_joint(problem, "ilp")
+    assert solution.uncoverable.tolist() == [2]
+    assert solution.views.tolist() == [0, 1]
+
+
+def test_verify_refuses_a_non_cover():
+    matrix = np.array([[1, 0], [0, 1]], dtype=bool)
+    reach = np.array([[1], [1]], dtype=bool)
+    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 1.0, 1.0)
+    with pytest.raises(InternalError, match="uncovered"):
+        problem.verify([0], [0])
+    with pytest.raises(InternalError, match="no chosen base"):
+        problem.verify([0, 1], [])
+
+
+def test_bad_costs_and_shapes_are_config_errors():
+    m = sparse.csr_matrix(np.ones((2, 2), dtype=bool))
+    with pytest.raises(ConfigError, match="view_cost"):
+        JointProblem(m, m, 0.0, 1.0)
+    with pytest.raises(ConfigError, match="disagree"):
+        JointProblem(m, sparse.csr_matrix(np.ones((3, 1), dtype=bool)), 1.0, 1.0)
+    with pytest.raises(ConfigError, match="objective"):
+        costs_for("speed", None, 3)
+
+
+@dataclass(frozen=True)
+class Answer:
+    ok: bool
+    reason: str = ""
+
+
+class ScriptedChecker:
+    """A fake robot: pairs in ``bad`` fail, every other pair passes; records every call."""
+
+    def __init__(self, bad):
+        self.bad = set(bad)
+        self.calls = []
+
+    def __call__(self, view, base):
+        self.calls.append((view, base))
+        return Answer(ok=(view, base) not in self.bad, reason="scripted failure")
+
+
+def _solver(strategy="ilp"):
+    rounds = []
+
+    def solve(problem, warm):
+        rounds.append(warm)
+        return solve_joint(problem, strategy, mip_rel_gap=0.0)
+
+    return solve, rounds
+
+
+def test_lazy_verification_forbids_failures_and_re_solves():
+    # base 0 reaches everything on the map but fails every pair; base 1 and 2 split the work
+    matrix = np.eye(4, dtype=bool)
+    reach = np.array([[1, 1, 0], [1, 1, 0], [1, 0, 1], [1, 0, 1]], dtype=bool)
+    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
+    checker = ScriptedChecker(bad={(v, 0) for v in range(4)})
+    solve, rounds = _solver()
+    plan = LazyVerification(problem, checker, solve, max_rounds=10).run()
+    assert plan.rounds == 2  # base 0 alone first, then bases 1 and 2
+    assert rounds[1] is not None  # the second solve was warm-started
+    assert sorted(plan.bases.tolist()) == [1, 2]
+    assert all(not (v, b) in checker.bad for v, b in plan.assignment.items())
+    assert all(plan.checks[v].ok for v in plan.assignment)
+    assert plan.n_forbidden == 4
+    assert len(set(checker.calls)) == len(checker.calls)  # each pair checked once
+    assert not plan.stopped
+
+
+def test_lazy_verification_never_returns_an_unverified_pair():
+    rng = np.random.default_rng(3)
+    for trial in range(15):
+        matrix, reach = random_instance(rng, n_views=10, n_points=8, n_bases=4, density=0.4,
+                                        reach_density=0.6)  # fmt: skip
+        pairs = list(zip(*np.nonzero(reach)))
+        bad = {pairs[k] for k in rng.choice(len(pairs), size=len(pairs) // 2, replace=False)}
+        checker = ScriptedChecker(bad)
+        problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
+        solve, rounds = _solver()
+        plan = LazyVerification(problem, checker, solve, max_rounds=1000).run()
+        for view, base in plan.assignment.items():
+            assert (view, base) not in bad
+        # it ends with every coverable point of the verified pairs covered
+        good = reach.copy()
+        for v, b in bad:
+            good[v, b] = False
+        coverable = matrix[good.any(axis=1)].any(axis=0)
+        assert (matrix[plan.views].any(axis=0) >= coverable).all() if len(plan.views) else (
+            not coverable.any()
+        )
+        assert not plan.stopped
+        assert plan.rounds <= len(bad) + 1  # each extra round forbids a new pair
+
+
+def test_lazy_verification_stops_at_max_rounds_with_only_verified_pairs():
+    matrix = np.eye(3, dtype=bool)
+    reach = np.ones((3, 3), dtype=bool)
+    # every pair fails: the loop can only forbid, round after round
+    checker = ScriptedChecker(bad={(v, b) for v in range(3) for b in range(3)})
+    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 1.0, 1.0)
+    solve, _ = _solver()
+    plan = LazyVerification(problem, checker, solve, max_rounds=2).run()
+    assert plan.stopped
+    assert plan.rounds == 2
+    assert plan.assignment == {}
