@@ -1,0 +1,547 @@
+"""The arm's reach: an orientation-aware capability map, built once per robot and cached on disk.
+
+The map answers "can the camera of a robot whose base stands at (x, y, yaw) be at this position,
+looking along this direction?" without inverse kinematics. It is an occupancy grid over
+
+* ``r``: horizontal distance of the camera from the base centre (bins of ``r_step`` from 0),
+* ``z``: height of the camera above the floor (bins of ``z_step`` from 0),
+* the optical axis in the *bearing frame* (x horizontal from the base centre towards the camera,
+  z up): elevation in [-90, 90] degrees and azimuth in (-180, 180] (bins of at most
+  ``angle_step_deg``),
+* and, only when the reach depends on the base yaw (:attr:`CapabilityMap.yaw_invariant` False), a
+  leading dimension: the camera's bearing ``phi = atan2(y, x)`` in the base frame (bins of at most
+  ``yaw_step_deg``).
+
+It is built from forward kinematics (:class:`~optcover.kinematics_batch.ChainKinematics`) of
+``samples`` configurations uniform within the joint limits. A sample is dropped when a moving
+joint origin of the camera's chain, or the camera, is under the floor (z < 0) or inside the base
+body (the axis-aligned boxes, in the base frame, of the collision shapes fixed to the root).
+
+Holes: uniform sampling leaves some cells inside the reachable set empty (about one sample per
+cell on average for the bundled robot). Every cell hit by a sample is occupied, then a
+morphological closing (dilation, then erosion, by one bin along each axis separately, azimuth and
+bearing wrapping round) fills empty cells enclosed by occupied ones; it never removes a cell.
+Then the map is *eroded* by ``erode`` bins in ``r`` and ``z``: a cell stays when every cell within
+``erode`` bins of it in both is occupied, so a pose the map accepts lies well inside what the arm
+reaches rather than on its boundary, where IK fails (measured in ``experiments/bench_capmap.py``).
+The map ignores self-collision of the links and collision with anything but the floor and the
+base body; the planner's IK + collision check (:mod:`optcover.verify`) has the last word.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import logging
+import math
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ConfigError
+from .kinematics_batch import ChainKinematics
+from .reach_grid import Grid, angle_bins, close, erode_rz
+
+logger = logging.getLogger(__name__)
+
+__all__ = [
+    "CapabilityMap",
+    "CapabilityMapOptions",
+    "base_boxes",
+    "build_samples",
+    "capability_map",
+    "default_cache_dir",
+    "sample_camera_poses",
+]
+
+_FORMAT = 1  # bump when the build changes what a key stands for
+_CHUNK = 100_000  # samples per FK batch (part of the build: the random stream depends on it)
+
+
+@dataclass(frozen=True)
+class CapabilityMapOptions:
+    """Options of :func:`capability_map`.
+
+    Attributes
+    ----------
+    samples : int
+        Joint configurations sampled (before dropping those under the floor or in the base).
+    r_step, z_step : float, metres
+        Bin sizes of the horizontal distance and the height of the camera.
+    angle_step_deg : float, degrees
+        Largest bin of the optical axis' elevation and azimuth.
+    yaw_step_deg : float, degrees
+        Largest bin of the camera's bearing in the base frame (only for yaw-dependent maps).
+    erode : int
+        Bins of erosion in ``r`` and ``z`` (0: the map as sampled and closed).
+    seed : int
+        Seed of the joint samples.
+    """
+
+    samples: int = 1_500_000
+    r_step: float = 0.04
+    z_step: float = 0.04
+    angle_step_deg: float = 12.0
+    yaw_step_deg: float = 12.0
+    erode: int = 1
+    seed: int = 0
+
+
+def _validate_options(options: CapabilityMapOptions) -> None:
+    if not isinstance(options, CapabilityMapOptions):
+        raise ConfigError(f"options must be CapabilityMapOptions, got {type(options).__name__}")
+    for name, minimum in (("samples", 1), ("erode", 0), ("seed", 0)):
+        v = getattr(options, name)
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < minimum:
+            raise ConfigError(
+                f"CapabilityMapOptions.{name} must be an integer >= {minimum}, got {v!r}"
+            )
+    for name, maximum in (
+        ("r_step", 1.0),
+        ("z_step", 1.0),
+        ("angle_step_deg", 90.0),
+        ("yaw_step_deg", 180.0),
+    ):
+        v = getattr(options, name)
+        ok = not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
+        if not ok or not 0 < v <= maximum:
+            raise ConfigError(
+                f"CapabilityMapOptions.{name} must be a number in (0, {maximum}], got {v!r}"
+            )
+
+
+def default_cache_dir() -> Path:
+    """``$OPTCOVER_CACHE`` if set, else ``~/.cache/optcover/capmap``."""
+    env = os.environ.get("OPTCOVER_CACHE")
+    return Path(env) if env else Path.home() / ".cache" / "optcover" / "capmap"
+
+
+# --------------------------------------------------------------------------------------------
+# Sampling
+# --------------------------------------------------------------------------------------------
+
+
+def base_boxes(robot_model) -> np.ndarray:
+    """Axis-aligned boxes, in the base frame, of the collision shapes fixed to the root.
+
+    Returns
+    -------
+    ndarray, shape (m, 2, 3), metres
+        (min corner, max corner) per shape with ``joint == 0``.
+    """
+    model = robot_model.model
+    boxes = []
+    for s in robot_model.shapes:
+        if s.joint != 0:
+            continue
+        M = model.frames[s.frame_id].placement  # joint 0: relative to the base frame
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = M.rotation, M.translation
+        T = T @ s.origin
+        R, c = T[:3, :3], T[:3, 3]
+        if s.kind == "box":
+            half = np.abs(R) @ (0.5 * np.asarray(s.size))
+        elif s.kind == "cylinder":
+            a = R[:, 2]
+            half = 0.5 * s.size[1] * np.abs(a) + s.size[0] * np.sqrt(np.clip(1 - a * a, 0, 1))
+        elif s.kind == "sphere":
+            half = np.full(3, s.size[0])
+        else:
+            v = s.vertices @ R.T + c
+            boxes.append((v.min(axis=0), v.max(axis=0)))
+            continue
+        boxes.append((c - half, c + half))
+    return np.array(boxes, dtype=float).reshape(-1, 2, 3)
+
+
+def _in_boxes(points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """points (..., 3) -> (...) bool: strictly inside any box."""
+    inside = np.zeros(points.shape[:-1], dtype=bool)
+    for lo, hi in boxes:
+        inside |= np.all((points > lo) & (points < hi), axis=-1)
+    return inside
+
+
+def sample_camera_poses(
+    kin: ChainKinematics,
+    boxes: np.ndarray,
+    moving: np.ndarray,
+    axis_index: int,
+    axis_sign: float,
+    rng: np.random.Generator,
+    n: int,
+):
+    """Camera poses of ``n`` random configurations, keeping those clear of floor and base.
+
+    Parameters
+    ----------
+    kin : ChainKinematics
+    boxes : (m, 2, 3) float, metres
+        The base body (:func:`base_boxes`).
+    moving : (k,) bool
+        Chain joint origins to check (those that move with q).
+    axis_index, axis_sign
+        The optical axis: column and sign of the camera frame's rotation.
+    rng : numpy.random.Generator
+    n : int
+
+    Returns
+    -------
+    q : (m, nq) float
+        The kept configurations.
+    positions : (m, 3) float, metres
+    directions : (m, 3) float, unit
+        Camera poses in the base frame.
+    """
+    q = kin.sample(rng, n)
+    origins, R, p = kin.forward(q)
+    points = np.concatenate([origins[:, moving], p[:, None]], axis=1)
+    keep = np.all(points[..., 2] >= 0, axis=1) & ~np.any(_in_boxes(points, boxes), axis=1)
+    return q[keep], p[keep], axis_sign * R[keep][:, :, axis_index]
+
+
+# --------------------------------------------------------------------------------------------
+# The map
+# --------------------------------------------------------------------------------------------
+
+
+class CapabilityMap:
+    """Occupancy grid of the camera poses the arm reaches (see the module docstring).
+
+    Build it with :func:`capability_map`; :meth:`load` reads a saved one.
+
+    Attributes
+    ----------
+    options : CapabilityMapOptions
+    key : str
+        sha256 (hex) of what the map was built from (robot, camera, limits, options).
+    yaw_invariant : bool
+        True: the grid has no bearing dimension (the map holds for every base yaw).
+    samples_kept : int
+        Samples clear of the floor and the base body.
+    """
+
+    def __init__(
+        self,
+        closed: np.ndarray,
+        grid: Grid,
+        options: CapabilityMapOptions,
+        build_key: str,
+        boxes: np.ndarray,
+        samples_kept: int,
+    ):
+        _validate_options(options)
+        self._closed = closed
+        self._grid = grid
+        self.options = options
+        self._build_key = build_key
+        self._boxes = np.asarray(boxes, dtype=float).reshape(-1, 2, 3)
+        self.samples_kept = int(samples_kept)
+        self.yaw_invariant = grid.n_phi == 0
+        self.occupancy = erode_rz(closed, grid, options.erode)
+        self.occupancy.setflags(write=False)
+        self.key = hashlib.sha256(f"{build_key}:erode={options.erode}".encode()).hexdigest()
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """``([n_phi,] n_r, n_z, n_elevation, n_azimuth)``."""
+        return self._grid.shape
+
+    @property
+    def occupied_fraction(self) -> float:
+        """Share of the grid's cells that are occupied."""
+        return float(self.occupancy.mean())
+
+    def _occupied_rz(self) -> tuple[np.ndarray, np.ndarray]:
+        ax_r = 0 if self.yaw_invariant else 1
+        others = tuple(a for a in range(self.occupancy.ndim) if a not in (ax_r, ax_r + 1))
+        rz = self.occupancy.any(axis=others)
+        return np.flatnonzero(rz.any(axis=1)), np.flatnonzero(rz.any(axis=0))
+
+    @property
+    def max_radius(self) -> float:
+        """Outer edge (metres) of the farthest occupied cell in ``r``; 0 for an empty map."""
+        r, _ = self._occupied_rz()
+        return float((r[-1] + 1) * self._grid.r_step) if r.size else 0.0
+
+    @property
+    def z_range(self) -> tuple[float, float]:
+        """(lowest, highest) edge (metres) of occupied cells in ``z``; (0, 0) for an empty map."""
+        _, z = self._occupied_rz()
+        if not z.size:
+            return (0.0, 0.0)
+        return (float(z[0] * self._grid.z_step), float((z[-1] + 1) * self._grid.z_step))
+
+    def eroded(self, erode: int) -> CapabilityMap:
+        """The same build eroded by ``erode`` bins instead (cheap: no sampling)."""
+        options = dataclasses.replace(self.options, erode=erode)
+        return CapabilityMap(
+            self._closed, self._grid, options, self._build_key, self._boxes, self.samples_kept
+        )
+
+    def reaches(self, base_xy, base_yaw, positions, directions) -> np.ndarray:
+        """Whether each camera pose is in the map from its base pose (elementwise pairs).
+
+        Parameters
+        ----------
+        base_xy : (n, 2) float, metres
+        base_yaw : (n,) float, radians
+        positions : (n, 3) float, metres, world
+        directions : (n, 3) float, world; normalised here, must be non-zero
+
+        Returns
+        -------
+        (n,) bool
+            False also for a camera inside the base body.
+        """
+        xy = _array("base_xy", base_xy, 2)
+        n = len(xy)
+        yaw = np.asarray(base_yaw, dtype=float).reshape(-1)
+        if yaw.shape != (n,) or not np.all(np.isfinite(yaw)):
+            raise ConfigError(f"base_yaw must be {n} finite numbers, got shape {yaw.shape}")
+        p = _array("positions", positions, 3)
+        d = _array("directions", directions, 3)
+        if len(p) != n or len(d) != n:
+            raise ConfigError(
+                f"base_xy, positions and directions must have the same length, got "
+                f"{n}, {len(p)}, {len(d)}"
+            )
+        norm = np.linalg.norm(d, axis=1)
+        if np.any(norm < 1e-12):
+            raise ConfigError("directions must be non-zero")
+        c, s = np.cos(yaw), np.sin(yaw)
+        rel = p[:, :2] - xy
+        p_b = np.column_stack(
+            [c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1], p[:, 2]]
+        )
+        d = d / norm[:, None]
+        d_b = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], d[:, 2]])
+        inside, index = self._grid.cells(p_b, d_b)
+        out = np.zeros(n, dtype=bool)
+        out[inside] = self.occupancy[index]
+        return out & ~_in_boxes(p_b, self._boxes)
+
+    def save(self, path) -> None:
+        """Write the map to an ``.npz`` file (atomically: a temporary file, then a rename)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        g = self._grid
+        meta = {
+            "format": _FORMAT,
+            "build_key": self._build_key,
+            "options": dataclasses.asdict(self.options),
+            "grid": dataclasses.asdict(g),
+            "samples_kept": self.samples_kept,
+        }
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        with open(tmp, "wb") as f:
+            np.savez_compressed(
+                f,
+                meta=np.array(json.dumps(meta)),
+                closed=np.packbits(self._closed.reshape(-1)),
+                boxes=self._boxes,
+            )
+        os.replace(tmp, path)
+
+    @classmethod
+    def load(cls, path) -> CapabilityMap:
+        """Read a map written by :meth:`save`.
+
+        Raises
+        ------
+        ConfigError
+            The file is missing or is not a capability map of this format.
+        """
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as f:
+                meta = json.loads(str(f["meta"]))
+                packed, boxes = f["closed"], f["boxes"]
+            if meta.get("format") != _FORMAT:
+                raise ValueError(f"format {meta.get('format')!r}, expected {_FORMAT}")
+            grid = Grid(**meta["grid"])
+            size = math.prod(grid.shape)
+            closed = np.unpackbits(packed, count=size).astype(bool).reshape(grid.shape)
+            options = CapabilityMapOptions(**meta["options"])
+            return cls(closed, grid, options, meta["build_key"], boxes, meta["samples_kept"])
+        except ConfigError:
+            raise
+        except Exception as exc:  # any failure to read means: not a usable map
+            raise ConfigError(f"{path}: not a capability map file: {exc}") from None
+
+    def __repr__(self) -> str:
+        return (
+            f"CapabilityMap(shape={self.shape}, occupied={self.occupied_fraction:.3%}, "
+            f"yaw_invariant={self.yaw_invariant}, max_radius={self.max_radius:.2f} m, "
+            f"erode={self.options.erode}, key={self.key[:12]})"
+        )
+
+
+def _array(name: str, value, cols: int) -> np.ndarray:
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be numbers, got {value!r}") from None
+    if a.ndim != 2 or a.shape[1] != cols:
+        raise ConfigError(f"{name} must have shape (n, {cols}), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ConfigError(f"{name} must be finite")
+    return a
+
+
+# --------------------------------------------------------------------------------------------
+# Building and caching
+# --------------------------------------------------------------------------------------------
+
+
+def _build_key(robot_model, options: CapabilityMapOptions) -> str:
+    """sha256 of the URDF's content, camera, optical axis, joints and limits, the kinematics
+    actually used (locked joints change placements, not names) and the build options."""
+    spec = robot_model.spec
+    model = robot_model.model
+    h = hashlib.sha256()
+    h.update(Path(spec.urdf).read_bytes())
+    build = dataclasses.asdict(options)
+    del build["erode"]  # applied after loading
+    record = {
+        "format": _FORMAT,
+        "chunk": _CHUNK,
+        "camera_frame": spec.camera_frame,
+        "optical_axis": spec.optical_axis,
+        "joint_names": list(robot_model.joint_names),
+        "lower": [float(v) for v in model.lowerPositionLimit],
+        "upper": [float(v) for v in model.upperPositionLimit],
+        "placements": [
+            [round(float(v), 12) for v in np.ravel(M.homogeneous)] for M in model.jointPlacements
+        ],
+        "camera_placement": [
+            round(float(v), 12)
+            for v in np.ravel(model.frames[robot_model.camera_frame_id].placement.homogeneous)
+        ],
+        "base_boxes": np.round(base_boxes(robot_model), 12).tolist(),
+        "options": build,
+    }
+    h.update(json.dumps(record, sort_keys=True).encode())
+    return h.hexdigest()
+
+
+def _reach_bound(kin: ChainKinematics) -> float:
+    """Largest distance of the camera from the base origin over all configurations (metres)."""
+    total = sum(float(np.linalg.norm(tp)) for _, tp in kin._placements)
+    total += float(np.linalg.norm(kin._frame_p))
+    for k, kind in enumerate(kin.kinds):
+        if kind == "prismatic":
+            total += max(abs(kin.lower[k]), abs(kin.upper[k]))
+    return total
+
+
+def build_samples(robot_model, options: CapabilityMapOptions):
+    """The stream of camera samples a map of ``options`` is built from, chunk by chunk.
+
+    Yields
+    ------
+    done : int
+        Configurations sampled so far (kept or not).
+    q : (m, nq) float
+        Kept configurations of this chunk.
+    positions : (m, 3) float, metres
+    directions : (m, 3) float, unit
+        Their camera poses in the base frame (see :func:`sample_camera_poses`).
+    """
+    _validate_options(options)
+    kin = ChainKinematics(robot_model.model, robot_model.camera_frame_id)
+    boxes = base_boxes(robot_model)
+    rng = np.random.default_rng(options.seed)
+    moving = kin.moving_origins(rng)
+    done = 0
+    while done < options.samples:
+        m = min(_CHUNK, options.samples - done)
+        q, p, d = sample_camera_poses(
+            kin, boxes, moving, robot_model.axis_index, robot_model.axis_sign, rng, m
+        )
+        done += m
+        yield done, q, p, d
+
+
+def _build(robot_model, options, build_key, progress) -> CapabilityMap:
+    kin = ChainKinematics(robot_model.model, robot_model.camera_frame_id)
+    bound = _reach_bound(kin)
+    n_phi = 0 if kin.yaw_invariant() else angle_bins(360.0, options.yaw_step_deg)
+    grid = Grid(
+        r_step=float(options.r_step),
+        z_step=float(options.z_step),
+        n_r=math.ceil(bound / options.r_step) + 1,
+        n_z=math.ceil(bound / options.z_step) + 1,
+        n_el=angle_bins(180.0, options.angle_step_deg),
+        n_az=angle_bins(360.0, options.angle_step_deg),
+        n_phi=n_phi,
+    )
+    occ = np.zeros(grid.shape, dtype=bool)
+    kept = 0
+    for done, _, p, d in build_samples(robot_model, options):
+        _, index = grid.cells(p, d)
+        occ[index] = True
+        kept += len(p)
+        if progress is not None:
+            progress(done, options.samples)
+    closed = close(occ, grid)
+    logger.info(
+        "capability map: %d of %d samples kept, %d cells hit, %d after closing (grid %s)",
+        kept,
+        options.samples,
+        int(occ.sum()),
+        int(closed.sum()),
+        grid.shape,
+    )
+    return CapabilityMap(closed, grid, options, build_key, base_boxes(robot_model), kept)
+
+
+def capability_map(
+    robot_model,
+    options: CapabilityMapOptions | None = None,
+    cache_dir=None,
+    progress: Callable[[int, int], None] | None = None,
+) -> CapabilityMap:
+    """The capability map of a robot, from the disk cache or built (and then cached).
+
+    Parameters
+    ----------
+    robot_model : optcover.robot.RobotModel
+    options : CapabilityMapOptions or None
+    cache_dir : str or Path or None
+        None: :func:`default_cache_dir`. The file is named by the key, which covers the URDF's
+        content, the camera frame and axis, the joints and their limits and placements, and the
+        options except ``erode`` (erosion is applied after loading).
+    progress : callable or None
+        ``progress(done, total)`` in samples while building (not called on a cache hit).
+
+    Returns
+    -------
+    CapabilityMap
+        A corrupt cache file is rebuilt (with a warning).
+    """
+    options = CapabilityMapOptions() if options is None else options
+    _validate_options(options)
+    cache = default_cache_dir() if cache_dir is None else Path(cache_dir)
+    key = _build_key(robot_model, options)
+    path = cache / f"capmap-{key}.npz"
+    if path.is_file():
+        try:
+            cached = CapabilityMap.load(path)
+        except ConfigError as exc:
+            logger.warning("rebuilding the capability map: %s", exc)
+        else:
+            if cached._build_key == key:
+                logger.debug("capability map from %s", path)
+                return cached.eroded(options.erode)
+            logger.warning("rebuilding the capability map: %s holds another key", path)
+    built = _build(robot_model, options, key, progress)
+    try:
+        built.save(path)
+    except OSError as exc:
+        logger.warning("cannot cache the capability map in %s: %s", path, exc)
+    return built

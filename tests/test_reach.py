@@ -1,0 +1,341 @@
+"""The capability map (optcover.reach) and its batched forward kinematics."""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from optcover.errors import ConfigError, RobotError
+from optcover.kinematics_batch import ChainKinematics
+from optcover.reach import (
+    CapabilityMap,
+    CapabilityMapOptions,
+    base_boxes,
+    build_samples,
+    capability_map,
+)
+from optcover.robot import RobotModel, camera_pose, load_robot_spec
+
+SMALL = CapabilityMapOptions(samples=100_000, erode=0, seed=3)
+
+# A chain with every supported joint type: continuous about an unaligned axis and about y
+# (nq > nv), prismatic along x and along an unaligned axis, revolute about x and unaligned.
+ALL_JOINTS_URDF = """<robot name="all_joints">
+  <link name="l0"/><link name="l1"/><link name="l2"/><link name="l3"/><link name="l4"/>
+  <link name="l5"/><link name="l6"/><link name="cam"/>
+  <joint name="c_unaligned" type="continuous"><parent link="l0"/><child link="l1"/>
+    <origin xyz="0.1 0.2 0.3" rpy="0.3 0.2 0.1"/><axis xyz="0.6 0.8 0"/></joint>
+  <joint name="p_unaligned" type="prismatic"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0.1 -0.2 0.3" rpy="0.3 -0.2 0.1"/><axis xyz="0.6 0 0.8"/>
+    <limit lower="-0.2" upper="0.5" effort="1" velocity="1"/></joint>
+  <joint name="c_y" type="continuous"><parent link="l2"/><child link="l3"/>
+    <origin xyz="0 0.2 0.1" rpy="0 0.2 0"/><axis xyz="0 1 0"/></joint>
+  <joint name="r_unaligned" type="revolute"><parent link="l3"/><child link="l4"/>
+    <origin xyz="0.2 0 0.1" rpy="1 0 0"/><axis xyz="0 0.6 -0.8"/>
+    <limit lower="-1" upper="2" effort="1" velocity="1"/></joint>
+  <joint name="p_x" type="prismatic"><parent link="l4"/><child link="l5"/>
+    <axis xyz="1 0 0"/><limit lower="0" upper="0.3" effort="1" velocity="1"/></joint>
+  <joint name="r_x" type="revolute"><parent link="l5"/><child link="l6"/>
+    <origin xyz="0 0 0.2"/><axis xyz="1 0 0"/>
+    <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <joint name="cam_joint" type="fixed"><parent link="l6"/><child link="cam"/>
+    <origin xyz="0.05 0.02 0.1" rpy="0.1 0.2 0.3"/></joint>
+</robot>"""
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return RobotModel.from_spec()
+
+
+@pytest.fixture(scope="module")
+def small_map(robot, tmp_path_factory):
+    return capability_map(robot, SMALL, cache_dir=tmp_path_factory.mktemp("capmap"))
+
+
+def _robot_variant(tmp_path, old: str, new: str) -> RobotModel:
+    """The bundled robot with the first occurrence of ``old`` in its URDF replaced."""
+    spec = load_robot_spec()
+    text = spec.urdf.read_text()
+    assert old in text
+    urdf = tmp_path / "variant.urdf"
+    urdf.write_text(text.replace(old, new, 1))
+    return RobotModel.from_spec(dataclasses.replace(spec, urdf=urdf))
+
+
+# --------------------------------------------------------------------------------------------
+# Batched forward kinematics
+# --------------------------------------------------------------------------------------------
+
+
+def _check_fk_against_pinocchio(model, frame_id, n=40, seed=0):
+    kin = ChainKinematics(model, frame_id)
+    q = kin.sample(np.random.default_rng(seed), n)
+    origins, R, p = kin.forward(q)
+    data = model.createData()
+    for i in range(n):
+        pin.framesForwardKinematics(model, data, q[i])
+        M = data.oMf[frame_id]
+        np.testing.assert_allclose(p[i], M.translation, atol=1e-12)
+        np.testing.assert_allclose(R[i], M.rotation, atol=1e-12)
+        for k, j in enumerate(kin.joints):
+            np.testing.assert_allclose(origins[i, k], data.oMi[j].translation, atol=1e-12)
+    return kin, q
+
+
+def test_batched_fk_matches_pinocchio_on_the_bundled_robot(robot):
+    kin, q = _check_fk_against_pinocchio(robot.model, robot.camera_frame_id)
+    assert kin.names == robot.joint_names
+    assert np.all((q >= robot.lower) & (q <= robot.upper))
+
+
+def test_batched_fk_matches_pinocchio_on_every_supported_joint_type():
+    model = pin.buildModelFromXML(ALL_JOINTS_URDF)
+    assert model.nq == model.nv + 2  # two continuous joints: (cos, sin) each
+    kin, q = _check_fk_against_pinocchio(model, model.getFrameId("cam"))
+    assert kin.kinds == (
+        "continuous",
+        "prismatic",
+        "continuous",
+        "revolute",
+        "prismatic",
+        "revolute",
+    )
+    # continuous joints are sampled as unit (cos, sin) pairs
+    np.testing.assert_allclose(np.hypot(q[:, 0], q[:, 1]), 1.0)
+    assert kin.yaw_invariant() is False  # its first revolute joint is not vertical
+
+
+def test_unsupported_joint_is_refused_by_name():
+    urdf = """<robot name="p"><link name="a"/><link name="b"/>
+      <joint name="slider_plane" type="planar"><parent link="a"/><child link="b"/>
+        <axis xyz="0 0 1"/></joint></robot>"""
+    model = pin.buildModelFromXML(urdf)
+    with pytest.raises(RobotError, match="slider_plane"):
+        ChainKinematics(model, model.getFrameId("b"))
+
+
+def test_base_boxes_of_the_bundled_robot(robot):
+    boxes = base_boxes(robot)
+    assert boxes.shape == (7, 2, 3)  # body, pedestal, four wheels, arm base
+    body = [[-0.4, -0.28, 0.05], [0.4, 0.28, 0.25]]
+    wheel = [[0.135, 0.29, 0.0], [0.385, 0.39, 0.25]]  # r 0.125, width 0.1 at (0.26, 0.34)
+    for expected in (body, wheel):
+        assert np.min(np.abs(boxes - np.array(expected)).max(axis=(1, 2))) < 1e-12
+
+
+# --------------------------------------------------------------------------------------------
+# Yaw dependence
+# --------------------------------------------------------------------------------------------
+
+
+def test_bundled_robot_is_yaw_invariant_and_its_kinematics_agree(robot, small_map):
+    assert small_map.yaw_invariant
+    assert len(small_map.shape) == 4
+    # the premise, numerically: turning the pan joint turns the camera about the base's z axis
+    kin = ChainKinematics(robot.model, robot.camera_frame_id)
+    q = kin.sample(np.random.default_rng(1), 200)
+    alpha = np.random.default_rng(2).uniform(-1.0, 1.0, 200)
+    turned = q.copy()
+    turned[:, 0] = q[:, 0] + alpha  # pan limits are +-2 pi, q[:, 0] lies in them
+    turned[:, 0] = np.where(np.abs(turned[:, 0]) > 2 * math.pi, q[:, 0] - alpha, turned[:, 0])
+    alpha = turned[:, 0] - q[:, 0]
+    _, R0, p0 = kin.forward(q)
+    _, R1, p1 = kin.forward(turned)
+    c, s = np.cos(alpha), np.sin(alpha)
+    Rz = np.zeros((200, 3, 3))
+    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1
+    np.testing.assert_allclose(p1, np.einsum("nij,nj->ni", Rz, p0), atol=1e-12)
+    np.testing.assert_allclose(R1, Rz @ R0, atol=1e-12)
+
+
+def test_samples_rotated_about_z_land_in_occupied_cells(robot, small_map):
+    _, _, p, d = next(build_samples(robot, SMALL))
+    p, d = p[:3000], d[:3000]
+    n = len(p)
+    rng = np.random.default_rng(5)
+    yaw = rng.uniform(-math.pi, math.pi, n)
+    xy = rng.uniform(-5, 5, (n, 2))
+    c, s = np.cos(yaw), np.sin(yaw)
+    pw = np.column_stack([c * p[:, 0] - s * p[:, 1], s * p[:, 0] + c * p[:, 1], p[:, 2]])
+    pw[:, :2] += xy
+    dw = np.column_stack([c * d[:, 0] - s * d[:, 1], s * d[:, 0] + c * d[:, 1], d[:, 2]])
+    # each sample from a base at its own random (x, y, yaw): all in the map ...
+    assert small_map.reaches(xy, yaw, pw, dw).all()
+    # ... and from the base turned by another random angle too (the map ignores the bearing),
+    # except where the turned camera would be inside the (rectangular) base body
+    turn = rng.uniform(-math.pi, math.pi, n)
+    ok = small_map.reaches(xy, yaw + turn, pw, dw)
+    ct, st = np.cos(-turn), np.sin(-turn)
+    q_b = np.column_stack([ct * p[:, 0] - st * p[:, 1], st * p[:, 0] + ct * p[:, 1], p[:, 2]])
+    in_body = np.zeros(n, dtype=bool)
+    for lo, hi in base_boxes(robot):
+        in_body |= np.all((q_b > lo) & (q_b < hi), axis=1)
+    assert ok[~in_body].all()
+    assert not ok[in_body].any()
+
+
+def test_off_centre_arm_or_limited_pan_makes_the_map_yaw_dependent(tmp_path):
+    mount = '<origin xyz="0 0 0.3375" rpy="0 0 0"/>'
+    off = _robot_variant(tmp_path, mount, '<origin xyz="0.094 0 0.3375" rpy="0 0 0"/>')
+    assert ChainKinematics(off.model, off.camera_frame_id).yaw_invariant() is False
+    pan = 'lower="-6.283185307179586" upper="6.283185307179586" effort="150.0"'
+    limited = _robot_variant(tmp_path, pan, 'lower="0" upper="2.75" effort="150.0"')
+    assert ChainKinematics(limited.model, limited.camera_frame_id).yaw_invariant() is False
+    full = _robot_variant(tmp_path, pan, 'lower="-3.15" upper="3.15" effort="150.0"')
+    assert ChainKinematics(full.model, full.camera_frame_id).yaw_invariant() is True
+
+
+def test_yaw_dependent_map_knows_the_bearing(tmp_path):
+    pan = 'lower="-6.283185307179586" upper="6.283185307179586" effort="150.0"'
+    robot = _robot_variant(tmp_path, pan, 'lower="0" upper="0.2" effort="150.0"')
+    options = dataclasses.replace(SMALL, samples=50_000)
+    cmap = capability_map(robot, options, cache_dir=tmp_path / "cache")
+    assert not cmap.yaw_invariant and len(cmap.shape) == 5
+    _, _, p, d = next(build_samples(robot, options))
+    n = len(p)
+    assert cmap.reaches(np.zeros((n, 2)), np.zeros(n), p, d).all()
+    # far cameras lie at bearings within about 40 degrees of 0 or of 180 (the pan turns 0..0.2
+    # rad; the shoulder lift can flip the arm over): turned by 90 degrees, none is in reach
+    far = np.hypot(p[:, 0], p[:, 1]) > 0.7
+    assert far.sum() > 1000
+    zeros = np.zeros((far.sum(), 2))
+    for turn in (math.pi / 2, -math.pi / 2):
+        yaw = np.full(far.sum(), turn)
+        assert not cmap.reaches(zeros, yaw, p[far], d[far]).any()
+
+
+# --------------------------------------------------------------------------------------------
+# reaches(): known answers
+# --------------------------------------------------------------------------------------------
+
+
+def test_fk_poses_of_valid_configurations_are_reached(robot, small_map):
+    _, q, _, _ = next(build_samples(robot, SMALL))
+    rng = np.random.default_rng(11)
+    picks = rng.choice(len(q), 300, replace=False)
+    xy = rng.uniform(-3, 3, (300, 2))
+    yaw = rng.uniform(-4, 4, 300)
+    poses = [camera_pose(robot, q[i], xy[k], yaw[k]) for k, i in enumerate(picks)]
+    p = np.array([a for a, _ in poses])
+    d = np.array([b for _, b in poses])
+    assert small_map.reaches(xy, yaw, p, d).all()
+    # the home pose (well inside the workspace) survives erosion
+    p0, d0 = camera_pose(robot, robot.home, (1.0, 2.0), 0.7)
+    assert small_map.eroded(1).reaches([[1.0, 2.0]], [0.7], [p0], [d0]).all()
+
+
+def test_far_low_and_in_body_cameras_are_not_reached(small_map):
+    xy = np.zeros((4, 2))
+    yaw = np.zeros(4)
+    p = np.array(
+        [
+            [3.0, 0.0, 0.5],  # 3 m away
+            [0.0, 3.0, 0.5],
+            [0.6, 0.0, -0.1],  # under the floor
+            [0.3, 0.0, 0.15],  # inside the base body
+        ]
+    )
+    d = np.tile([0.0, 0.0, -1.0], (4, 1))
+    assert not small_map.reaches(xy, yaw, p, d).any()
+    assert small_map.max_radius < 1.1
+    lo, hi = small_map.z_range
+    assert 0 <= lo < 0.2 and 1.3 < hi < 1.7
+
+
+def test_erosion_shrinks_the_map(small_map):
+    e1, e2 = small_map.eroded(1), small_map.eroded(2)
+    assert np.all(e2.occupancy <= e1.occupancy) and np.all(e1.occupancy <= small_map.occupancy)
+    assert e2.occupied_fraction < e1.occupied_fraction < small_map.occupied_fraction
+    assert e1.max_radius <= small_map.max_radius - small_map.options.r_step + 1e-12
+    assert e1.key != small_map.key
+
+
+def test_reaches_refuses_bad_input(small_map):
+    with pytest.raises(ConfigError, match="positions"):
+        small_map.reaches([[0, 0]], [0], [[0, 0]], [[0, 0, 1]])
+    with pytest.raises(ConfigError, match="non-zero"):
+        small_map.reaches([[0, 0]], [0], [[0.5, 0, 0.5]], [[0, 0, 0]])
+    with pytest.raises(ConfigError, match="same length"):
+        small_map.reaches([[0, 0]], [0], [[0.5, 0, 0.5]] * 2, [[0, 0, 1]] * 2)
+
+
+# --------------------------------------------------------------------------------------------
+# Files and cache
+# --------------------------------------------------------------------------------------------
+
+
+def test_save_load_round_trip(small_map, tmp_path):
+    path = tmp_path / "m.npz"
+    small_map.save(path)
+    back = CapabilityMap.load(path)
+    assert back.key == small_map.key and back.shape == small_map.shape
+    assert back.options == small_map.options and back.yaw_invariant == small_map.yaw_invariant
+    np.testing.assert_array_equal(back.occupancy, small_map.occupancy)
+    assert back.max_radius == small_map.max_radius and back.z_range == small_map.z_range
+    assert "CapabilityMap(" in repr(back)
+
+
+def test_load_refuses_a_file_that_is_not_a_map(tmp_path):
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a zip")
+    with pytest.raises(ConfigError, match="not a capability map"):
+        CapabilityMap.load(bad)
+
+
+def test_cache_hit_does_not_rebuild_and_key_follows_the_urdf(robot, tmp_path):
+    calls = []
+    options = dataclasses.replace(SMALL, samples=30_000)
+    first = capability_map(robot, options, tmp_path, progress=lambda d, t: calls.append((d, t)))
+    assert calls and calls[-1] == (30_000, 30_000)
+    calls.clear()
+    second = capability_map(robot, options, tmp_path, progress=lambda d, t: calls.append((d, t)))
+    assert not calls and second.key == first.key
+    np.testing.assert_array_equal(second.occupancy, first.occupancy)
+    # another erosion reuses the cached build
+    assert capability_map(robot, dataclasses.replace(options, erode=1), tmp_path).key != first.key
+    assert len(list(tmp_path.glob("*.npz"))) == 1
+    # the same kinematics from a URDF whose content differs (a comment): a new key
+    variant = _robot_variant(tmp_path, "<robot name", "<!-- changed -->\n<robot name")
+    third = capability_map(variant, options, tmp_path, progress=lambda d, t: calls.append(d))
+    assert calls and third.key != first.key
+    assert len(list(tmp_path.glob("*.npz"))) == 2
+
+
+def test_corrupt_cache_file_is_rebuilt_with_a_warning(robot, tmp_path, caplog):
+    options = dataclasses.replace(SMALL, samples=20_000)
+    first = capability_map(robot, options, tmp_path)
+    (path,) = tmp_path.glob("*.npz")
+    path.write_bytes(b"garbage")
+    calls = []
+    with caplog.at_level(logging.WARNING, logger="optcover.reach"):
+        again = capability_map(robot, options, tmp_path, progress=lambda d, t: calls.append(d))
+    assert calls and "rebuilding" in caplog.text
+    np.testing.assert_array_equal(again.occupancy, first.occupancy)
+    CapabilityMap.load(path)  # rewritten
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("samples", 0),
+        ("samples", 1.5),
+        ("r_step", 0.0),
+        ("z_step", -0.04),
+        ("angle_step_deg", float("nan")),
+        ("angle_step_deg", 120.0),
+        ("yaw_step_deg", 0),
+        ("erode", -1),
+        ("erode", True),
+        ("seed", -3),
+    ],
+)
+def test_invalid_options_are_refused_naming_the_field(robot, tmp_path, field, value):
+    options = dataclasses.replace(CapabilityMapOptions(), **{field: value})
+    with pytest.raises(ConfigError, match=field):
+        capability_map(robot, options, tmp_path)
