@@ -230,6 +230,17 @@ class ChainKinematics:
         position = p + R @ self._frame_p
         return origins, R @ self._frame_R, position
 
+    def reach_bound(self) -> float:
+        """Upper bound of the frame's distance from the root origin over all configurations:
+        the lengths of the joint placements, the frame's offset and the prismatic travels
+        (metres)."""
+        total = sum(float(np.linalg.norm(tp)) for _, tp in self._placements)
+        total += float(np.linalg.norm(self._frame_p))
+        for k, kind in enumerate(self.kinds):
+            if kind == "prismatic":
+                total += max(abs(self.lower[k]), abs(self.upper[k]))
+        return total
+
     def moving_origins(self, rng: np.random.Generator, probes: int = 64) -> np.ndarray:
         """Which chain joint origins move with ``q`` (by FK of ``probes`` random configurations).
 

@@ -66,6 +66,14 @@ _CHUNK = 100_000  # samples per FK batch (part of the build: the random stream d
 class CapabilityMapOptions:
     """Options of :func:`capability_map`.
 
+    Defaults measured on the bundled robot by ``experiments/bench_capmap.py`` (1000 poses
+    uniform over the occupied cells, IK + self- and floor collision as the Verifier checks
+    them): 1.5 M samples build in 5 s (12.6 s for 3 M, which adds 15 % cells at the same
+    agreement); the un-eroded map agrees on 84 % of poses (59 % on its r/z boundary), eroded
+    by 1 bin on 93.6 % (88 % on the boundary of what is left) keeping 73 % of the cells, by 2
+    bins on 94.6 % (92 %) keeping 54 %. IK itself reaches 99 % of the poses from erosion 1 on;
+    the rest collide with the base or the shoulder, which the map does not model.
+
     Attributes
     ----------
     samples : int
@@ -77,7 +85,8 @@ class CapabilityMapOptions:
     yaw_step_deg : float, degrees
         Largest bin of the camera's bearing in the base frame (only for yaw-dependent maps).
     erode : int
-        Bins of erosion in ``r`` and ``z`` (0: the map as sampled and closed).
+        Bins of erosion in ``r`` and ``z`` (0: the map as sampled and closed); 1 is the
+        smallest level with >= 90 % agreement with IK.
     seed : int
         Seed of the joint samples.
     """
@@ -325,6 +334,57 @@ class CapabilityMap:
         out[inside] = self.occupancy[index]
         return out & ~_in_boxes(p_b, self._boxes)
 
+    def sample_poses(
+        self, rng: np.random.Generator, n: int, within: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Random camera poses in occupied cells, in the base frame (for experiments).
+
+        Each pose picks an occupied cell (and, if given, one where ``within``, a bool array of
+        :attr:`shape`, is True) uniformly, then a point uniform in its ``r`` and ``z``
+        (and bearing) ranges and a direction uniform over its patch of the sphere. A pose inside
+        the base body is drawn again, so every pose is one :meth:`reaches` accepts from the
+        base at the origin with yaw 0.
+
+        Returns
+        -------
+        positions : (n, 3) float, metres
+        directions : (n, 3) float, unit
+        """
+        g = self._grid
+        mask = self.occupancy
+        if within is not None:
+            within = np.asarray(within, dtype=bool)
+            if within.shape != self.shape:
+                raise ConfigError(f"within must have shape {self.shape}, got {within.shape}")
+            mask = mask & within
+        cells = np.argwhere(mask)
+        if not len(cells):
+            raise ConfigError("no occupied cell to sample a pose in")
+        out_p, out_d = np.empty((0, 3)), np.empty((0, 3))
+        while len(out_p) < n:
+            c = cells[rng.integers(len(cells), size=n)]
+            if g.n_phi:
+                w = 2 * math.pi / g.n_phi
+                phi = -math.pi + (c[:, 0] + rng.random(n)) * w
+                c = c[:, 1:]
+            else:
+                phi = rng.uniform(-math.pi, math.pi, n)
+            r = (c[:, 0] + rng.random(n)) * g.r_step
+            z = (c[:, 1] + rng.random(n)) * g.z_step
+            w_el, w_az = math.pi / g.n_el, 2 * math.pi / g.n_az
+            lo, hi = (
+                np.sin(-math.pi / 2 + c[:, 2] * w_el),
+                np.sin(-math.pi / 2 + (c[:, 2] + 1) * w_el),
+            )
+            sin_el = lo + (hi - lo) * rng.random(n)
+            cos_el = np.sqrt(1 - sin_el**2)
+            az = phi - math.pi + (c[:, 3] + rng.random(n)) * w_az  # bearing frame -> base frame
+            p = np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+            d = np.column_stack([cos_el * np.cos(az), cos_el * np.sin(az), sin_el])
+            keep = ~_in_boxes(p, self._boxes)
+            out_p, out_d = np.vstack([out_p, p[keep]]), np.vstack([out_d, d[keep]])
+        return out_p[:n], out_d[:n]
+
     def save(self, path) -> None:
         """Write the map to an ``.npz`` file (atomically: a temporary file, then a rename)."""
         path = Path(path)
@@ -429,16 +489,6 @@ def _build_key(robot_model, options: CapabilityMapOptions) -> str:
     return h.hexdigest()
 
 
-def _reach_bound(kin: ChainKinematics) -> float:
-    """Largest distance of the camera from the base origin over all configurations (metres)."""
-    total = sum(float(np.linalg.norm(tp)) for _, tp in kin._placements)
-    total += float(np.linalg.norm(kin._frame_p))
-    for k, kind in enumerate(kin.kinds):
-        if kind == "prismatic":
-            total += max(abs(kin.lower[k]), abs(kin.upper[k]))
-    return total
-
-
 def build_samples(robot_model, options: CapabilityMapOptions):
     """The stream of camera samples a map of ``options`` is built from, chunk by chunk.
 
@@ -469,7 +519,7 @@ def build_samples(robot_model, options: CapabilityMapOptions):
 
 def _build(robot_model, options, build_key, progress) -> CapabilityMap:
     kin = ChainKinematics(robot_model.model, robot_model.camera_frame_id)
-    bound = _reach_bound(kin)
+    bound = kin.reach_bound()
     n_phi = 0 if kin.yaw_invariant() else angle_bins(360.0, options.yaw_step_deg)
     grid = Grid(
         r_step=float(options.r_step),

@@ -339,3 +339,42 @@ def test_invalid_options_are_refused_naming_the_field(robot, tmp_path, field, va
     options = dataclasses.replace(CapabilityMapOptions(), **{field: value})
     with pytest.raises(ConfigError, match=field):
         capability_map(robot, options, tmp_path)
+
+
+def test_sampled_poses_are_reached_and_far_ones_fail_after_erosion(small_map):
+    rng = np.random.default_rng(4)
+    for cmap in (small_map, small_map.eroded(1)):
+        p, d = cmap.sample_poses(rng, 2000)
+        assert p.shape == d.shape == (2000, 3)
+        np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0)
+        assert cmap.reaches(np.zeros((2000, 2)), np.zeros(2000), p, d).all()
+    # poses of the outermost shell of the un-eroded map are outside the eroded one
+    p, d = small_map.sample_poses(rng, 4000)
+    shell = np.hypot(p[:, 0], p[:, 1]) > small_map.max_radius - small_map.options.r_step
+    assert shell.any()
+    eroded = small_map.eroded(1)
+    assert not eroded.reaches(
+        np.zeros((shell.sum(), 2)), np.zeros(shell.sum()), p[shell], d[shell]
+    ).any()
+
+
+def test_sample_poses_within_a_mask(small_map):
+    shape = small_map.shape
+    mask = np.zeros(shape, dtype=bool)
+    mask[: shape[0] // 2] = True  # the inner half in r
+    p, _ = small_map.sample_poses(np.random.default_rng(0), 500, within=mask)
+    assert np.hypot(p[:, 0], p[:, 1]).max() <= shape[0] // 2 * small_map.options.r_step
+    with pytest.raises(ConfigError, match="within"):
+        small_map.sample_poses(np.random.default_rng(0), 5, within=np.ones(3, dtype=bool))
+    with pytest.raises(ConfigError, match="no occupied cell"):
+        small_map.sample_poses(np.random.default_rng(0), 5, within=np.zeros(shape, dtype=bool))
+
+
+def test_reach_bound_contains_every_sample(robot):
+    kin = ChainKinematics(robot.model, robot.camera_frame_id)
+    _, _, p = kin.forward(kin.sample(np.random.default_rng(0), 20_000))
+    assert np.linalg.norm(p, axis=1).max() <= kin.reach_bound()
+    # UR5e links plus the 0.5 m shoulder height and the camera offset
+    assert kin.reach_bound() == pytest.approx(
+        0.5 + 0.425 + math.hypot(0.3922, 0.1333) + 0.0997 + 0.0996 + 0.035, abs=1e-6
+    )
