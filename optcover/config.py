@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import ConfigError
+from .reach import CapabilityMapOptions
 
 
 @dataclass(frozen=True)
@@ -131,12 +132,16 @@ class JointOptions:
         Most solves of the lazy verification loop.
     mip_rel_gap : float
         HiGHS's relative gap tolerance for the joint ILP.
+    neighborhood : float, metres
+        On a model too large for the exact MIP, the MIP is restricted to base poses within this
+        distance of a minimum base cover's bases (:mod:`optcover.joint.solver`).
     """
 
     base_step: float = 0.15
     yaw_bins: int = 8
     max_rounds: int = 100
     mip_rel_gap: float = 1e-4
+    neighborhood: float = 0.35
 
 
 @dataclass(frozen=True)
@@ -183,8 +188,9 @@ class PlannerOptions:
     objective : {"time", "views", "bases"}
         What the joint planner minimises: the mission time of ``time_model``; the fewest views,
         then the fewest bases (the report's order); or the fewest bases, then views.
-    pool, time_model, joint :
-        Options of the dense pool, the time model and the joint model.
+    pool, time_model, joint, reach :
+        Options of the dense pool, the time model, the joint model and the capability map (the
+        robot's reach model, :mod:`optcover.reach`).
     """
 
     sensor: SensorModel = field(default_factory=SensorModel)
@@ -207,6 +213,7 @@ class PlannerOptions:
     pool: PoolOptions = field(default_factory=PoolOptions)
     time_model: TimeModel = field(default_factory=TimeModel)
     joint: JointOptions = field(default_factory=JointOptions)
+    reach: CapabilityMapOptions = field(default_factory=CapabilityMapOptions)
 
 
 #: Largest accepted value of each count option: beyond these a run exhausts memory or never ends.
@@ -353,6 +360,7 @@ def validate_joint(options: PlannerOptions) -> None:
     _positive("joint.base_step", joint.base_step)
     _count("joint.yaw_bins", joint.yaw_bins, 360)
     _count("joint.max_rounds", joint.max_rounds, 100_000)
+    _positive("joint.neighborhood", joint.neighborhood)
     gap = _finite("joint.mip_rel_gap", joint.mip_rel_gap)
     if not 0 <= gap < 1:
         raise ConfigError(f"joint.mip_rel_gap must lie in [0, 1), got {gap}")

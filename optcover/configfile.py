@@ -54,6 +54,7 @@ HELP = {
     "yaw_bins": "base yaws per cell when the reach depends on the base yaw",
     "max_rounds": "most solves of the lazy verification loop",
     "mip_rel_gap": "relative gap at which HiGHS stops the joint ILP",
+    "neighborhood": "large models: restrict the MIP to base poses this near a minimum base cover (m)",
 }
 
 

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import InternalError
 from .problem import JointProblem, JointSolution
 
 log = logging.getLogger(__name__)
@@ -86,6 +87,10 @@ class LazyVerification:
         Most solves.
     order : callable, optional
         ``order(view, bases) -> bases`` in the order to try them (default: as given).
+    repair_checks : int
+        New pair checks a round may spend covering what its unserved views left uncovered with
+        other views the chosen bases verifiably serve (0: always solve again instead). A repaired
+        answer keeps the solve's bases; its objective is recomputed from what it uses.
     """
 
     def __init__(
@@ -95,6 +100,7 @@ class LazyVerification:
         solve: Callable,
         max_rounds: int = 100,
         order: Callable | None = None,
+        repair_checks: int = 200,
     ):
         self._problem = problem
         self._check = check
@@ -106,6 +112,7 @@ class LazyVerification:
         self.results: dict[tuple[int, int], object] = {}
         self.forbidden: set[tuple[int, int]] = set()
         self.rounds = 0
+        self.repair_checks = int(repair_checks)
 
     def _result(self, view: int, base: int):
         key = (view, base)
@@ -154,6 +161,14 @@ class LazyVerification:
                     unserved.append(view)
             if failed:
                 self._forbid(failed)
+            if unserved and self.repair_checks > 0:
+                repaired = self._repair(self._current(), solution.bases, assignment, checks)
+                if repaired:
+                    log.info(
+                        "lazy verification round %d: %d views without a verified base replaced by "
+                        "verified views from the chosen bases", self.rounds, len(unserved),
+                    )  # fmt: skip
+                    unserved = []
             if not unserved:
                 return self._answer(solution, problem, assignment, checks, stopped=False)
             log.info(
@@ -170,6 +185,53 @@ class LazyVerification:
                 return self._answer(solution, self._current(), assignment, checks, stopped=True)
             warm = (np.array(sorted(assignment), dtype=int), solution.bases)
 
+    def _repair(self, problem: JointProblem, bases, assignment, checks) -> bool:
+        """Cover what the unserved views left uncovered with other views that the chosen bases
+        verifiably serve, most new points first, within ``repair_checks`` new checks. On success the
+        views join ``assignment`` and ``checks`` (which are changed only then) and it returns True."""
+        matrix = problem.matrix.tocsr()
+        covered = np.zeros(problem.n_points, dtype=bool)
+        for view in assignment:
+            covered[matrix.indices[matrix.indptr[view] : matrix.indptr[view + 1]]] = True
+        missing = np.zeros(problem.n_points, dtype=bool)
+        missing[problem.coverable] = True
+        missing &= ~covered
+        reach = problem.reach.tocsr()[:, np.asarray(bases, dtype=int)]
+        served = np.flatnonzero(np.diff(reach.indptr) > 0)
+        added, extra_checks = {}, {}
+        budget = self.repair_checks
+        while missing.any() and budget > 0:
+            gain = matrix[served] @ missing.astype(np.int32)
+            order = np.argsort(-gain, kind="stable")
+            order = order[gain[order] > 0]
+            if len(order) == 0:
+                return False
+            found = False
+            for k in order:
+                view = int(served[k])
+                if view in added or view in assignment:
+                    continue
+                for base in problem.serving(view, bases):
+                    base = int(base)
+                    if (view, base) not in self.results:
+                        budget -= 1
+                    result = self._result(view, base)
+                    if result.ok:
+                        added[view], extra_checks[view] = base, result
+                        missing[matrix.indices[matrix.indptr[view] : matrix.indptr[view + 1]]] = False
+                        found = True
+                        break
+                    self._forbid([(view, base)])
+                if found or budget <= 0:
+                    break
+            if not found:
+                return False
+        if missing.any():
+            return False
+        assignment.update(added)
+        checks.update(extra_checks)
+        return True
+
     def _answer(self, solution, problem, assignment, checks, stopped) -> VerifiedPlan:
         from collections import Counter
 
@@ -177,7 +239,8 @@ class LazyVerification:
             getattr(r, "reason", "") or "failed" for r in self.results.values() if not r.ok
         )
         for view, base in assignment.items():  # the invariant the planner relies on
-            assert self.results[(view, base)].ok
+            if not self.results[(view, base)].ok:
+                raise InternalError(f"lazy verification would return the failed pair {view, base}")
         return VerifiedPlan(
             solution=solution,
             problem=problem,

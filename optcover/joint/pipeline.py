@@ -23,7 +23,8 @@ from .. import config as cfg
 from ..bases.grid import BaseGrid, base_grid
 from ..plan import Base, Plan, Viewpoint
 from .lazy import LazyVerification, VerifiedPlan
-from .problem import JointProblem, costs_for, solve_joint
+from .problem import JointProblem, costs_for
+from .solver import JointSolver
 
 log = logging.getLogger(__name__)
 
@@ -121,10 +122,10 @@ def solve_joint_plan(problem) -> Plan:
     model = JointProblem(pool.matrix, pool.reach, view_cost, base_cost)
     yaws = base_yaws(grid, surface)
 
-    def solve(p, warm):
-        return solve_joint(
-            p, options.strategy, options.time_limit, options.seed, warm, options.joint.mip_rel_gap
-        )
+    solve = JointSolver(
+        options.strategy, options.objective, grid.xy, options.time_limit, options.seed,
+        options.joint.mip_rel_gap, options.joint.neighborhood,
+    )  # fmt: skip
 
     verifier = problem.verifier if options.verify else None
     if verifier is not None:
@@ -253,7 +254,8 @@ def _assemble(problem, result: VerifiedPlan, yaws, route, timings, verifier) -> 
         "model's objective",
         "model_view_cost": float(result.problem.view_cost),
         "model_base_cost": float(result.problem.base_cost),
-        "value": float(sol.objective),
+        "value": float(result.problem.objective(result.views, result.bases)),
+        "solve_objective": float(sol.objective),
         "lower_bound": float(sol.lower_bound),
         "gap": float(sol.gap),
         "status": sol.status,
@@ -302,11 +304,22 @@ def _assemble(problem, result: VerifiedPlan, yaws, route, timings, verifier) -> 
                 "n_base_cells": int(grid.n_cells),
                 "n_rays": int(problem.n_rays),
                 "roadmap_nodes": int(len(problem.roadmap.nodes)),
-                "capability_map": problem.capmap.summary(),
+                "capability_map": _capmap_summary(problem.capmap),
                 "solver_info": sol.info,
             },
         },
     )
+
+
+def _capmap_summary(capmap) -> dict:
+    return {
+        "key": capmap.key,
+        "shape": list(capmap.shape),
+        "occupied_fraction": float(capmap.occupied_fraction),
+        "yaw_invariant": bool(capmap.yaw_invariant),
+        "max_radius_m": float(capmap.max_radius),
+        "erode": int(capmap.options.erode),
+    }
 
 
 def _reasons(pool, result: VerifiedPlan):

@@ -1,0 +1,190 @@
+"""The solver the lazy verification loop calls: which method fits the model, and a bound over all of it.
+
+- ``views`` objective (any strategy), or a set-cover strategy: two stages, the report's order (the
+  fewest views, then the fewest bases serving them).
+- ``time`` and ``bases`` with ``ilp``: the exact joint MIP when the model is small; on a large model
+  (a dense pool on a fine base grid has millions of base-view pairs, more than HiGHS closes in a
+  minute) a MIP *restricted* to the base poses near a minimum base cover (every pose within
+  ``neighborhood`` of one of its bases). The restriction is chosen once and chosen again only when
+  forbidden pairs leave it unable to cover a coverable point.
+
+The lower bound always holds for the whole model: ``base_cost * (fewest bases) + view_cost * (fewest
+views)``, each a proven bound of its own set cover (the base cover by HiGHS, the view cover by its LP
+relaxation), computed on the first round (forbidding pairs only raises the optimum).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import time
+
+import numpy as np
+from scipy import sparse
+from scipy.spatial import cKDTree
+
+from ..errors import InternalError
+from .problem import JointProblem, JointSolution, solve_joint
+
+log = logging.getLogger(__name__)
+
+#: Base-view pairs up to which the exact joint MIP is solved.
+EXACT_PAIRS = 200_000
+
+
+class JointSolver:
+    """``solver(problem, warm) -> JointSolution`` (see the module docstring).
+
+    Parameters
+    ----------
+    strategy : str
+        ``ilp`` or a set-cover strategy.
+    objective : {"time", "views", "bases"}
+    base_xy : (b, 2) float, metres
+        Position of every base pose (the restriction's neighbourhoods).
+    time_limit : float or None, seconds
+        Budget of each call.
+    seed : int
+    mip_rel_gap : float
+    neighborhood : float, metres
+        Radius of the restriction around each base of the base cover.
+    """
+
+    def __init__(
+        self,
+        strategy: str,
+        objective: str,
+        base_xy,
+        time_limit=None,
+        seed: int = 0,
+        mip_rel_gap: float = 1e-4,
+        neighborhood: float = 0.35,
+    ):
+        self.strategy, self.objective = strategy, objective
+        self.base_xy = np.asarray(base_xy, dtype=float).reshape(-1, 2)
+        self.time_limit, self.seed, self.gap = time_limit, int(seed), float(mip_rel_gap)
+        self.neighborhood = float(neighborhood)
+        self._allowed = None  # (b,) bool: the restriction
+        self._bound = None
+        self._first_cover = None
+        self.restrictions = 0
+
+    @property
+    def method(self) -> str:
+        if self.objective == "views" or self.strategy != "ilp":
+            return "two_stage"
+        return "restricted" if self._allowed is not None else "exact"
+
+    def __call__(self, problem: JointProblem, warm=None) -> JointSolution:
+        if self.objective == "views" or self.strategy != "ilp":
+            return solve_joint(problem, self.strategy, self.time_limit, self.seed, warm, self.gap)
+        if self._allowed is None and problem.reach.nnz <= EXACT_PAIRS:
+            return solve_joint(problem, "ilp", self.time_limit, self.seed, warm, self.gap)
+        start = time.perf_counter()
+        if self._bound is None:
+            self._bound = self._whole_bound(problem)
+        sub = self._restricted(problem, warm)
+        left = None if self.time_limit is None else max(1e-3, self.time_limit - (time.perf_counter() - start))
+        solution = solve_joint(sub, "ilp", left, self.seed, warm, self.gap)
+        problem.verify(solution.views, solution.bases)
+        bound = min(self._bound, solution.objective)
+        if bound > solution.objective + 1e-9:
+            raise InternalError(f"joint bound {bound} exceeds the objective {solution.objective}")
+        status = "OPTIMAL" if solution.objective - bound <= 1e-6 * max(1.0, bound) else (
+            "TIME_LIMIT" if solution.status == "TIME_LIMIT" else "FEASIBLE"
+        )
+        info = {
+            **solution.info,
+            "method": "restricted",
+            "restricted_base_poses": int(self._allowed.sum()),
+            "restrictions": self.restrictions,
+            "restricted_bound": solution.lower_bound,
+            "whole_bound": self._bound,
+        }
+        return dataclasses.replace(
+            solution, lower_bound=float(bound), status=status, info=info,
+            time_s=time.perf_counter() - start,
+        )  # fmt: skip
+
+    def _restricted(self, problem: JointProblem, warm) -> JointProblem:
+        sub = self._apply(problem) if self._allowed is not None else None
+        if sub is None or not np.array_equal(sub.coverable, problem.coverable):
+            self._allowed = self._restriction(problem, warm)
+            self.restrictions += 1
+            sub = self._apply(problem)
+        return sub
+
+    def _apply(self, problem: JointProblem) -> JointProblem:
+        from ..dense import undominated
+
+        reach = problem.reach.tocsr() @ sparse.diags(self._allowed.astype(np.float64))
+        reach = reach.astype(bool).tocsr()
+        reach.eliminate_zeros()
+        # views dominated within the restriction (same or fewer points from fewer of its bases)
+        # are left out of it: they cannot improve a solution of the restricted model
+        served = np.diff(reach.indptr) > 0
+        keep = np.zeros(problem.n_views, dtype=bool)
+        rows = np.flatnonzero(served)
+        keep[rows[undominated(problem.matrix.tocsr()[rows], reach[rows])]] = True
+        reach = sparse.diags(keep.astype(np.float64)) @ reach
+        reach = reach.astype(bool).tocsr()
+        reach.eliminate_zeros()
+        return JointProblem(problem.matrix, reach, problem.view_cost, problem.base_cost)
+
+    def _point_bases(self, problem: JointProblem) -> sparse.csr_matrix:
+        """``(bases, points)``: base b can cover point i with some view it serves."""
+        usable = problem.usable
+        a = problem.matrix.tocsr()[usable].astype(np.int32)
+        r = problem.reach.tocsr()[usable].astype(np.int32)
+        pb = (r.T @ a).tocsr()
+        pb.data[:] = 1
+        return pb.astype(bool)
+
+    def _restriction(self, problem: JointProblem, warm) -> np.ndarray:
+        from .. import cover
+
+        if self._first_cover is not None:  # the whole bound's base cover, on the same model
+            centres, self._first_cover = self._first_cover, None
+        else:
+            pb = self._point_bases(problem)
+            useful = np.flatnonzero(np.diff(pb.indptr) > 0)
+            limit = None if self.time_limit is None else 0.25 * self.time_limit
+            result = cover.solve(pb[useful], strategy="ilp", time_limit=limit, seed=self.seed)
+            centres = useful[result.chosen]
+        n_cover = len(centres)
+        if warm is not None:
+            centres = np.union1d(centres, np.asarray(warm[1], dtype=int))
+        allowed = np.zeros(problem.n_bases, dtype=bool)
+        tree = cKDTree(self.base_xy)
+        for near in tree.query_ball_point(self.base_xy[centres], self.neighborhood + 1e-9):
+            allowed[near] = True
+        log.info(
+            "joint model restricted to %d of %d base poses within %.2f m of a %d-base cover",
+            int(allowed.sum()), problem.n_bases, self.neighborhood, n_cover,
+        )  # fmt: skip
+        return allowed
+
+    def _whole_bound(self, problem: JointProblem) -> float:
+        """``base_cost * (fewest bases) + view_cost * (fewest views)``, both proven bounds."""
+        from .. import cover
+        from ..cover.bounds import dual_bound
+        from ..cover.highs import solve_lp
+        from ..cover.problem import make_problem
+
+        pb = self._point_bases(problem)
+        useful = np.flatnonzero(np.diff(pb.indptr) > 0)
+        limit = None if self.time_limit is None else 0.25 * self.time_limit
+        bases = cover.solve(pb[useful], strategy="ilp", time_limit=limit, seed=self.seed)
+        self._first_cover = useful[bases.chosen]
+        views = make_problem(problem.matrix.tocsr()[problem.usable])
+        lp = solve_lp(views, time_limit=limit)
+        view_bound = 0.0
+        if lp.duals is not None:
+            view_bound = views.round_bound(dual_bound(views, lp.duals))
+        bound = problem.base_cost * bases.lower_bound + problem.view_cost * view_bound
+        log.info(
+            "joint bound: at least %g bases and %g views, %.6g in all",
+            bases.lower_bound, view_bound, bound,
+        )  # fmt: skip
+        return float(bound) if math.isfinite(bound) else 0.0
