@@ -156,7 +156,7 @@ def test_unknown_key(tmp_path):
         ("shoulder_frame", '"shoulder"', "shoulder_frame 'shoulder'"),
         ("base_link", '"chassis"', "base_link 'chassis'"),
         ("arm_joints", '["shoulder_pan_joint", "elbow"]', "arm joint 'elbow'"),
-        ("arm_joints", '["shoulder_pan_joint"]', "not in arm_joints"),
+        ("arm_joints", '["shoulder_pan_joint"]', "neither arm joints nor locked: elbow_joint"),
         ("urdf", '"missing.urdf"', "URDF not found"),
         ("optical_axis", '"w"', "optical_axis"),
         ("radius", "-1", "radius must be positive"),

@@ -1,0 +1,330 @@
+"""Collision checks of the robot with python-fcl: against the structure, itself and the floor.
+
+Robot links are fcl primitives or BVH meshes; the structure is one fcl BVH. fcl compares surfaces
+only, so a link inside a closed body of the structure is found by a point-in-mesh test.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..errors import MeshError, RobotError
+from .kinematics import base_transform
+from .model import LinkShape, RobotModel, _check_model, _configuration, _scalar
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, eq=False)
+class Structure:
+    """A structure mesh prepared for collision checks (see :func:`structure_bvh`).
+
+    Attributes
+    ----------
+    mesh : trimesh.Trimesh
+    bvh : fcl.BVHModel
+    object : fcl.CollisionObject
+        The BVH at the identity pose.
+    closed_bodies : tuple of trimesh.Trimesh
+        Watertight connected components (trimesh fills holes of one triangle or quad first): a
+        robot part inside one of them collides, although its surface touches none.
+    bounds : ndarray, shape (2, 3)
+        Axis-aligned bounding box of the mesh (min, max corners).
+    """
+
+    mesh: Any
+    bvh: Any
+    object: Any
+    closed_bodies: tuple = field(default_factory=tuple)
+    bounds: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
+
+
+def structure_bvh(mesh) -> Structure:
+    """Build the fcl BVH of a structure mesh once, for :func:`in_collision`.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        The structure, in world coordinates (metres).
+
+    Raises
+    ------
+    MeshError
+        Not a mesh, no faces, or non-finite vertices.
+    """
+    import fcl
+    import trimesh
+
+    if not isinstance(mesh, trimesh.Trimesh):
+        raise MeshError(f"structure must be a trimesh.Trimesh, got {type(mesh).__name__}")
+    if len(mesh.faces) == 0:
+        raise MeshError("structure mesh has no faces")
+    vertices = np.asarray(mesh.vertices, dtype=float)
+    if not np.all(np.isfinite(vertices)):
+        raise MeshError("structure mesh has non-finite vertices")
+    bvh = fcl.BVHModel()
+    bvh.beginModel(len(vertices), len(mesh.faces))
+    bvh.addSubModel(vertices, np.asarray(mesh.faces, dtype=np.int64))
+    bvh.endModel()
+    obj = fcl.CollisionObject(bvh, fcl.Transform())
+    bodies = tuple(mesh.split(only_watertight=True))
+    logger.debug("structure: %d faces, %d closed bodies", len(mesh.faces), len(bodies))
+    return Structure(
+        mesh=mesh,
+        bvh=bvh,
+        object=obj,
+        closed_bodies=bodies,
+        bounds=np.array(mesh.bounds, dtype=float),
+    )
+
+
+@dataclass(frozen=True)
+class CollisionReport:
+    """Answer of :func:`in_collision` and :func:`base_in_collision`.
+
+    Attributes
+    ----------
+    collides : bool
+    links : tuple of str
+        Links in contact with anything (sorted, unique).
+    contacts : tuple of (str, str)
+        ``(link, what)`` with ``what`` one of ``"structure"`` (surfaces touch),
+        ``"inside structure"`` (the link lies in a closed body), ``"floor"`` or another link's
+        name (self-collision; such a pair is listed in both orders).
+    min_distance : float or None, metres
+        Smallest distance between the robot and the structure, if asked for and nothing
+        collides; None otherwise.
+    """
+
+    collides: bool
+    links: tuple[str, ...]
+    contacts: tuple[tuple[str, str], ...]
+    min_distance: float | None = None
+
+
+def _shape_transforms(model: RobotModel, q: np.ndarray, T_base: np.ndarray) -> list[np.ndarray]:
+    import pinocchio as pin
+
+    pin.framesForwardKinematics(model.model, model.data, q)
+    out = []
+    for s in model.shapes:
+        M = model.data.oMf[s.frame_id]
+        T = np.eye(4)
+        T[:3, :3] = M.rotation
+        T[:3, 3] = M.translation
+        out.append(T_base @ T @ s.origin)
+    return out
+
+
+def _min_z(s: LinkShape, T: np.ndarray, margin: float) -> float:
+    R, c = T[:3, :3], T[:3, 3]
+    if s.kind == "box":
+        return float(c[2] - 0.5 * np.abs(R[2]) @ (np.asarray(s.size) + 2 * margin))
+    if s.kind == "cylinder":
+        r, h = s.size[0] + margin, s.size[1] + 2 * margin
+        az = abs(R[2, 2])
+        return float(c[2] - 0.5 * h * az - r * math.sqrt(max(0.0, 1 - az * az)))
+    if s.kind == "sphere":
+        return float(c[2] - s.size[0] - margin)
+    return float(np.min(s.vertices @ R[2] + c[2]))
+
+
+def _check(
+    model: RobotModel,
+    transforms: list[np.ndarray],
+    indices: list[int],
+    structure: Structure | None,
+    margin: float,
+    floor: bool,
+    self_collision: bool,
+    distance: bool,
+) -> CollisionReport:
+    import fcl
+
+    contacts: list[tuple[str, str]] = []
+    objs = model.fcl_objects(margin)
+    for i in indices:
+        T = transforms[i]
+        objs[i].setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
+    request = fcl.CollisionRequest()
+
+    if floor:
+        for i in indices:
+            s = model.shapes[i]
+            if s.joint != 0 and _min_z(s, transforms[i], margin) < -1e-9:
+                contacts.append((s.link, "floor"))
+
+    if structure is not None:
+        centres = np.array([transforms[i][:3, 3] for i in indices]).reshape(-1, 3)
+        reach = model._radii[indices] + margin
+        lo, hi = structure.bounds
+        # bounding spheres that miss the structure's box cannot touch it
+        near = np.all((centres + reach[:, None] >= lo) & (centres - reach[:, None] <= hi), axis=1)
+        free = []
+        for k, i in enumerate(indices):
+            if near[k] and fcl.collide(objs[i], structure.object, request, fcl.CollisionResult()):
+                contacts.append((model.shapes[i].link, "structure"))
+            else:
+                free.append(i)
+        # a convex part that crosses no surface is wholly inside or wholly outside each closed
+        # body: one point of it decides
+        if free and structure.closed_bodies:
+            points = np.array(
+                [
+                    transforms[i][:3, 3]
+                    if model.shapes[i].kind != "mesh"
+                    else transforms[i][:3, :3] @ model.shapes[i].vertices[0] + transforms[i][:3, 3]
+                    for i in free
+                ]
+            )
+            inside = np.zeros(len(free), dtype=bool)
+            for body in structure.closed_bodies:
+                b_lo, b_hi = body.bounds
+                cand = ~inside & np.all((points >= b_lo) & (points <= b_hi), axis=1)
+                if cand.any():
+                    idx = np.flatnonzero(cand)
+                    inside[idx] = body.contains(points[idx])
+            for i in np.asarray(free)[inside]:
+                contacts.append((model.shapes[int(i)].link, "inside structure"))
+
+    if self_collision and len(model._pair_index):
+        exact = model.fcl_objects(0.0)
+        if margin != 0.0:
+            for i in indices:
+                T = transforms[i]
+                exact[i].setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
+        chosen = np.zeros(len(model.shapes), dtype=bool)
+        chosen[indices] = True
+        a, b = model._pair_index[:, 0], model._pair_index[:, 1]
+        all_centres = np.array([T[:3, 3] for T in transforms])
+        gap = (
+            np.linalg.norm(all_centres[a] - all_centres[b], axis=1)
+            - model._radii[a]
+            - model._radii[b]
+        )
+        for k in np.flatnonzero(chosen[a] & chosen[b] & (gap <= 0)):
+            i, j = int(a[k]), int(b[k])
+            if fcl.collide(exact[i], exact[j], request, fcl.CollisionResult()) > 0:
+                contacts.append((model.shapes[i].link, model.shapes[j].link))
+                contacts.append((model.shapes[j].link, model.shapes[i].link))
+
+    unique = tuple(dict.fromkeys(contacts))
+    links = tuple(sorted({c[0] for c in unique}))
+    min_distance = None
+    if distance and structure is not None and not unique:
+        min_distance = min(
+            float(
+                fcl.distance(objs[i], structure.object, fcl.DistanceRequest(), fcl.DistanceResult())
+            )
+            for i in indices
+        )
+    return CollisionReport(
+        collides=bool(unique), links=links, contacts=unique, min_distance=min_distance
+    )
+
+
+def _structure_arg(structure) -> Structure | None:
+    if structure is None or isinstance(structure, Structure):
+        return structure
+    raise RobotError(
+        f"structure must be a Structure (structure_bvh(mesh)) or None, got {type(structure).__name__}"
+    )
+
+
+def _margin(margin) -> float:
+    margin = _scalar("margin", margin)
+    if margin < 0:
+        raise RobotError(f"margin must be >= 0, got {margin}")
+    return margin
+
+
+def in_collision(
+    model: RobotModel,
+    q,
+    base_xy,
+    yaw,
+    structure: Structure | None = None,
+    margin: float = 0.0,
+    self_collision: bool = True,
+    distance: bool = False,
+) -> CollisionReport:
+    """Check the whole robot at a configuration and base pose.
+
+    Checks, in order: links below the floor (z < 0; links fixed to the base are exempt), link
+    primitives against the structure's surfaces (fcl), link primitives lying inside a closed
+    body of the structure (fcl sees surfaces only), and the arm against itself and the base
+    (pairs :attr:`RobotModel.self_collision_pairs`: links at a joint, links fixed together and
+    the spec's ignored pairs are skipped). Mesh links are checked surface against surface.
+
+    Parameters
+    ----------
+    model : RobotModel
+    q : array_like, shape (nq,)
+    base_xy : array_like, shape (2,), metres
+    yaw : float, radians
+    structure : Structure or None
+        From :func:`structure_bvh`; None checks the floor and self-collision only.
+    margin : float, metres
+        Clearance demanded from the structure and the floor (primitives are inflated by it);
+        self-collision uses the exact primitives.
+    self_collision : bool
+    distance : bool
+        Also compute the smallest robot-structure distance when nothing collides (about
+        1 ms per link on large meshes).
+
+    Returns
+    -------
+    CollisionReport
+    """
+    _check_model(model)
+    q = _configuration(model, q)
+    T = base_transform(base_xy, yaw)
+    structure = _structure_arg(structure)
+    margin = _margin(margin)
+    transforms = _shape_transforms(model, q, T)
+    return _check(
+        model,
+        transforms,
+        list(range(len(model.shapes))),
+        structure,
+        margin,
+        floor=True,
+        self_collision=bool(self_collision),
+        distance=bool(distance),
+    )
+
+
+def base_in_collision(
+    model: RobotModel,
+    base_xy,
+    yaw,
+    structure: Structure,
+    margin: float = 0.0,
+    distance: bool = False,
+) -> CollisionReport:
+    """Check the base alone (the links fixed to the root: body, wheels, arm pedestal, and
+    links behind locked joints only).
+
+    Parameters are as for :func:`in_collision`; the arm's configuration does not matter.
+    """
+    _check_model(model)
+    T = base_transform(base_xy, yaw)
+    structure = _structure_arg(structure)
+    margin = _margin(margin)
+    transforms = _shape_transforms(model, model.home, T)
+    indices = [i for i, s in enumerate(model.shapes) if s.joint == 0]
+    return _check(
+        model,
+        transforms,
+        indices,
+        structure,
+        margin,
+        floor=False,
+        self_collision=False,
+        distance=bool(distance),
+    )

@@ -1,0 +1,699 @@
+"""The loaded robot (:class:`RobotModel`): Pinocchio's model of the URDF, reduced to the arm joints,
+and the collision shapes of its links read from the URDF.
+
+The URDF is used as shipped: ``locked_joints`` are fixed at their values with
+``pinocchio.buildReducedModel``, ``package://`` URIs resolve through the spec's package
+directories, and collision meshes load with trimesh (STL, OBJ, DAE through pycollada). The
+reduced model's configuration ``q`` is Pinocchio's: a continuous joint takes two values
+(cos, sin), so ``nq`` may exceed ``nv``. :meth:`RobotModel.full_configuration` maps it to the
+configuration of ``pinocchio.buildModelFromUrdf(urdf)`` (what ``plan.json`` records).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import sys
+import tempfile
+import xml.etree.ElementTree as ET
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import RobotError
+from .spec import AXES, RobotSpec, load_robot_spec, read_xml, resolve_uri
+
+logger = logging.getLogger(__name__)
+
+_REVOLUTE = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned"}
+_CONTINUOUS = {
+    "JointModelRUBX",
+    "JointModelRUBY",
+    "JointModelRUBZ",
+    "JointModelRevoluteUnboundedUnaligned",
+}
+_PRISMATIC = {"JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned"}
+
+
+# --------------------------------------------------------------------------------------------
+# Pinocchio's messages
+
+
+class _Captured:
+    text = ""
+
+
+@contextmanager
+def captured_stderr():
+    """Redirect file descriptor 2 (where C++ libraries such as urdfdom print) into a buffer.
+
+    Yields an object whose ``text`` holds what was written, once the block is left. The
+    redirection is process-wide: do not use it around long computations in threaded code.
+    """
+    captured = _Captured()
+    sys.stderr.flush()
+    with tempfile.TemporaryFile() as buffer:
+        saved = os.dup(2)
+        os.dup2(buffer.fileno(), 2)
+        try:
+            yield captured
+        finally:
+            sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+            buffer.seek(0)
+            captured.text = buffer.read().decode("utf-8", errors="replace")
+
+
+def error_lines(text: str) -> list[str]:
+    """The ``Error: ...`` messages of urdfdom's output, one string each (no source lines)."""
+    out = []
+    for line in text.splitlines():
+        line = line.strip()
+        if line.lower().startswith("error:"):
+            out.append(" ".join(line[6:].split()))
+    return out
+
+
+def build_model(urdf: Path):
+    """``pinocchio.buildModelFromUrdf(urdf)`` with its messages turned into one RobotError line.
+
+    Raises
+    ------
+    RobotError
+        Pinocchio (urdfdom) cannot build the model; the message carries urdfdom's errors.
+    """
+    import pinocchio as pin
+
+    failure = None
+    with captured_stderr() as err:
+        try:
+            model = pin.buildModelFromUrdf(str(urdf))
+        except (RuntimeError, ValueError) as exc:
+            failure = " ".join(str(exc).split())
+    messages = error_lines(err.text)
+    if failure is not None:
+        raise RobotError(f"pinocchio cannot build {urdf}: {'; '.join(messages) or failure}")
+    if err.text.strip():
+        logger.debug("pinocchio on %s: %s", urdf, " ".join(err.text.split()))
+    return model
+
+
+# --------------------------------------------------------------------------------------------
+# Collision shapes of the URDF
+
+
+@dataclass(frozen=True, eq=False)
+class LinkShape:
+    """One collision primitive of a link, from the URDF.
+
+    Attributes
+    ----------
+    link : str
+        Name of the link.
+    kind : str
+        ``"box"``, ``"cylinder"`` (axis along the local z), ``"sphere"`` or ``"mesh"``.
+    size : tuple of float, metres
+        box: (x, y, z) edge lengths; cylinder: (radius, length); sphere: (radius,); mesh: ().
+    origin : ndarray, shape (4, 4)
+        Pose of the primitive in the link frame.
+    frame_id : int
+        Pinocchio frame of the link (in the reduced model).
+    joint : int
+        Joint of the reduced model the link moves with (0: fixed to the base, which includes
+        links behind locked joints only).
+    vertices, faces : ndarray or None
+        The mesh of a ``"mesh"`` shape (in the primitive's frame, scaled), else None.
+    """
+
+    link: str
+    kind: str
+    size: tuple[float, ...]
+    origin: np.ndarray
+    frame_id: int
+    joint: int
+    vertices: np.ndarray | None = None
+    faces: np.ndarray | None = None
+
+    @property
+    def bounding_radius(self) -> float:
+        """Radius of a sphere about the primitive's origin that contains it (metres)."""
+        if self.kind == "box":
+            return 0.5 * float(np.linalg.norm(self.size))
+        if self.kind == "cylinder":
+            return float(math.hypot(self.size[0], 0.5 * self.size[1]))
+        if self.kind == "sphere":
+            return float(self.size[0])
+        return float(np.max(np.linalg.norm(self.vertices, axis=1)))
+
+
+def _rpy_matrix(r: float, p: float, y: float) -> np.ndarray:
+    """URDF roll-pitch-yaw: R = Rz(y) Ry(p) Rx(r)."""
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(r),
+        math.sin(r),
+        math.cos(p),
+        math.sin(p),
+        math.cos(y),
+        math.sin(y),
+    )
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def _floats(text: str | None, n: int, what: str, urdf: Path) -> list[float]:
+    if text is None:
+        return [0.0] * n
+    try:
+        values = [float(v) for v in text.split()]
+    except ValueError:
+        values = []
+    if len(values) != n or not all(math.isfinite(v) for v in values):
+        raise RobotError(f"{urdf.name}: {what} must be {n} numbers, got {text!r}")
+    return values
+
+
+def parse_collisions(urdf: Path, package_dirs=()) -> list[tuple]:
+    """(link, kind, size, origin (4, 4), vertices, faces) of every <collision> of the URDF.
+
+    Raises
+    ------
+    RobotError
+        A geometry is missing, unsupported or malformed, or a mesh cannot be found or loaded.
+    """
+    root = read_xml(urdf, "robot", "URDF")
+    shapes = []
+    for link in root.findall("link"):
+        name = link.get("name")
+        for col in link.findall("collision"):
+            origin = np.eye(4)
+            o = col.find("origin")
+            if o is not None:
+                xyz = _floats(o.get("xyz"), 3, f"collision origin xyz of link {name!r}", urdf)
+                rpy = _floats(o.get("rpy"), 3, f"collision origin rpy of link {name!r}", urdf)
+                origin[:3, :3] = _rpy_matrix(*rpy)
+                origin[:3, 3] = xyz
+            geom = col.find("geometry")
+            if geom is None or len(geom) == 0:
+                raise RobotError(f"{urdf.name}: collision of link {name!r} has no geometry")
+            g = geom[0]
+            verts = faces = None
+            if g.tag == "box":
+                size = tuple(_floats(g.get("size"), 3, f"box size of link {name!r}", urdf))
+            elif g.tag == "cylinder":
+                size = (
+                    _floats(g.get("radius"), 1, f"cylinder radius of link {name!r}", urdf)[0],
+                    _floats(g.get("length"), 1, f"cylinder length of link {name!r}", urdf)[0],
+                )
+            elif g.tag == "sphere":
+                size = (_floats(g.get("radius"), 1, f"sphere radius of link {name!r}", urdf)[0],)
+            elif g.tag == "mesh":
+                verts, faces = _load_collision_mesh(urdf, name, g, package_dirs)
+                size = ()
+            else:
+                raise RobotError(
+                    f"{urdf.name}: collision geometry <{g.tag}> of link {name!r} is not supported"
+                )
+            if any(s <= 0 for s in size):
+                raise RobotError(
+                    f"{urdf.name}: collision {g.tag} of link {name!r} has a non-positive size {size}"
+                )
+            shapes.append((name, g.tag, size, origin, verts, faces))
+    return shapes
+
+
+def _load_collision_mesh(urdf: Path, link: str, g: ET.Element, package_dirs):
+    import trimesh
+
+    filename = g.get("filename") or ""
+    what = f"{urdf.name}: collision mesh of link {link!r}"
+    mesh_path = resolve_uri(filename, package_dirs, urdf.parent, what)
+    if not mesh_path.is_file():
+        raise RobotError(f"{what} not found: {filename} ({mesh_path})")
+    if mesh_path.suffix.lower() == ".dae":
+        try:
+            import collada  # noqa: F401 - trimesh reads COLLADA through pycollada
+        except ImportError:
+            raise RobotError(
+                f"{what} {mesh_path.name} is COLLADA (.dae), which needs pycollada: "
+                "pip install pycollada"
+            ) from None
+    try:
+        mesh = trimesh.load(mesh_path, force="mesh")
+    except Exception as exc:  # trimesh raises many types
+        raise RobotError(f"{what}: cannot load {mesh_path}: {exc}") from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise RobotError(f"{what}: {mesh_path} holds no triangles")
+    scale = _floats(g.get("scale") or "1 1 1", 3, f"mesh scale of link {link!r}", urdf)
+    verts = np.asarray(mesh.vertices, dtype=float) * np.asarray(scale)
+    return verts, np.asarray(mesh.faces, dtype=np.int64)
+
+
+# --------------------------------------------------------------------------------------------
+# The loaded model
+
+
+class RobotModel:
+    """A robot loaded for kinematics and collision checking.
+
+    Build it with :meth:`from_spec`. It holds a ``pinocchio.Data`` work buffer, so it is not
+    thread-safe: use one model per thread.
+
+    Attributes
+    ----------
+    spec : RobotSpec
+    model : pinocchio.Model
+        The fixed-base model of the URDF reduced to the arm joints (locked joints fixed at
+        their values); its joints are ``spec.arm_joints`` in the URDF's tree order.
+    data : pinocchio.Data
+    full_model : pinocchio.Model
+        ``pinocchio.buildModelFromUrdf(urdf)``, every movable joint free.
+    joint_names : tuple of str
+        Names of the joints of ``model``, in the order of ``q``.
+    nq, nv : int
+        Sizes of a configuration and of a velocity (nq > nv with continuous joints).
+    lower, upper : ndarray, shape (nq,)
+        Joint position limits (radians or metres; meaningless on continuous joints' cos/sin).
+    bounded : ndarray of bool, shape (nq,)
+        Coordinates that are a joint's angle or length, within ``lower .. upper``.
+    revolute, prismatic : ndarray of bool, shape (nq,)
+        Bounded coordinates of revolute and of prismatic joints.
+    continuous : tuple of (int, int)
+        ``(idx_q, idx_v)`` of each continuous joint: ``q[idx_q : idx_q + 2]`` is (cos, sin).
+    coordinate_joint : tuple of str
+        The joint of each coordinate of ``q``.
+    velocity_limits : ndarray, shape (nv,)
+    home : ndarray, shape (nq,)
+        The home configuration (first IK seed, collision-free).
+    camera_frame_id : int
+    axis_index, axis_sign : int, float
+        The optical axis: column of the camera frame's rotation and sign.
+    shoulder_frame_id : int or None
+    shoulder_position : ndarray, shape (3,), or None
+        The reach-sphere centre in the base frame (constant), if the spec names a shoulder.
+    shapes : tuple of LinkShape
+        Collision primitives of all links.
+    self_collision_pairs : tuple of (int, int)
+        Index pairs into ``shapes`` checked for self-collision: shapes on different joints that
+        are neither parent nor child of each other (links fixed together or at a joint never
+        count), without the spec's ignored link pairs (TOML and SRDF).
+    """
+
+    def __init__(self, spec: RobotSpec, model, full_model, q_locked, shapes, home):
+        self.spec = spec
+        self.model = model
+        self.data = model.createData()
+        self.full_model = full_model
+        self._q_locked = np.array(q_locked, dtype=float)  # full configuration, locked values
+        self._q_locked.setflags(write=False)
+        self.joint_names = tuple(model.names[1:])
+        self.lower = np.array(model.lowerPositionLimit, dtype=float)
+        self.upper = np.array(model.upperPositionLimit, dtype=float)
+        self.velocity_limits = np.array(model.velocityLimit, dtype=float)
+        layout = _joint_layout(model)
+        self.bounded, self.revolute, self.continuous, self.coordinate_joint = layout
+        self.prismatic = self.bounded & ~self.revolute
+        self.prismatic.setflags(write=False)
+        index = []  # where each coordinate of q sits in the full model's configuration
+        for j, name in enumerate(self.joint_names, start=1):
+            start = full_model.joints[full_model.getJointId(name)].idx_q
+            index.extend(range(start, start + model.joints[j].nq))
+        self._full_index = np.array(index, dtype=np.int64)
+        self.home = np.array(home, dtype=float)
+        self.home.setflags(write=False)
+        self.camera_frame_id = _frame_id(model, spec.camera_frame, spec)
+        self.axis_index, self.axis_sign = AXES[spec.optical_axis]
+        self.shapes = tuple(shapes)
+        parents = list(model.parents)
+        ignored = spec.ignored_pairs
+        pairs = []
+        for i, a in enumerate(self.shapes):
+            for j in range(i + 1, len(self.shapes)):
+                b = self.shapes[j]
+                if a.joint == b.joint or parents[a.joint] == b.joint or parents[b.joint] == a.joint:
+                    continue
+                if tuple(sorted((a.link, b.link))) in ignored:
+                    continue
+                pairs.append((i, j))
+        self.self_collision_pairs = tuple(pairs)
+        self._pair_index = np.array(pairs, dtype=np.int64).reshape(-1, 2)
+        self._radii = np.array([sh.bounding_radius for sh in self.shapes])
+        self._objects: dict[float, list] = {}
+        self.shoulder_frame_id = None
+        self.shoulder_position = None
+        if spec.shoulder_frame is not None:
+            self.shoulder_frame_id = _frame_id(model, spec.shoulder_frame, spec)
+            self.shoulder_position = self._shoulder_position()
+
+    @property
+    def nq(self) -> int:
+        return int(self.model.nq)
+
+    @property
+    def nv(self) -> int:
+        return int(self.model.nv)
+
+    @classmethod
+    def from_spec(cls, spec: RobotSpec | None = None) -> RobotModel:
+        """Load the robot of ``spec`` (None: the bundled robot).
+
+        Raises
+        ------
+        RobotError
+            Pinocchio cannot build the URDF, a movable joint is neither an arm joint nor
+            locked, an arm joint is of an unsupported kind or has no finite limits, a
+            frame, package or collision mesh is missing, or the home configuration is
+            outside the limits or in collision (with itself or the floor; the message names
+            the pair).
+        """
+        import pinocchio as pin
+
+        if spec is None:
+            spec = load_robot_spec()
+        if not isinstance(spec, RobotSpec):
+            raise RobotError(f"spec must be a RobotSpec, got {type(spec).__name__}")
+        where = str(spec.source or spec.urdf)
+        full = build_model(spec.urdf)
+        names = list(full.names[1:])
+        free = [n for n in names if n not in spec.arm_joints and n not in spec.locked]
+        if free:
+            raise RobotError(
+                f"{where}: movable joint(s) of {spec.urdf.name} neither arm joints nor locked: "
+                f"{', '.join(free)}; add them to locked_joints = {{name = value}}"
+            )
+        missing = [n for n in (*spec.arm_joints, *spec.locked) if n not in names]
+        if missing:
+            raise RobotError(
+                f"{where}: joint {missing[0]!r} is not a movable joint of the model of "
+                f"{spec.urdf.name}"
+            )
+        q_locked = pin.neutral(full)
+        lock_ids = []
+        for name, value in spec.locked_joints:
+            jid = full.getJointId(name)
+            joint = full.joints[jid]
+            if joint.shortname() in _CONTINUOUS:
+                q_locked[joint.idx_q : joint.idx_q + 2] = (math.cos(value), math.sin(value))
+            elif joint.nq == 1:
+                q_locked[joint.idx_q] = value
+            else:
+                raise RobotError(f"{where}: joint {name!r} ({joint.shortname()}) cannot be locked")
+            lock_ids.append(jid)
+        model = pin.buildReducedModel(full, sorted(lock_ids), q_locked) if lock_ids else full
+        if sorted(model.names[1:]) != sorted(spec.arm_joints):
+            raise RobotError(
+                f"{where}: the reduced model's joints {list(model.names[1:])} are not the "
+                f"arm_joints {list(spec.arm_joints)}"
+            )
+        home = _home(model, spec, where)
+        shapes = []
+        for link, kind, size, origin, verts, faces in parse_collisions(
+            spec.urdf, spec.package_dirs
+        ):
+            fid = _frame_id(model, link, spec)
+            shapes.append(
+                LinkShape(
+                    link=link,
+                    kind=kind,
+                    size=size,
+                    origin=origin,
+                    frame_id=fid,
+                    joint=int(model.frames[fid].parentJoint),
+                    vertices=verts,
+                    faces=faces,
+                )
+            )
+        robot = cls(spec, model, full, q_locked, shapes, home)
+        robot._check_home(where)
+        return robot
+
+    def _check_home(self, where: str) -> None:
+        from .collision import in_collision
+
+        report = in_collision(self, self.home, [0.0, 0.0], 0.0)
+        if report.collides:
+            link, what = report.contacts[0]
+            other = "the floor" if what == "floor" else what
+            raise RobotError(
+                f"{where}: the home pose collides: {link} with {other}; change home, or if "
+                "the pair always touches, add it to ignore_collision_pairs (or give an srdf)"
+            )
+
+    def _shoulder_position(self) -> np.ndarray:
+        import pinocchio as pin
+
+        positions = []
+        rng = np.random.default_rng(0)
+        for q in (self.home, self.random_configuration(rng), self.random_configuration(rng)):
+            pin.framesForwardKinematics(self.model, self.data, q)
+            positions.append(np.array(self.data.oMf[self.shoulder_frame_id].translation))
+        if max(np.linalg.norm(p - positions[0]) for p in positions) > 1e-6:
+            raise RobotError(
+                f"shoulder_frame {self.spec.shoulder_frame!r} moves with the arm's joints; name a "
+                "frame fixed to the base or on the first joint's axis, or leave it out"
+            )
+        return positions[0]
+
+    # ------------------------------------------------------------------ configurations
+
+    def random_configuration(self, rng: np.random.Generator) -> np.ndarray:
+        """A configuration drawn uniformly within the limits (revolute joints within
+        [-pi, pi] too; continuous joints at a uniform angle).
+
+        Returns
+        -------
+        ndarray, shape (nq,)
+        """
+        lo = np.where(self.revolute, np.maximum(self.lower, -math.pi), self.lower)
+        hi = np.where(self.revolute, np.minimum(self.upper, math.pi), self.upper)
+        q = np.where(self.bounded, rng.uniform(np.where(self.bounded, lo, 0.0), hi), 0.0)
+        for iq, _ in self.continuous:
+            angle = rng.uniform(-math.pi, math.pi)
+            q[iq], q[iq + 1] = math.cos(angle), math.sin(angle)
+        return q
+
+    def clip(self, q: np.ndarray) -> np.ndarray:
+        """``q`` with its angles and lengths clipped to the limits (cos/sin untouched)."""
+        return np.where(self.bounded, np.clip(q, self.lower, self.upper), q)
+
+    def configuration(self, values) -> np.ndarray:
+        """The configuration (nq,) of one value per arm joint (nv,), in ``joint_names`` order
+        (radians or metres; an angle for continuous joints)."""
+        values = np.asarray(values, dtype=float)
+        if values.shape != (self.nv,):
+            raise RobotError(f"joint values must have shape ({self.nv},), got {values.shape}")
+        q = np.empty(self.nq)
+        for j in range(1, self.model.njoints):
+            joint = self.model.joints[j]
+            v = values[joint.idx_v]
+            if joint.nq == 2:
+                q[joint.idx_q : joint.idx_q + 2] = (math.cos(v), math.sin(v))
+            else:
+                q[joint.idx_q] = v
+        return q
+
+    def full_configuration(self, q) -> np.ndarray:
+        """The configuration of ``pinocchio.buildModelFromUrdf(urdf)`` for the reduced ``q``.
+
+        Locked joints are at their locked values (continuous ones as cos/sin).
+
+        Parameters
+        ----------
+        q : array_like, shape (nq,)
+
+        Returns
+        -------
+        ndarray, shape (full_model.nq,)
+        """
+        q = _configuration(self, q)
+        out = np.array(self._q_locked)
+        out[self._full_index] = q
+        return out
+
+    def reduced_configuration(self, q_full) -> np.ndarray:
+        """The inverse of :meth:`full_configuration`.
+
+        Raises
+        ------
+        RobotError
+            ``q_full`` has the wrong size, or a locked joint is not at its locked value.
+        """
+        q_full = _vector("q_full", q_full, int(self.full_model.nq))
+        locked = np.ones(len(q_full), dtype=bool)
+        locked[self._full_index] = False
+        off = np.flatnonzero(locked & (np.abs(q_full - self._q_locked) > 1e-9))
+        if off.size:
+            k = int(off[0])
+            raise RobotError(
+                f"q_full[{k}] = {q_full[k]} but the locked joints put {self._q_locked[k]} there"
+            )
+        return _configuration(self, q_full[self._full_index])
+
+    def fcl_objects(self, margin: float = 0.0) -> list:
+        """python-fcl collision objects of :attr:`shapes`, inflated by ``margin`` metres (cached).
+
+        Boxes grow by ``2 margin`` along each edge, cylinders and spheres by ``margin`` in radius
+        (cylinders also ``2 margin`` in length); meshes (fcl BVH models) are not inflated.
+        """
+        import fcl
+
+        margin = float(margin)
+        if margin not in self._objects:
+            if margin > 0 and any(s.kind == "mesh" for s in self.shapes):
+                logger.warning("collision meshes of the robot are not inflated by the margin")
+            objs = []
+            for s in self.shapes:
+                if s.kind == "box":
+                    geom = fcl.Box(*(v + 2 * margin for v in s.size))
+                elif s.kind == "cylinder":
+                    geom = fcl.Cylinder(s.size[0] + margin, s.size[1] + 2 * margin)
+                elif s.kind == "sphere":
+                    geom = fcl.Sphere(s.size[0] + margin)
+                else:
+                    geom = fcl.BVHModel()
+                    geom.beginModel(len(s.vertices), len(s.faces))
+                    geom.addSubModel(s.vertices, s.faces)
+                    geom.endModel()
+                objs.append(fcl.CollisionObject(geom, fcl.Transform()))
+            self._objects[margin] = objs
+        return self._objects[margin]
+
+    def __repr__(self) -> str:
+        return (
+            f"RobotModel({self.spec.urdf.name!r}, nq={self.nq}, nv={self.nv}, "
+            f"camera={self.spec.camera_frame!r}, shapes={len(self.shapes)})"
+        )
+
+
+def _joint_layout(model):
+    """Per coordinate: bounded, bounded revolute, the joint's name; continuous (idx_q, idx_v)."""
+    nq = int(model.nq)
+    bounded = np.zeros(nq, dtype=bool)
+    revolute = np.zeros(nq, dtype=bool)
+    names = [""] * nq
+    continuous = []
+    lower = np.asarray(model.lowerPositionLimit, dtype=float)
+    upper = np.asarray(model.upperPositionLimit, dtype=float)
+    for j in range(1, model.njoints):
+        joint, name = model.joints[j], model.names[j]
+        kind = joint.shortname()
+        iq = joint.idx_q
+        names[iq : iq + joint.nq] = [name] * joint.nq
+        if kind in _CONTINUOUS:
+            continuous.append((iq, joint.idx_v))
+            continue
+        if kind not in _REVOLUTE and kind not in _PRISMATIC:
+            raise RobotError(
+                f"joint {name!r} is a {kind}; arm joints must be revolute, continuous or prismatic"
+            )
+        if not (math.isfinite(lower[iq]) and math.isfinite(upper[iq]) and lower[iq] < upper[iq]):
+            raise RobotError(
+                f"joint {name!r} needs finite limits lower < upper, got [{lower[iq]}, {upper[iq]}]"
+            )
+        bounded[iq] = True
+        revolute[iq] = kind in _REVOLUTE
+    for a in (bounded, revolute):
+        a.setflags(write=False)
+    return bounded, revolute, tuple(continuous), tuple(names)
+
+
+def _home(model, spec: RobotSpec, where: str) -> np.ndarray:
+    bounded, _, continuous, _ = _joint_layout(model)
+    lower = np.asarray(model.lowerPositionLimit, dtype=float)
+    upper = np.asarray(model.upperPositionLimit, dtype=float)
+    home = np.where(bounded, 0.5 * (lower + upper), 0.0)
+    for iq, _ in continuous:
+        home[iq] = 1.0
+    if spec.home is None:
+        return home
+    # home is given in arm_joints order; q is in model order
+    for name, value in zip(spec.arm_joints, spec.home, strict=True):
+        joint = model.joints[model.getJointId(name)]
+        iq = joint.idx_q
+        if joint.nq == 2:
+            home[iq : iq + 2] = (math.cos(value), math.sin(value))
+        elif not lower[iq] - 1e-12 <= value <= upper[iq] + 1e-12:
+            raise RobotError(
+                f"{where}: home value {value} of joint {name!r} is outside its limits "
+                f"[{lower[iq]}, {upper[iq]}]"
+            )
+        else:
+            home[iq] = value
+    return home
+
+
+def _frame_id(model, name: str, spec: RobotSpec) -> int:
+    if not model.existFrame(name):
+        raise RobotError(f"frame {name!r} is not in the model of {spec.urdf.name}")
+    return int(model.getFrameId(name))
+
+
+# --------------------------------------------------------------------------------------------
+# Validation helpers
+
+
+def _check_model(model) -> None:
+    if not isinstance(model, RobotModel):
+        raise RobotError(
+            f"model must be a RobotModel (RobotModel.from_spec), got {type(model).__name__}"
+        )
+
+
+def _vector(name: str, value, n: int) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise RobotError(f"{name} must be {n} numbers, got {value!r}") from None
+    if arr.shape != (n,):
+        raise RobotError(f"{name} must have shape ({n},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise RobotError(f"{name} must be finite, got {arr}")
+    return arr
+
+
+def _scalar(name: str, value) -> float:
+    if isinstance(value, bool):
+        raise RobotError(f"{name} must be a number, got {value!r}")
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise RobotError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(value):
+        raise RobotError(f"{name} must be finite, got {value}")
+    return value
+
+
+def _configuration(model: RobotModel, q, name: str = "q") -> np.ndarray:
+    """``q`` checked: shape (nq,), angles and lengths within limits, cos/sin pairs of unit norm."""
+    q = _vector(name, q, model.nq)
+    out = model.bounded & ((q < model.lower - 1e-9) | (q > model.upper + 1e-9))
+    bad = np.flatnonzero(out)
+    if bad.size:
+        k = int(bad[0])
+        raise RobotError(
+            f"{name}[{k}] = {q[k]} ({model.coordinate_joint[k]}) is outside its limits "
+            f"[{model.lower[k]}, {model.upper[k]}]"
+        )
+    for iq, _ in model.continuous:
+        if abs(math.hypot(q[iq], q[iq + 1]) - 1.0) > 1e-6:
+            raise RobotError(
+                f"{name}[{iq}:{iq + 2}] = ({q[iq]}, {q[iq + 1]}) ({model.coordinate_joint[iq]}, "
+                "continuous) must be the cos and sin of an angle"
+            )
+    return q
+
+
+def _direction(name: str, value) -> np.ndarray:
+    d = _vector(name, value, 3)
+    n = float(np.linalg.norm(d))
+    if n < 1e-12:
+        raise RobotError(f"{name} must be non-zero, got {d}")
+    return d / n
