@@ -5,7 +5,8 @@ recomputes every claimed ``sees`` pair under the recorded sensor model with its 
 vectorised Möller–Trumbore segment test behind a numpy bounding-volume hierarchy; it shares no code
 with the planner's Embree path in :mod:`optcover.visibility`), recounts the coverage, and re-derives
 reach, base clearance and, when the plan records joint angles, the camera pose by Pinocchio forward
-kinematics.
+kinematics and the robot's collisions with itself, the structure and the floor (coal, in
+:mod:`optcover.check_collision`).
 
 Every check is named and reports how many items it checked, how many failed and the first few
 failures (:class:`CheckResult`). A check whose inputs are missing or malformed is *skipped* (never a
@@ -53,6 +54,7 @@ CHECK_NAMES = (
     "base_clearance",
     "ik_claims",
     "ik_fk",
+    "collision",
 )
 
 MAX_EXAMPLES = 5
@@ -1338,6 +1340,9 @@ def check_plan(
     results["base_clearance"] = _check_base_clearance(parsed, tri)
     results["ik_claims"] = _check_ik_claims(parsed)
     results["ik_fk"] = _check_ik_fk(parsed, plan_dir)
+    from .check_collision import check_collision
+
+    results["collision"] = check_collision(parsed, plan.get("robot"), tri, plan_dir)
     checks = tuple(results[n] for n in CHECK_NAMES)
     return CheckReport(
         ok=all(c.ok for c in checks),

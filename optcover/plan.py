@@ -8,7 +8,10 @@ says radians):
   vertices, ``watertight``.
 - ``sensor``: ``d_min``, ``d_max``, ``incidence_deg``, ``fov_deg`` (full apex angle of the view cone).
 - ``robot``: ``radius``, ``arm_reach``, ``arm_base_height``, ``body_height`` (the geometry every check
-  uses), ``urdf``, ``camera_frame``, ``optical_axis``, ``spec`` (robot config TOML).
+  uses), ``urdf``, ``camera_frame``, ``optical_axis``, ``spec`` (robot config TOML), and with a robot
+  model (``RobotSpec.to_json``) ``package_dirs``, ``base_link``, ``arm_joints``, ``locked_joints``
+  ({name: value}), ``srdf`` (null or a path: its ``disable_collisions`` pairs are not checked) and
+  ``ignore_collision_pairs`` ([[link, link], ...]).
 - ``strategy``, ``seed``; ``cover``: the set cover's ``status`` (``OPTIMAL``, ``FEASIBLE``,
   ``TIME_LIMIT``), ``objective``, ``lower_bound`` (proven, over the candidates allowed in the last
   round), ``gap``, ``solver``, ``time_s``, ``n_candidates`` (the pool, including candidates the repair
@@ -19,7 +22,8 @@ says radians):
   into ``bases``), ``sees`` (every point visible from it under the sensor model, not only those it
   newly covers), ``seed_point`` (the point whose view cone it was sampled in), ``candidate`` (its row
   in the visibility matrix), and when verified ``ik``: ``ok``, ``q`` (configuration of the model
-  ``pinocchio.buildModelFromUrdf(urdf)`` builds), ``position_error_m``, ``angle_error_deg`` (by forward
+  ``pinocchio.buildModelFromUrdf(urdf)`` builds from the URDF as shipped: locked joints at their
+  values, continuous joints as cos, sin), ``position_error_m``, ``angle_error_deg`` (by forward
   kinematics), ``collision_free``.
 - ``bases``, in route order: ``position`` [x, y], ``yaw`` (radians about z; the robot's root frame
   stands at (x, y, 0) turned by yaw), ``viewpoints`` (indices), ``margin`` (smallest ``arm_reach -

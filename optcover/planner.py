@@ -704,12 +704,7 @@ def _assemble(
     robot = cfg.to_dict(options.robot)
     verification = {"ik": False, "collision": False}
     if verifier is not None:
-        robot.update(
-            urdf=str(verifier.spec.urdf),
-            camera_frame=verifier.spec.camera_frame,
-            optical_axis=verifier.spec.optical_axis,
-            spec=str(verifier.spec.source) if verifier.spec.source else None,
-        )
+        robot.update(verifier.spec.to_json())
         verification = {
             "ik": True,
             "collision": True,

@@ -43,7 +43,7 @@ class ViewpointCheck:
     ok : bool
         IK within 1 mm and 1 degree, within joint limits, and collision-free.
     q : (nq,) float
-        The configuration (of the model ``pinocchio.buildModelFromUrdf(urdf)`` builds).
+        The configuration of the robot model (``RobotModel.model``: arm joints only).
     position_error_m, angle_error_deg : float
         Forward-kinematics errors of ``q``.
     collision_free : bool
@@ -51,6 +51,10 @@ class ViewpointCheck:
         Why it failed ("" when ok).
     contacts : tuple
         ``(link, what)`` pairs in contact, when it collides.
+    q_full : (nq_full,) float or None
+        The same configuration for the model ``pinocchio.buildModelFromUrdf(urdf)`` builds from
+        the URDF as shipped (locked joints at their values, continuous joints as cos, sin):
+        what :meth:`to_json` writes as ``q``. None: ``q`` itself.
     """
 
     ok: bool
@@ -60,11 +64,13 @@ class ViewpointCheck:
     collision_free: bool
     reason: str = ""
     contacts: tuple = field(default_factory=tuple)
+    q_full: np.ndarray | None = None
 
     def to_json(self) -> dict:
+        q = self.q if self.q_full is None else self.q_full
         return {
             "ok": bool(self.ok),
-            "q": [float(x) for x in self.q],
+            "q": [float(x) for x in q],
             "position_error_m": float(self.position_error_m),
             "angle_error_deg": float(self.angle_error_deg),
             "collision_free": bool(self.collision_free),
@@ -186,6 +192,7 @@ class Verifier:
             collision_free=not report.collides,
             reason=reason,
             contacts=tuple(report.contacts),
+            q_full=self.model.full_configuration(ik.q),
         )
         self._cache[cache_key] = result
         self.n_checks += 1

@@ -122,6 +122,9 @@ def _dls(model: RobotModel, q0, p_t, d_t, opts: IKOptions, tol_p, tol_a, q_ref):
     others = [(k + 1) % 3, (k + 2) % 3]
     lam = opts.damping * np.eye(5)
     nv = model.nv
+    bq = np.flatnonzero(model.bounded)  # bounded coordinates of q and their velocity indices
+    bv = model.coordinate_velocity[bq]
+    lo_b, hi_b = model.lower[bq] + 1e-12, model.upper[bq] - 1e-12
     q = q0.copy()
     best_q, best_score = q.copy(), math.inf
     last_progress, it = 0, 0
@@ -168,6 +171,13 @@ def _dls(model: RobotModel, q0, p_t, d_t, opts: IKOptions, tol_p, tol_a, q_ref):
             e[3:] *= 0.8 / n_w
         A = Jt @ Jt.T + lam
         dq = Jt.T @ np.linalg.solve(A, e)
+        # joints at a limit that the step pushes further out: solve again without them
+        qb, vb = q[bq], dq[bv]
+        blocked = ((qb <= lo_b) & (vb < 0)) | ((qb >= hi_b) & (vb > 0))
+        if blocked.any():
+            Jt[:, bv[blocked]] = 0.0
+            A = Jt @ Jt.T + lam
+            dq = Jt.T @ np.linalg.solve(A, e)
         if q_ref is not None and opts.null_space_gain > 0:
             pinv = Jt.T @ np.linalg.inv(A)
             pull = opts.null_space_gain * pin.difference(m, q, q_ref)

@@ -290,6 +290,8 @@ class RobotModel:
         ``(idx_q, idx_v)`` of each continuous joint: ``q[idx_q : idx_q + 2]`` is (cos, sin).
     coordinate_joint : tuple of str
         The joint of each coordinate of ``q``.
+    coordinate_velocity : ndarray of int, shape (nq,)
+        Index into a velocity (nv,) of each coordinate's joint.
     velocity_limits : ndarray, shape (nv,)
     home : ndarray, shape (nq,)
         The home configuration (first IK seed, collision-free).
@@ -320,6 +322,9 @@ class RobotModel:
         self.velocity_limits = np.array(model.velocityLimit, dtype=float)
         layout = _joint_layout(model)
         self.bounded, self.revolute, self.continuous, self.coordinate_joint = layout
+        self.coordinate_velocity = np.array(
+            [model.joints[model.getJointId(n)].idx_v for n in self.coordinate_joint], dtype=int
+        )
         self.prismatic = self.bounded & ~self.revolute
         self.prismatic.setflags(write=False)
         index = []  # where each coordinate of q sits in the full model's configuration

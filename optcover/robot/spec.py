@@ -178,14 +178,14 @@ _OPTIONAL_KEYS = (
 def default_package_dirs() -> tuple[Path, ...]:
     """Package directories found without configuration (existing ones only, in this order).
 
-    ``<prefix>/share`` for the interpreter's prefixes and every ``cmeel.prefix/share`` in the
+    ``<sys.prefix>/share`` and every ``cmeel.prefix/share`` in the
     site-packages (where ``pip install example-robot-data`` puts its files), each followed by
     its ``example-robot-data/robots`` folder, so that both ``package://example-robot-data/robots/
     tiago_description/...`` (the URIs inside those URDFs) and ``package://tiago_description/...``
     resolve.
     """
     shares: list[Path] = []
-    roots = [Path(sys.prefix), Path(sys.base_prefix)]
+    roots = [Path(sys.prefix)]
     try:
         sites = [*site.getsitepackages(), site.getusersitepackages()]
     except AttributeError:  # pragma: no cover - virtualenv's old site module
