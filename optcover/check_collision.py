@@ -154,6 +154,117 @@ def _point_in(geometry, M) -> np.ndarray:
     return np.array(M.translation, dtype=float)
 
 
+class RobotCollisionChecker:
+    """The robot of a plan rebuilt with Pinocchio and coal, to re-check configurations.
+
+    Parameters
+    ----------
+    urdf : Path
+        The URDF as shipped.
+    package_dirs : list of str
+    locked : dict
+        Locked joint name -> value (radians or metres; continuous joints as angles).
+    srdf : Path or None
+    ignored : set of (str, str)
+        Link pairs (sorted names) whose collisions do not count.
+    triangles : (f, 3, 3) float or None, metres
+        The structure (None: self-collision and the floor only).
+
+    Raises
+    ------
+    ValueError
+        Pinocchio cannot load the robot, or a locked joint is not in it (one-line message).
+    """
+
+    def __init__(self, urdf: Path, package_dirs, locked: dict, srdf, ignored, triangles=None):
+        import coal
+        import pinocchio as pin
+
+        from .robot.model import captured_stderr, error_lines
+
+        with captured_stderr() as err:
+            try:
+                model = pin.buildModelFromUrdf(str(urdf))
+                geom = pin.buildGeomFromUrdf(
+                    model, str(urdf), pin.COLLISION, package_dirs=list(package_dirs)
+                )
+            except Exception as exc:  # pinocchio raises ValueError / RuntimeError
+                failure = " ".join(str(exc).split())
+            else:
+                failure = None
+        if failure is not None:
+            messages = "; ".join(error_lines(err.text)) or failure
+            raise ValueError(f"pinocchio cannot load {urdf.name}: {messages}")
+        unknown = sorted(n for n in locked if not model.existJointName(n))
+        if unknown:
+            raise ValueError(
+                f"robot.locked_joints names {unknown[0]!r}, not a joint of {urdf.name}"
+            )
+        self.model, self.geom, self.locked = model, geom, dict(locked)
+        body = _rigid_bodies(model, {int(model.getJointId(n)) for n in locked})
+        self.links, self.bodies = _collision_pairs(model, geom, body, ignored, srdf)
+        self.data, self.gdata = model.createData(), pin.GeometryData(geom)
+        self.structure = None if triangles is None else _structure_bvh(triangles)
+        self.closed = [] if triangles is None else _closed_bodies(triangles)
+        self._floor = coal.Halfspace(np.array([0.0, 0.0, 1.0]), -FLOOR_TOL)
+
+    @property
+    def n_pairs(self) -> int:
+        return len(self.geom.collisionPairs)
+
+    def contacts(self, q: np.ndarray, base_xy, yaw: float) -> list[str]:
+        """What the robot at configuration ``q`` (of the full model) and base pose touches.
+
+        Returns
+        -------
+        list of str
+            ``"a with b"`` (self-collision), ``"a below the floor"``, ``"a with the structure"``,
+            ``"a inside the structure"``, or a locked joint off its value; empty when clear.
+        """
+        import coal
+        import pinocchio as pin
+
+        off = _locked_off(self.model, q, self.locked)
+        if off:
+            return [off]
+        model, geom, gdata, links = self.model, self.geom, self.gdata, self.links
+        c, s = math.cos(yaw), math.sin(yaw)
+        rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        base = pin.SE3(rz, np.array([base_xy[0], base_xy[1], 0.0]))
+        pin.updateGeometryPlacements(model, self.data, geom, gdata, q)
+        pin.computeCollisions(geom, gdata, False)
+        contacts = []
+        for k in range(self.n_pairs):
+            if gdata.collisionResults[k].isCollision():
+                pair = geom.collisionPairs[k]
+                contacts.append(f"{links[pair.first]} with {links[pair.second]}")
+        identity, request = coal.Transform3s(), coal.CollisionRequest()
+        points = []
+        for k, o in enumerate(geom.geometryObjects):
+            M = base * gdata.oMg[k]
+            T = coal.Transform3s(M.rotation, M.translation)
+            if self.bodies[k] != 0 and coal.collide(
+                o.geometry, T, self._floor, identity, request, coal.CollisionResult()
+            ):
+                contacts.append(f"{links[k]} below the floor")
+            if self.structure is not None and coal.collide(
+                o.geometry, T, self.structure, identity, request, coal.CollisionResult()
+            ):
+                contacts.append(f"{links[k]} with the structure")
+            points.append(_point_in(o.geometry, M))
+        pts = np.array(points).reshape(-1, 3)
+        for body_tri in self.closed:
+            flat = body_tri.reshape(-1, 3)
+            near = np.flatnonzero(np.all((pts >= flat.min(axis=0)) & (pts <= flat.max(axis=0)), 1))
+            if near.size:
+                w = winding_numbers(pts[near], body_tri)
+                contacts.extend(
+                    f"{links[int(k)]} inside the structure"
+                    for k in near[np.abs(w) > WINDING_INSIDE]
+                )
+        return contacts
+
+
 def check_collision(p, robot: dict | None, tri: np.ndarray | None, plan_dir) -> CheckResult:
     """The ``collision`` check of :func:`optcover.check.check_plan` (see the module docstring).
 
@@ -183,90 +294,26 @@ def check_collision(p, robot: dict | None, tri: np.ndarray | None, plan_dir) -> 
     urdf = _resolve(p.robot.urdf, plan_dir)
     if keys is None or not t.check(urdf.is_file(), f"robot.urdf not found: {urdf}"):
         return t.result()
-    package_dirs, locked, srdf, ignored = keys
-
-    import coal
-    import pinocchio as pin
-
-    from .robot.model import captured_stderr, error_lines
-
-    with captured_stderr() as err:
-        try:
-            model = pin.buildModelFromUrdf(str(urdf))
-            geom = pin.buildGeomFromUrdf(model, str(urdf), pin.COLLISION, package_dirs=package_dirs)
-        except Exception as exc:  # pinocchio raises ValueError / RuntimeError
-            failure = str(exc)
-        else:
-            failure = None
-    if failure is not None:
-        t.fail(f"pinocchio cannot load {urdf.name}: {'; '.join(error_lines(err.text)) or failure}")
+    try:
+        checker = RobotCollisionChecker(urdf, *keys, triangles=tri)
+    except ValueError as exc:
+        t.fail(str(exc))
         return t.result()
-    unknown = sorted(n for n in locked if not model.existJointName(n))
-    if unknown:
-        t.fail(f"robot.locked_joints names {unknown[0]!r}, not a joint of {urdf.name}")
-        return t.result()
-    locked_ids = {int(model.getJointId(n)) for n in locked}
-    body = _rigid_bodies(model, locked_ids)
-    links, bodies = _collision_pairs(model, geom, body, ignored, srdf)
-    data, gdata = model.createData(), pin.GeometryData(geom)
-    structure = None if tri is None else _structure_bvh(tri)
-    closed = [] if tri is None else _closed_bodies(tri)
-    floor = coal.Halfspace(np.array([0.0, 0.0, 1.0]), -FLOOR_TOL)
-    identity = coal.Transform3s()
-    request = coal.CollisionRequest()
-    objects = list(geom.geometryObjects)
     nb = len(p.bases["pos"])
-    n_pairs = len(geom.collisionPairs)
-
     for i in solved:
         b = int(p.vps["base"][i])
-        q = _configuration(model, np.asarray(p.vps["ik"][i]["q"], dtype=float))
+        q = _configuration(checker.model, np.asarray(p.vps["ik"][i]["q"], dtype=float))
         if not 0 <= b < nb or q is None:
             t.check(False, f"viewpoint {i}: no valid base or q (see ik_fk)")
             continue
-        off = _locked_off(model, q, locked)
-        if off:
-            t.check(False, f"viewpoint {i}: {off}")
-            continue
-        yaw = float(p.bases["yaw"][b])
-        c, s = math.cos(yaw), math.sin(yaw)
-        rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        base = pin.SE3(rz, np.array([*p.bases["pos"][b], 0.0]))
-        pin.updateGeometryPlacements(model, data, geom, gdata, q)
-        pin.computeCollisions(geom, gdata, False)
-        contacts = []
-        for k in range(n_pairs):
-            if gdata.collisionResults[k].isCollision():
-                pair = geom.collisionPairs[k]
-                contacts.append(f"{links[pair.first]} with {links[pair.second]}")
-        points = []
-        for k, o in enumerate(objects):
-            M = base * gdata.oMg[k]
-            T = coal.Transform3s(M.rotation, M.translation)
-            if bodies[k] != 0 and coal.collide(
-                o.geometry, T, floor, identity, request, coal.CollisionResult()
-            ):
-                contacts.append(f"{links[k]} below the floor")
-            if structure is not None and coal.collide(
-                o.geometry, T, structure, identity, request, coal.CollisionResult()
-            ):
-                contacts.append(f"{links[k]} with the structure")
-            points.append(_point_in(o.geometry, M))
-        for body_tri in closed:
-            lo, hi = body_tri.reshape(-1, 3).min(axis=0), body_tri.reshape(-1, 3).max(axis=0)
-            pts = np.array(points).reshape(-1, 3)
-            near = np.flatnonzero(np.all((pts >= lo) & (pts <= hi), axis=1))
-            if near.size:
-                w = winding_numbers(pts[near], body_tri)
-                for k in near[np.abs(w) > WINDING_INSIDE]:
-                    contacts.append(f"{links[int(k)]} inside the structure")
+        contacts = checker.contacts(q, p.bases["pos"][b], float(p.bases["yaw"][b]))
         t.check(
             not contacts,
             lambda i=i, c=contacts: f"viewpoint {i}: {', '.join(sorted(set(c))[:3])}",
         )
     t.notes.append(
-        f"{len(objects)} geometries, {n_pairs} self-collision pairs"
-        + (f", {len(closed)} closed bodies" if tri is not None else ", no structure mesh")
+        f"{len(checker.links)} geometries, {checker.n_pairs} self-collision pairs"
+        + (f", {len(checker.closed)} closed bodies" if tri is not None else ", no structure mesh")
     )
     return t.result()
 

@@ -505,6 +505,17 @@ class RobotModel:
                 q[joint.idx_q] = v
         return q
 
+    def joint_values(self, q) -> np.ndarray:
+        """One value per arm joint (nv,) of the configuration ``q`` (nq,): the inverse of
+        :meth:`configuration` (continuous joints as angles in (-pi, pi])."""
+        q = _configuration(self, q)
+        values = np.empty(self.nv)
+        for j in range(1, self.model.njoints):
+            joint = self.model.joints[j]
+            iq = joint.idx_q
+            values[joint.idx_v] = math.atan2(q[iq + 1], q[iq]) if joint.nq == 2 else q[iq]
+        return values
+
     def full_configuration(self, q) -> np.ndarray:
         """The configuration of ``pinocchio.buildModelFromUrdf(urdf)`` for the reduced ``q``.
 
