@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -439,3 +440,108 @@ def test_collision_bad_input(robot):
         in_collision(robot, robot.home, [0, 0], 0, margin=-0.1)
     with pytest.raises(RobotError, match="model must be a RobotModel"):
         camera_pose("robot", robot.home, [0, 0], 0)
+
+
+# ---------------------------------------------------------------------------- URDF loading
+
+_TINY = """<?xml version="1.0"?>
+<robot name="tiny">
+  <link name="base_link"/>
+  <link name="arm_link">
+    <collision><origin xyz="0 0 0.2"/><geometry>{geometry}</geometry></collision>
+  </link>
+  <link name="camera"/>
+  <joint name="pan" type="revolute">
+    <parent link="base_link"/><child link="arm_link"/><origin xyz="0 0 0.5"/>
+    <axis xyz="0 0 1"/>{limit}
+  </joint>
+  <joint name="camera_joint" type="fixed">
+    <parent link="arm_link"/><child link="camera"/><origin xyz="0.3 0 0.2"/>
+  </joint>
+</robot>
+"""
+
+
+def tiny_robot(
+    tmp_path: Path,
+    geometry: str,
+    limit: str = '<limit lower="-3" upper="3" effort="1" velocity="1"/>',
+):
+    urdf = tmp_path / "tiny.urdf"
+    urdf.write_text(_TINY.format(geometry=geometry, limit=limit))
+    return write_toml(
+        tmp_path / "tiny.toml",
+        urdf=f'"{urdf}"',
+        camera_frame='"camera"',
+        optical_axis='"x"',
+        arm_joints='["pan"]',
+        shoulder_frame=None,
+        arm_reach=None,
+    )
+
+
+@pytest.mark.parametrize("suffix", ["stl", "obj"])
+def test_collision_mesh_formats_relative_to_the_urdf(tmp_path, suffix):
+    (tmp_path / "meshes").mkdir()
+    trimesh.creation.box(extents=(0.1, 0.2, 0.3)).export(tmp_path / "meshes" / f"box.{suffix}")
+    toml = tiny_robot(tmp_path, f'<mesh filename="meshes/box.{suffix}" scale="2 1 1"/>')
+    model = RobotModel.from_spec(load_robot_spec(toml))
+    (shape,) = model.shapes
+    assert shape.kind == "mesh" and shape.link == "arm_link"
+    np.testing.assert_allclose(np.ptp(shape.vertices, axis=0), [0.2, 0.2, 0.3], atol=1e-6)
+    assert model.shoulder_position is None
+
+
+@pytest.mark.parametrize(
+    "filename, message",
+    [
+        ("meshes/missing.stl", "collision mesh of link 'arm_link' not found: meshes/missing.stl"),
+        ("package://nowhere_pkg/box.stl", "package 'nowhere_pkg' not found"),
+        ("http://example.com/box.stl", "only package://, file:// and plain paths"),
+    ],
+)
+def test_missing_collision_mesh(tmp_path, filename, message):
+    toml = tiny_robot(tmp_path, f'<mesh filename="{filename}"/>')
+    with pytest.raises(RobotError, match=re.escape(message)):
+        RobotModel.from_spec(load_robot_spec(toml))
+
+
+def test_pinocchio_messages_become_one_error_line(tmp_path, capfd):
+    # urdfdom prints multi-line errors on file descriptor 2 itself: they must not reach it
+    toml = tiny_robot(tmp_path, '<box size="0.1 0.1 0.1"/>', limit="")
+    capfd.readouterr()
+    with pytest.raises(RobotError) as info:
+        RobotModel.from_spec(load_robot_spec(toml))
+    message = str(info.value)
+    assert "Joint [pan] is of type REVOLUTE but it does not specify limits" in message
+    assert "\n" not in message
+    assert capfd.readouterr().err == ""
+
+
+def test_no_shoulder_frame_means_no_reach_sphere(tmp_path):
+    toml = tiny_robot(tmp_path, '<box size="0.1 0.1 0.1"/>')
+    spec = load_robot_spec(toml)
+    model = RobotModel.from_spec(spec)
+    with pytest.raises(RobotError, match="no shoulder_frame"):
+        kinematic_reach(model)
+    with pytest.raises(RobotError, match="shoulder_frame is not set"):
+        robot_params(spec, model)
+
+
+def test_kinematic_bound_counts_prismatic_travel(tmp_path):
+    text = _TINY.format(
+        geometry='<box size="0.1 0.1 0.1"/>',
+        limit='<limit lower="0" upper="0.4" effort="1" velocity="1"/>',
+    )
+    urdf = tmp_path / "lift.urdf"
+    urdf.write_text(text.replace('type="revolute"', 'type="prismatic"'))
+    toml = write_toml(
+        tmp_path / "lift.toml", urdf=f'"{urdf}"', camera_frame='"camera"', optical_axis='"x"',
+        arm_joints='["pan"]', shoulder_frame='"base_link"', arm_reach=None,
+    )  # fmt: skip
+    model = RobotModel.from_spec(load_robot_spec(toml))
+    # base -> joint origin 0.5, + travel 0.4, + camera offset |(0.3, 0, 0.2)|
+    assert kinematic_reach(model) == pytest.approx(0.5 + 0.4 + math.hypot(0.3, 0.2))
+    top = model.configuration([0.4])
+    p, _ = camera_pose(model, top, [0.0, 0.0], 0.0)
+    np.testing.assert_allclose(p, [0.3, 0.0, 1.1], atol=1e-12)
