@@ -9,7 +9,8 @@ for each viewpoint whose ``ik.ok`` is true, at its recorded ``q`` and base pose:
   except those the plan's robot says do not count: pairs on one rigid body (links joined by fixed
   or locked joints), pairs on two rigid bodies joined by one free joint, the SRDF's
   ``disable_collisions`` (``pinocchio.removeCollisionPairs``) and ``ignore_collision_pairs``;
-* the structure: coal between each geometry and a BVH of the mesh's triangles, and a
+* the structure: coal between each geometry and a BVH of the mesh's triangles (zero-area faces
+  and slivers dropped, as the planner drops them), and a
   generalised winding number (numpy) for a geometry lying inside a closed body of the
   structure, which no surface test sees;
 * the floor: coal between each geometry not on the base's rigid body and the half-space z < 0;
@@ -29,6 +30,7 @@ NAME = "collision"
 FLOOR_TOL = 1e-6  # m: a geometry may dip this far below z = 0
 LOCKED_TOL = 1e-6  # rad or m (cos/sin for continuous joints)
 WINDING_INSIDE = 0.5  # |winding number| above this: inside a closed body
+SLIVER_RATIO = 1e-5  # a face whose height is below this x its longest edge is no obstacle
 
 
 def _robot_keys(robot: dict, t: _Tally, plan_dir):
@@ -90,6 +92,16 @@ def _collision_pairs(model, geom, body: np.ndarray, ignored, srdf: Path | None):
         with captured_stderr():
             pin.removeCollisionPairs(model, geom, str(srdf))
     return links, bodies
+
+
+def solid_triangles(tri: np.ndarray) -> np.ndarray:
+    """The faces that are obstacles: not of zero area, not slivers (height below
+    :data:`SLIVER_RATIO` x the longest edge; the planner drops them from the structure too)."""
+    edges = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
+    area2 = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    height = np.divide(area2, edges, out=np.zeros(len(tri)), where=edges > 0)
+    diagonal = float(np.linalg.norm(np.ptp(tri.reshape(-1, 3), axis=0))) if len(tri) else 0.0
+    return tri[(height > SLIVER_RATIO * edges) & (height > 1e-9 * max(diagonal, 1e-12))]
 
 
 def _structure_bvh(tri: np.ndarray):
@@ -168,7 +180,8 @@ class RobotCollisionChecker:
     ignored : set of (str, str)
         Link pairs (sorted names) whose collisions do not count.
     triangles : (f, 3, 3) float or None, metres
-        The structure (None: self-collision and the floor only).
+        The structure (None: self-collision and the floor only); zero-area faces and slivers
+        are dropped (:func:`solid_triangles`).
 
     Raises
     ------
@@ -204,6 +217,8 @@ class RobotCollisionChecker:
         body = _rigid_bodies(model, {int(model.getJointId(n)) for n in locked})
         self.links, self.bodies = _collision_pairs(model, geom, body, ignored, srdf)
         self.data, self.gdata = model.createData(), pin.GeometryData(geom)
+        if triangles is not None:
+            triangles = solid_triangles(np.asarray(triangles, dtype=float))
         self.structure = None if triangles is None else _structure_bvh(triangles)
         self.closed = [] if triangles is None else _closed_bodies(triangles)
         self._floor = coal.Halfspace(np.array([0.0, 0.0, 1.0]), -FLOOR_TOL)

@@ -23,6 +23,7 @@ class FakeVerifier:
         self.spec = types.SimpleNamespace(
             urdf="fake.urdf", camera_frame="cam", optical_axis="z", source=None
         )
+        self.spec.to_json = lambda: {"urdf": "fake.urdf", "camera_frame": "cam"}
         self.n_checks = 0
 
     def check(self, key, base_xy, yaw, position, direction, q_init=None, quick=False):
