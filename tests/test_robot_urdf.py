@@ -390,3 +390,27 @@ def test_checker_refuses_a_moved_locked_joint(pr2):
     assert checker.contacts(q_full, [0.0, 0.0], 0.0) == []
     q_full[pr2.full_model.joints[pr2.full_model.getJointId("torso_lift_joint")].idx_q] = 0.1
     assert "locked joint 'torso_lift_joint'" in checker.contacts(q_full, [0.0, 0.0], 0.0)[0]
+
+
+def test_verifier_records_the_configuration_of_the_urdf_as_shipped(tiago):
+    import pinocchio as pin
+
+    from optcover.verify import Verifier
+
+    far = trimesh.creation.box(extents=(0.5, 0.5, 0.5))
+    far.apply_translation([6.0, 0.0, 1.0])
+    verifier = Verifier(tiago.spec, far, seed=1)
+    q = tiago.configuration([0.1, 1.0, 0.2, -1.5, 1.0, -0.5, 0.3, 0.2])
+    p, d = camera_pose(tiago, q, [1.0, 2.0], 0.5)
+    check = verifier.check(0, [1.0, 2.0], 0.5, p, d)
+    assert check.ok, check.reason
+    record = check.to_json()
+    full = pin.buildModelFromUrdf(str(tiago.spec.urdf))
+    assert len(record["q"]) == full.nq == 14
+    np.testing.assert_allclose(tiago.reduced_configuration(record["q"]), check.q, atol=0)
+    data = full.createData()
+    pin.framesForwardKinematics(full, data, np.array(record["q"]))
+    c, s = math.cos(0.5), math.sin(0.5)
+    rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    camera = rz @ data.oMf[full.getFrameId("arm_tool_link")].translation + [1.0, 2.0, 0.0]
+    assert np.linalg.norm(camera - p) < 1e-3
