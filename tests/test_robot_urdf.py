@@ -414,3 +414,49 @@ def test_verifier_records_the_configuration_of_the_urdf_as_shipped(tiago):
     rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     camera = rz @ data.oMf[full.getFrameId("arm_tool_link")].translation + [1.0, 2.0, 0.0]
     assert np.linalg.norm(camera - p) < 1e-3
+
+
+def test_check_plan_recheck_of_recorded_configurations(tmp_path, pr2):
+    from optcover.check import check_plan
+
+    far = trimesh.creation.box(extents=(0.4, 0.4, 0.4))
+    far.apply_translation([5.0, 5.0, 1.0])
+    mesh = tmp_path / "far.stl"
+    far.export(mesh)
+    rng = np.random.default_rng(8)
+    clear = pr2.home
+    while True:  # a configuration in self-collision (the arm against the base or the left arm)
+        hit = pr2.random_configuration(rng)
+        if in_collision(pr2, hit, [0.0, 0.0], 0.0).collides:
+            break
+    moved = pr2.full_configuration(clear)
+    moved[pr2.full_model.joints[pr2.full_model.getJointId("l_elbow_flex_joint")].idx_q] = -1.0
+    viewpoints = []
+    for q, q_full in ((clear, pr2.full_configuration(clear)), (hit, pr2.full_configuration(hit)),
+                      (clear, moved)):  # fmt: skip
+        p, d = camera_pose(pr2, q, [0.0, 0.0], 0.0)
+        ik = {"ok": True, "q": q_full.tolist(), "position_error_m": 0.0, "angle_error_deg": 0.0,
+              "collision_free": True}  # fmt: skip
+        viewpoints.append(
+            {"position": p.tolist(), "direction": d.tolist(), "base": 0, "sees": [], "ik": ik}
+        )
+    robot = {"radius": 0.5, "arm_reach": 2.0, "arm_base_height": 1.0, "body_height": 0.35}
+    plan = {
+        "format": "optcover.plan/1", "units": "m",
+        "mesh": {"path": str(mesh), "n_faces": 12, "sha256": None, "scale": 1.0},
+        "sensor": {"d_min": 0.1, "d_max": 2.0, "incidence_deg": 30.0, "fov_deg": 90.0},
+        "robot": {**robot, **pr2.spec.to_json()}, "strategy": "hand", "seed": 0,
+        "cover": {"status": "hand", "objective": 3, "lower_bound": None, "gap": 0},
+        "points": {"positions": [], "normals": [], "face": [], "area": []},
+        "viewpoints": viewpoints,
+        "bases": [{"position": [0.0, 0.0], "yaw": 0.0, "viewpoints": [0, 1, 2]}],
+        "coverage": {"n_points": 0, "covered": 0, "uncoverable": [], "uncoverable_reason": [],
+                     "area_fraction": 0.0},
+        "timings_s": {}, "options": {},
+    }  # fmt: skip
+    report = check_plan(plan)
+    assert report["ik_fk"].ok and report["ik_fk"].n_checked == 3  # the camera poses are right
+    result = report["collision"]
+    assert result.n_failed == 2, result
+    assert result.examples[0].startswith("viewpoint 1: ")
+    assert "viewpoint 2: locked joint 'l_elbow_flex_joint'" in result.examples[1]

@@ -474,24 +474,18 @@ def _check_against_urdf(spec: RobotSpec, where: str) -> RobotSpec:
             f"{where}: shoulder_frame {spec.shoulder_frame!r} is neither a link nor a joint of "
             f"{name}"
         )
-    for joint in spec.arm_joints:
-        if joint not in joints:
-            raise RobotError(f"{where}: arm joint {joint!r} is not a joint of {name}")
-        kind = joints[joint].get("type")
-        if kind not in _MOVABLE:
-            raise RobotError(
-                f"{where}: arm joint {joint!r} has type {kind!r}; arm joints must be revolute, "
-                "continuous or prismatic"
-            )
+    for role, names in (("arm joint", spec.arm_joints), ("locked joint", spec.locked)):
+        for joint in names:
+            if joint not in joints:
+                raise RobotError(f"{where}: {role} {joint!r} is not a joint of {name}")
+            kind = joints[joint].get("type")
+            if kind not in _MOVABLE:
+                raise RobotError(
+                    f"{where}: {role} {joint!r} has type {kind!r}; {role}s must be revolute, "
+                    "continuous or prismatic"
+                )
     for joint, value in spec.locked_joints:
-        if joint not in joints:
-            raise RobotError(f"{where}: locked joint {joint!r} is not a joint of {name}")
         kind = joints[joint].get("type")
-        if kind not in _MOVABLE:
-            raise RobotError(
-                f"{where}: locked joint {joint!r} has type {kind!r}; only revolute, continuous "
-                "and prismatic joints can be locked"
-            )
         limits = _limits(joints[joint]) if kind != "continuous" else None
         if limits is not None and not limits[0] - 1e-9 <= value <= limits[1] + 1e-9:
             raise RobotError(
