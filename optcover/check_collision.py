@@ -74,7 +74,7 @@ def _rigid_bodies(model, locked_ids: set[int]) -> np.ndarray:
 def _collision_pairs(model, geom, body: np.ndarray, ignored, srdf: Path | None):
     import pinocchio as pin
 
-    from .robot.model import captured_stderr
+    from .robot.urdf import captured_stderr
 
     parent_body = [-1] + [int(body[model.parents[j]]) for j in range(1, model.njoints)]
     objects = list(geom.geometryObjects)
@@ -193,7 +193,7 @@ class RobotCollisionChecker:
         import coal
         import pinocchio as pin
 
-        from .robot.model import captured_stderr, error_lines
+        from .robot.urdf import captured_stderr, error_lines
 
         with captured_stderr() as err:
             try:

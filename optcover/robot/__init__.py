@@ -17,7 +17,8 @@ Base pose convention (a contract other modules rely on):
   configuration of ``pinocchio.buildModelFromUrdf(urdf)``, which plans record;
 * the camera sits at the origin of ``camera_frame`` and looks along its ``optical_axis``.
 
-Modules: :mod:`.spec` (the TOML), :mod:`.model` (loading), :mod:`.kinematics` (FK),
+Modules: :mod:`.spec` (the TOML), :mod:`.urdf` (reading the URDF), :mod:`.model` (the loaded
+robot), :mod:`.kinematics` (FK),
 :mod:`.ik`, :mod:`.collision` (python-fcl), :mod:`.meshes` (pictures). Pinocchio and python-fcl
 are imported where they are used, so ``import optcover.robot`` stays light. A
 :class:`RobotModel` holds a ``pinocchio.Data`` work buffer: use one model per thread.
@@ -33,7 +34,7 @@ from .collision import (
 from .ik import IKOptions, IKResult, solve_ik
 from .kinematics import base_transform, camera_pose, kinematic_reach, robot_params
 from .meshes import robot_meshes
-from .model import LinkShape, RobotModel
+from .model import RobotModel
 from .spec import (
     DEFAULT_ROBOT,
     ROBOTS_DIR,
@@ -41,6 +42,7 @@ from .spec import (
     default_package_dirs,
     load_robot_spec,
 )
+from .urdf import LinkShape
 
 __all__ = [
     "DEFAULT_ROBOT",

@@ -1,7 +1,8 @@
 """Collision checks of the robot with python-fcl: against the structure, itself and the floor.
 
 Robot links are fcl primitives or BVH meshes; the structure is one fcl BVH. fcl compares surfaces
-only, so a link inside a closed body of the structure is found by a point-in-mesh test.
+only, so a link inside a closed body of the structure is found by a point-in-mesh test; a piece of
+structure wholly inside a robot link's mesh (no surfaces crossing) is not found.
 """
 
 from __future__ import annotations
@@ -15,7 +16,8 @@ import numpy as np
 
 from ..errors import MeshError, RobotError
 from .kinematics import base_transform
-from .model import LinkShape, RobotModel, _check_model, _configuration, _scalar
+from .model import RobotModel, _check_model, _configuration, _scalar
+from .urdf import LinkShape
 
 logger = logging.getLogger(__name__)
 
