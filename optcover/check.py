@@ -5,7 +5,8 @@ recomputes every claimed ``sees`` pair under the recorded sensor model with its 
 vectorised Möller–Trumbore segment test behind a numpy bounding-volume hierarchy; it shares no code
 with the planner's Embree path in :mod:`optcover.visibility`), recounts the coverage, and re-derives
 reach, base clearance and, when the plan records joint angles, the camera pose by Pinocchio forward
-kinematics.
+kinematics and the robot's collisions with itself, the structure and the floor (coal, in
+:mod:`optcover.check_collision`).
 
 Every check is named and reports how many items it checked, how many failed and the first few
 failures (:class:`CheckResult`). A check whose inputs are missing or malformed is *skipped* (never a
@@ -53,6 +54,7 @@ CHECK_NAMES = (
     "base_clearance",
     "ik_claims",
     "ik_fk",
+    "collision",
 )
 
 MAX_EXAMPLES = 5
@@ -438,7 +440,11 @@ def _parse(plan: dict, t: _Tally) -> _Plan:
         vals = {}
         for key in ("radius", "arm_reach", "arm_base_height", "body_height"):
             v = need(robot, key, "robot")
-            if v is not None and t.check(_is_num(v), f"robot.{key} must be a number, got {v!r}"):
+            if key == "arm_reach" and key in robot and v is None:
+                vals[key] = None  # no extra reach limit (the capability map is the reach model)
+            elif v is not None and t.check(
+                _is_num(v), f"robot.{key} must be a number, got {v!r}"
+            ):
                 vals[key] = float(v)
         urdf = need(robot, "urdf", "robot")
         if urdf is not None:
@@ -1109,8 +1115,12 @@ def _check_base_refs(p: _Plan) -> CheckResult:
 def _check_reach(p: _Plan) -> CheckResult:
     if p.vps is None or p.bases is None or p.robot is None:
         return _skip("reach", "needs valid viewpoints, bases and robot (see format)")
-    t = _Tally("reach")
     r = p.robot
+    if r.arm_reach is None:
+        return _skip(
+            "reach", "no arm_reach limit: the arm's reach is its capability map, proven by FK of q"
+        )
+    t = _Tally("reach")
     base = p.vps["base"]
     nb = len(p.bases["pos"])
     valid = (base >= 0) & (base < nb)
@@ -1338,6 +1348,9 @@ def check_plan(
     results["base_clearance"] = _check_base_clearance(parsed, tri)
     results["ik_claims"] = _check_ik_claims(parsed)
     results["ik_fk"] = _check_ik_fk(parsed, plan_dir)
+    from .check_collision import check_collision
+
+    results["collision"] = check_collision(parsed, plan.get("robot"), tri, plan_dir)
     checks = tuple(results[n] for n in CHECK_NAMES)
     return CheckReport(
         ok=all(c.ok for c in checks),

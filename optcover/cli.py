@@ -77,12 +77,16 @@ def _options(args) -> tuple[cfg.PlannerOptions, str | None, float]:
     from .configfile import load_config
 
     options, run = (cfg.PlannerOptions(), {}) if not args.config else load_config(args.config)
-    if args.robot:  # reach and shoulder height derived from the robot's model
-        from .robot import load_robot_spec, robot_params
+    if args.robot:  # the robot's geometry from its config; its reach is its capability map
+        from .robot import load_robot_spec
 
         spec = load_robot_spec(args.robot)
-        derived = robot_params(spec)
-        options = cfg.replace(options, robot=cfg.replace(derived, spec=str(spec.source)))
+        robot = cfg.replace(
+            options.robot, radius=spec.radius, body_height=spec.body_height, arm_reach=None,
+            camera_frame=spec.camera_frame, optical_axis=spec.optical_axis, urdf=None,
+            spec=str(spec.source),
+        )  # fmt: skip
+        options = cfg.replace(options, robot=robot)
     if args.no_verify:
         options = cfg.replace(options, verify=False)
     mesh = args.mesh if args.mesh is not None else run.get("mesh")

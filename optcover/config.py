@@ -50,10 +50,12 @@ class RobotParams:
     radius : float, metres
         Radius of a disc that contains the base footprint; the base centre stays at least this
         far from the structure's footprint.
-    arm_reach : float, metres
-        Largest distance from the arm's shoulder to a camera position the arm reaches.
+    arm_reach : float or None, metres
+        An optional extra limit on top of the capability map (the reach model): no camera farther
+        than this from the shoulder. None: the map alone. The sequential pipeline needs a reach
+        sphere and uses the robot config's measured ``arm_reach`` when this is None.
     arm_base_height : float, metres
-        Height of the arm's shoulder above the floor (the centre of the reach sphere).
+        Height of the arm's shoulder above the floor (the centre of the ``arm_reach`` sphere).
     body_height : float, metres
         Height of the base body: parts of the structure below it are obstacles for the base.
     urdf : str or None
@@ -70,7 +72,7 @@ class RobotParams:
     """
 
     radius: float = 0.6
-    arm_reach: float = 0.92
+    arm_reach: float | None = None
     arm_base_height: float = 0.5
     body_height: float = 0.25
     urdf: str | None = None
@@ -266,7 +268,8 @@ def validate_sensor(sensor: SensorModel) -> None:
 def validate_robot(robot: RobotParams) -> None:
     """Raise :class:`ConfigError` if the robot parameters are out of range."""
     _positive("robot radius", robot.radius)
-    _positive("arm_reach", robot.arm_reach)
+    if robot.arm_reach is not None:
+        _positive("arm_reach", robot.arm_reach)
     h = _finite("arm_base_height", robot.arm_base_height)
     if h < 0:
         raise ConfigError(f"arm_base_height must be >= 0, got {h}")
