@@ -174,11 +174,12 @@ def cmd_plan(args) -> int:
                 plan, surface.mesh, out / "plan_top.png", problem.roadmap, problem.footprint
             )
         )
-        pictures.append(
-            viz.plot_dendrogram(
-                plan.extra.get("linkage"), 2 * options.robot.arm_reach, out / "dendrogram.png"
+        if plan.extra.get("linkage") is not None:  # the sequential pipeline's clustering
+            pictures.append(
+                viz.plot_dendrogram(
+                    plan.extra["linkage"], 2 * plan.robot["arm_reach"], out / "dendrogram.png"
+                )
             )
-        )
         from .scene import write_scene
 
         pictures.extend(write_scene(plan, surface.mesh, out, face_index=surface.face_index))
@@ -189,14 +190,32 @@ def cmd_plan(args) -> int:
     print(
         f"plan: {plan.n_viewpoints} viewpoints, {plan.n_bases} bases; "
         f"covered {cov['covered']}/{cov['n_points']} points ({100 * cov['area_fraction']:.1f} % of area); "
-        f"{options.strategy}: {c['status']}, lower bound {c['lower_bound']:g}, gap {100 * c['gap']:.1f} %; "
         f"{time.perf_counter() - t0:.1f} s"
     )
+    mission = plan.extra.get("mission")
+    objective = plan.extra.get("objective")
+    if mission and objective:
+        print(
+            f"  mission {mission['time_s']:.0f} s (stops {mission['stops_s']:.0f} s, views "
+            f"{mission['views_s']:.0f} s, drive {mission['drive_s']:.0f} s over "
+            f"{route.get('length_m', 0):.1f} m); objective {objective['name']}: "
+            f"{objective['value']:.6g}, {objective['status']} with lower bound "
+            f"{objective['lower_bound']:.6g} (gap {100 * objective['gap']:.1f} %) over the candidate "
+            f"pool ({objective['n_candidates']} candidates, {objective['candidates_per_patch']} per "
+            f"patch, {objective['n_base_poses']} base poses), not over every pose"
+        )
+    else:
+        print(
+            f"  {options.strategy}: {c['status']}, lower bound {c['lower_bound']:g}, gap "
+            f"{100 * c['gap']:.1f} % over the candidate pool ({c['n_candidates']} candidates); "
+            f"route {route.get('length_m', 0):.1f} m"
+        )
     if ver.get("ik"):
+        rounds = ver.get("rounds")
         print(
             f"  verified: all {ver['verified']} viewpoints reached by IK without collision "
-            f"({ver['dropped_candidates']} candidates dropped in {ver['rounds']} rounds); "
-            f"route {route.get('length_m', 0):.1f} m through {plan.n_bases} bases"
+            f"({ver.get('pairs_forbidden', ver.get('dropped_candidates', 0))} failures set aside in "
+            f"{rounds} rounds)"
         )
     else:
         print("  not verified: viewpoints were not checked by IK or collision (--no-verify)")

@@ -178,8 +178,9 @@ class PlannerOptions:
     max_candidates : int or None
         Cap on the candidate pool (None: no cap); reaching it is logged.
     time_limit : float or None, seconds
-        Time limit of the set-cover solver (strategies that honour one); on the limit the ILP
-        returns its incumbent (never worse than greedy) with its proven bound.
+        Time limit of each solve: the set cover (strategies that honour one), or the joint model
+        in each round of the lazy verification; on the limit the ILP returns its incumbent with
+        its proven bound.
     verify : bool
         Verify every viewpoint with the robot model (Pinocchio IK, fcl collision) and repair the
         plan until all are verified. Off: the plan says its viewpoints are not verified.
@@ -208,7 +209,7 @@ class PlannerOptions:
     roadmap_neighbors: int = 10
     keep_per_seed: int = 8
     max_candidates: int | None = None
-    time_limit: float | None = 60.0
+    time_limit: float | None = 10.0
     verify: bool = True
     pipeline: str = "joint"
     objective: str = "time"

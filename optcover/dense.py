@@ -87,7 +87,13 @@ class DensePool:
 
 #: 26 unit directions (the cube's faces, edges and corners): normal bins of the patches.
 _BINS = np.array(
-    [(x, y, z) for x in (-1, 0, 1) for y in (-1, 0, 1) for z in (-1, 0, 1) if (x, y, z) != (0, 0, 0)],
+    [
+        (x, y, z)
+        for x in (-1, 0, 1)
+        for y in (-1, 0, 1)
+        for z in (-1, 0, 1)
+        if (x, y, z) != (0, 0, 0)
+    ],
     dtype=float,
 )
 _BINS /= np.linalg.norm(_BINS, axis=1)[:, None]
@@ -246,9 +252,12 @@ def build_dense_pool(
                     limit)  # fmt: skip
     n_sampled = found.n_drawn
     np.maximum.at(stage, np.arange(n), found.stage[labels])
-    positions, directions, seeds, reach = [found.positions], [found.directions], [found.seeds], [
-        found.reach
-    ]
+    positions, directions, seeds, reach = (
+        [found.positions],
+        [found.directions],
+        [found.seeds],
+        [found.reach],
+    )
     # the visibility of the first round, patch by patch
     rows, cols = _visibility(surface, found, caster, options, progress, 0, len(reps))
     seen = np.zeros(n, dtype=bool)
@@ -281,7 +290,9 @@ def build_dense_pool(
     covered = np.zeros(n, dtype=bool)
     covered[matrix.indices] = True
     uncoverable = np.flatnonzero(~covered)
-    reasons = tuple(REASONS[STAGES[max(0, min(stage[i] + 1, len(STAGES) - 1))]] for i in uncoverable)
+    reasons = tuple(
+        REASONS[STAGES[max(0, min(stage[i] + 1, len(STAGES) - 1))]] for i in uncoverable
+    )
     log.info(
         "dense pool: %d patches, %d candidates (%d from a second round for %d points), %d after "
         "removing dominated ones; %d of %d points uncoverable",
@@ -342,7 +353,9 @@ def _sample(surface, grid, capmap, options, rng, caster, seeds, k, limit) -> _Sa
         )
     np.maximum.at(passed, owner[idx[~inside]], 2)
     idx, direction, reach = idx[~inside], direction[~inside], reach[~inside]
-    sees = caster.unoccluded(flat[idx], points[seeds[owner[idx]]]) if len(idx) else np.zeros(0, bool)
+    sees = (
+        caster.unoccluded(flat[idx], points[seeds[owner[idx]]]) if len(idx) else np.zeros(0, bool)
+    )
     np.maximum.at(passed, owner[idx[sees]], 3)
     idx, direction, reach = idx[sees], direction[sees], reach[sees]
     first = _rank_within(owner[idx]) < k

@@ -185,7 +185,7 @@ def _measured_reach(options) -> float:
 def _check_size(surface, options) -> None:
     """Warn when the structure's size makes no sense for the robot (wrong units, say)."""
     size = surface.size
-    reach = options.robot.arm_reach + options.sensor.d_max
+    reach = (options.robot.arm_reach or 1.0) + options.sensor.d_max  # about an arm's length
     if size > 100 * reach:
         log.warning(
             "the structure is %.0f m across, %.0fx the robot's reach: is the mesh in millimetres? "

@@ -113,11 +113,15 @@ def plot_top(plan, mesh, path: str | Path, roadmap=None, footprint=None) -> Path
             ax.fill(t[:, 0], t[:, 1], color="0.35", lw=0.3)
     if roadmap is not None and len(roadmap.nodes):
         ax.scatter(*roadmap.nodes.T, s=1, color="0.75", zorder=1, label="free floor samples")
-    reach = d["robot"]["arm_reach"]
+    # the reach drawn: the arm_reach limit, else the capability map's horizontal reach
+    reach = d["robot"].get("arm_reach")
+    if reach is None:
+        reach = (d.get("stats", {}).get("capability_map") or {}).get("max_radius_m")
     palette = _colors(len(d["bases"]))
     for k, b in enumerate(d["bases"]):
         x, y = b["position"]
-        ax.add_patch(plt.Circle((x, y), reach, fill=False, color=palette[k], lw=0.8))
+        if reach:
+            ax.add_patch(plt.Circle((x, y), reach, fill=False, color=palette[k], lw=0.8))
         ax.scatter([x], [y], marker="v", s=70, color=palette[k], edgecolor="k", zorder=4)
         for i in b["viewpoints"]:
             v = d["viewpoints"][i]["position"]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -10,6 +12,9 @@ import trimesh
 from optcover.config import PlannerOptions, RobotParams, SensorModel
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
+
+# capability maps built by the tests go to a fresh folder of this run, not the user's cache
+os.environ.setdefault("OPTCOVER_CACHE", tempfile.mkdtemp(prefix="optcover-test-cache-"))
 
 
 def shared_path(*parts) -> Path:
@@ -31,8 +36,12 @@ def cube_stl(tmp_path) -> Path:
 
 
 def reach_all_options(**changes) -> PlannerOptions:
-    """Options under which every face of the floating cube can be seen (a tall, long-armed robot)."""
+    """Options under which every face of the floating cube can be seen (a tall, long-armed robot).
+
+    An abstract robot with a reach sphere and no URDF: the sequential pipeline (the joint one
+    needs a robot model for its capability map)."""
     base = PlannerOptions(
+        pipeline="sequential",
         sensor=SensorModel(d_min=0.6, d_max=2.0, incidence_deg=30.0, fov_deg=90.0),
         robot=RobotParams(radius=0.5, arm_reach=2.0, arm_base_height=1.0, body_height=0.4),
         min_height=0.1,

@@ -19,13 +19,15 @@ import trimesh
 
 from optcover import planner
 from optcover.cli import main
-from optcover.config import PlannerOptions, RobotParams, SensorModel, validate_options
+from optcover.config import PlannerOptions, PoolOptions, RobotParams, SensorModel, validate_options
 from optcover.configfile import load_config
 from optcover.errors import ConfigError, MeshError, OptcoverError
 from optcover.surface import load_surface
 
 FAST = ["--samples", "30", "--roadmap-samples", "200", "--no-verify"]
-FAST_OPTIONS = PlannerOptions(samples=30, roadmap_samples=200, verify=False)
+FAST_OPTIONS = PlannerOptions(
+    samples=30, roadmap_samples=200, verify=False, pool=PoolOptions(candidates_per_patch=8)
+)
 
 # --------------------------------------------------------------------------------------------
 # files

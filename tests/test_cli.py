@@ -11,9 +11,19 @@ def test_plan_on_bundled_tank_writes_plan_and_pictures(tmp_path, capsys):
     out = tmp_path / "out"
     code = main(["plan", "--out", str(out), "--samples", "150", "--no-progress"])
     assert code == 0
-    for name in ("plan.json", "plan_3d.png", "plan_top.png", "dendrogram.png"):
+    for name in ("plan.json", "plan_3d.png", "plan_top.png", "scene.html"):
         assert (out / name).stat().st_size > 0
+    assert not (out / "dendrogram.png").exists()  # no clustering in the joint pipeline
     plan = json.loads((out / "plan.json").read_text())
+    mission = plan["mission"]
+    assert mission["time_s"] == pytest.approx(
+        mission["stops_s"] + mission["views_s"] + mission["drive_s"]
+    )
+    assert mission["stops_s"] == pytest.approx(20.0 * len(plan["bases"]))
+    assert mission["views_s"] == pytest.approx(4.0 * len(plan["viewpoints"]))
+    assert plan["objective"]["scope"] == "candidate pool"
+    assert plan["objective"]["lower_bound"] <= plan["objective"]["value"] + 1e-9
+    assert all(v["ik"]["ok"] for v in plan["viewpoints"])
     assert plan["format"] == "optcover.plan/1"
     assert plan["mesh"]["path"].endswith("tank.stl")
     assert plan["coverage"]["covered"] > 0
@@ -21,6 +31,7 @@ def test_plan_on_bundled_tank_writes_plan_and_pictures(tmp_path, capsys):
     assert len(plan["coverage"]["uncoverable"]) > 0
     stdout = capsys.readouterr().out
     assert "uncoverable" in stdout and "viewpoints" in stdout
+    assert "lower bound" in stdout and "over the candidate pool" in stdout
 
 
 @pytest.mark.parametrize(

@@ -54,7 +54,9 @@ def test_ilp_matches_brute_force(objective, seed):
         view_s: float = 4.0
 
     view_cost, base_cost = costs_for(objective, Tm(), matrix.shape[1])
-    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), view_cost, base_cost)
+    problem = JointProblem(
+        sparse.csr_matrix(matrix), sparse.csr_matrix(reach), view_cost, base_cost
+    )
     solution = solve_joint(problem, "ilp", mip_rel_gap=0.0)
     expected = brute_force(matrix, reach, view_cost, base_cost)
     assert solution.objective == pytest.approx(expected)
@@ -160,7 +162,7 @@ def test_lazy_verification_forbids_failures_and_re_solves():
     assert plan.rounds == 2  # base 0 alone first, then bases 1 and 2
     assert rounds[1] is not None  # the second solve was warm-started
     assert sorted(plan.bases.tolist()) == [1, 2]
-    assert all(not (v, b) in checker.bad for v, b in plan.assignment.items())
+    assert all((v, b) not in checker.bad for v, b in plan.assignment.items())
     assert all(plan.checks[v].ok for v in plan.assignment)
     assert plan.n_forbidden == 4
     assert len(set(checker.calls)) == len(checker.calls)  # each pair checked once
@@ -169,7 +171,7 @@ def test_lazy_verification_forbids_failures_and_re_solves():
 
 def test_lazy_verification_never_returns_an_unverified_pair():
     rng = np.random.default_rng(3)
-    for trial in range(15):
+    for _ in range(15):
         matrix, reach = random_instance(rng, n_views=10, n_points=8, n_bases=4, density=0.4,
                                         reach_density=0.6)  # fmt: skip
         pairs = list(zip(*np.nonzero(reach)))
@@ -185,8 +187,10 @@ def test_lazy_verification_never_returns_an_unverified_pair():
         for v, b in bad:
             good[v, b] = False
         coverable = matrix[good.any(axis=1)].any(axis=0)
-        assert (matrix[plan.views].any(axis=0) >= coverable).all() if len(plan.views) else (
-            not coverable.any()
+        assert (
+            (matrix[plan.views].any(axis=0) >= coverable).all()
+            if len(plan.views)
+            else (not coverable.any())
         )
         assert not plan.stopped
         assert plan.rounds <= len(bad) + 1  # each extra round forbids a new pair

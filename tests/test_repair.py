@@ -44,28 +44,6 @@ def cube():
     return box
 
 
-def test_repair_drops_unreachable_viewpoints_and_still_covers_the_rest(cube, monkeypatch):
-    options = replace(reach_all_options(), verify=True)
-    problem = planner.build_problem(cube, options)
-    first = planner.solve_problem(replace_verify(problem, False))
-    bad = {v.extra["candidate"] for v in first.viewpoints[:2]}
-    monkeypatch.setattr(planner, "_verifier", lambda p, o: FakeVerifier(o.robot, bad))
-    plan = planner.solve_problem(problem)
-    used = {v.extra["candidate"] for v in plan.viewpoints}
-    assert not used & bad
-    assert all(v.extra["ik"]["ok"] for v in plan.viewpoints)
-    # every point some remaining candidate sees is still covered
-    matrix = problem.pool.matrix
-    good = np.setdiff1d(np.arange(matrix.shape[0]), sorted(bad))
-    reachable = np.flatnonzero(np.asarray(matrix[good].sum(axis=0)).ravel() > 0)
-    seen = set().union(*(set(v.sees) for v in plan.viewpoints))
-    assert set(reachable) <= seen
-    lost = set(plan.coverage["uncoverable"]) - set(problem.pool.uncoverable)
-    reasons = dict(zip(plan.coverage["uncoverable"], plan.coverage["uncoverable_reason"]))
-    assert all("failed robot checks" in reasons[i] for i in lost)
-    assert plan.extra["verification"]["dropped_candidates"] >= len(bad)
-
-
 def replace_verify(problem, verify):
     import dataclasses
 

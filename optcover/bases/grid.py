@@ -58,7 +58,8 @@ def base_grid(
     footprint,
     roadmap,
     radius: float,
-    bounds,
+    near,
+    margin: float,
     step: float,
     n_yaws: int = 1,
 ) -> BaseGrid:
@@ -71,8 +72,11 @@ def base_grid(
         Cells must join one of its nodes by a free segment.
     radius : float, metres
         Radius of the disc containing the base body: the clearance a cell needs.
-    bounds : (2, 2) float, metres
-        ``[[xmin, ymin], [xmax, ymax]]`` of the region to grid.
+    near : (k, 2) float, metres
+        Floor positions (the inspection points' footprints): only cells within about ``margin``
+        of one of them are candidates.
+    margin : float, metres
+        How far from ``near`` a useful base can stand (view distance plus horizontal reach).
     step : float, metres
         Grid spacing; cells are aligned to multiples of it (the same cells whatever the bounds).
     n_yaws : int
@@ -86,17 +90,8 @@ def base_grid(
         raise ConfigError(f"base grid step must be positive, got {step}")
     if n_yaws < 1:
         raise ConfigError(f"n_yaws must be at least 1, got {n_yaws}")
-    bounds = np.asarray(bounds, dtype=float).reshape(2, 2)
-    lo = np.ceil(bounds[0] / step)
-    hi = np.floor(bounds[1] / step)
-    n_cells = np.prod(np.maximum(hi - lo + 1, 0))
-    if n_cells > 5_000_000:
-        raise ConfigError(
-            f"the base grid would have {n_cells:.3g} cells: raise the base grid step ({step} m)"
-        )
-    gx = np.arange(lo[0], hi[0] + 1) * step
-    gy = np.arange(lo[1], hi[1] + 1) * step
-    xy = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
+    near = np.asarray(near, dtype=float).reshape(-1, 2)
+    xy = _cells_near(near, float(margin), float(step))
     clearance = footprint.clearance(xy) if len(xy) else np.zeros(0)
     keep = clearance >= radius
     xy, clearance = xy[keep], clearance[keep]
@@ -126,3 +121,37 @@ def base_grid(
     )
     log.info("base grid: %d free cells at %.2f m, %d poses", len(xy), step, len(grid))
     return grid
+
+
+#: Most candidate cells a base grid may have (beyond this, a structure is far larger than the robot).
+MAX_CELLS = 5_000_000
+
+
+def _cells_near(near, margin: float, step: float) -> np.ndarray:
+    """Grid cell centres (multiples of ``step``) within about ``margin`` of ``near``.
+
+    Coarse blocks of side ``margin`` holding a position, with their 8 neighbours, are cut into
+    cells; cells farther than ``margin`` from every position are dropped.
+    """
+    from scipy.spatial import cKDTree
+
+    if len(near) == 0:
+        return np.zeros((0, 2))
+    blocks = np.unique(np.floor(near / margin).astype(np.int64), axis=0)
+    ring = np.array([(i, j) for i in (-1, 0, 1) for j in (-1, 0, 1)])
+    blocks = np.unique((blocks[:, None, :] + ring[None]).reshape(-1, 2), axis=0)
+    per_block = int(np.ceil(margin / step) + 1) ** 2
+    if len(blocks) * per_block > MAX_CELLS:
+        raise ConfigError(
+            f"the base grid would have about {len(blocks) * per_block:.3g} cells around a "
+            f"structure this large: raise joint.base_step ({step} m), or check the mesh's units"
+        )
+    n = int(np.ceil(margin / step)) + 1
+    offsets = np.stack(np.meshgrid(np.arange(n), np.arange(n), indexing="ij"), -1).reshape(-1, 2)
+    starts = np.ceil(blocks * margin / step).astype(np.int64)
+    cells = (starts[:, None, :] + offsets[None]).reshape(-1, 2)
+    cells = np.unique(cells, axis=0)
+    xy = cells * step
+    xy = xy[(xy >= blocks.min(axis=0) * margin).all(axis=1)]
+    d, _ = cKDTree(near).query(xy, distance_upper_bound=margin * 1.0000001)
+    return xy[np.isfinite(d)]

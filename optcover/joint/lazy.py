@@ -218,7 +218,9 @@ class LazyVerification:
                     result = self._result(view, base)
                     if result.ok:
                         added[view], extra_checks[view] = base, result
-                        missing[matrix.indices[matrix.indptr[view] : matrix.indptr[view + 1]]] = False
+                        missing[matrix.indices[matrix.indptr[view] : matrix.indptr[view + 1]]] = (
+                            False
+                        )
                         found = True
                         break
                     self._forbid([(view, base)])

@@ -67,11 +67,16 @@ def build_joint_pool(surface, footprint, roadmap, capmap, options, rng, caster, 
 
     margin = options.sensor.d_max + float(capmap.max_radius)
     points = surface.points
-    bounds = np.array([points[:, :2].min(axis=0) - margin, points[:, :2].max(axis=0) + margin])
+    # only points a camera the arm can hold might see: cameras lie within d_max of their points
+    low, high = capmap.z_range
+    near = points[
+        (points[:, 2] >= low - options.sensor.d_max) & (points[:, 2] <= high + options.sensor.d_max)
+    ]
     n_yaws = 1 if capmap.yaw_invariant else options.joint.yaw_bins
     grid = base_grid(
-        footprint, roadmap, options.robot.radius, bounds, options.joint.base_step, n_yaws
-    )
+        footprint, roadmap, options.robot.radius, near[:, :2], margin, options.joint.base_step,
+        n_yaws,
+    )  # fmt: skip
     if not capmap.yaw_invariant:
         log.info("the robot's reach depends on the base yaw: %d yaws per base cell", n_yaws)
     limit = arm_reach_limit(options.robot)
@@ -116,9 +121,7 @@ def solve_joint_plan(problem) -> Plan:
     pool, grid, surface = problem.pool, problem.grid, problem.surface
     timings = dict(problem.timings_s)
     t0 = time.perf_counter()
-    view_cost, base_cost = costs_for(
-        options.objective, options.time_model, int(surface.n_points)
-    )
+    view_cost, base_cost = costs_for(options.objective, options.time_model, int(surface.n_points))
     model = JointProblem(pool.matrix, pool.reach, view_cost, base_cost)
     yaws = base_yaws(grid, surface)
 
@@ -199,8 +202,11 @@ def _assemble(problem, result: VerifiedPlan, yaws, route, timings, verifier) -> 
                 yaw=float(yaws[b]),
                 viewpoints=tuple(range(first, len(viewpoints))),
                 margin=float("nan"),
-                extra={"status": "GRID_CELL", "clearance_m": float(grid.clearance[b]),
-                       "pose": int(b)},
+                extra={
+                    "status": "GRID_CELL",
+                    "clearance_m": float(grid.clearance[b]),
+                    "pose": int(b),
+                },
             )  # fmt: skip
         )
     coverage = coverage_record(surface, viewpoints, _reasons(pool, result))

@@ -289,7 +289,9 @@ def _solve_two_stage(problem: JointProblem, strategy, time_limit, seed):
     views = usable[first.chosen]
     serve = problem.reach.tocsr()[views]
     used = np.flatnonzero(np.diff(serve.tocsc().indptr) > 0)
-    second = cover.solve(serve[:, used].T.tocsr(), strategy=strategy, time_limit=time_limit, seed=seed)
+    second = cover.solve(
+        serve[:, used].T.tocsr(), strategy=strategy, time_limit=time_limit, seed=seed
+    )
     bases = used[second.chosen]
     # any answer needs at least the first stage's bound in views and one base
     bound = problem.view_cost * first.lower_bound + problem.base_cost * (1.0 if len(views) else 0.0)
@@ -330,8 +332,12 @@ def _solve_mip(problem: JointProblem, time_limit, warm, gap, start):
     lp.col_cost_ = costs
     lp.col_lower_ = np.zeros(u + q)
     lp.col_upper_ = np.ones(u + q)
-    lp.row_lower_ = np.where(np.isinf(np.concatenate(lower)), -highspy.kHighsInf, np.concatenate(lower))
-    lp.row_upper_ = np.where(np.isinf(np.concatenate(upper)), highspy.kHighsInf, np.concatenate(upper))
+    lp.row_lower_ = np.where(
+        np.isinf(np.concatenate(lower)), -highspy.kHighsInf, np.concatenate(lower)
+    )
+    lp.row_upper_ = np.where(
+        np.isinf(np.concatenate(upper)), highspy.kHighsInf, np.concatenate(upper)
+    )
     lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
     lp.a_matrix_.num_col_ = u + q
     lp.a_matrix_.num_row_ = m.shape[0]

@@ -85,14 +85,20 @@ class JointSolver:
         if self._bound is None:
             self._bound = self._whole_bound(problem)
         sub = self._restricted(problem, warm)
-        left = None if self.time_limit is None else max(1e-3, self.time_limit - (time.perf_counter() - start))
+        left = (
+            None
+            if self.time_limit is None
+            else max(1e-3, self.time_limit - (time.perf_counter() - start))
+        )
         solution = solve_joint(sub, "ilp", left, self.seed, warm, self.gap)
         problem.verify(solution.views, solution.bases)
         bound = min(self._bound, solution.objective)
         if bound > solution.objective + 1e-9:
             raise InternalError(f"joint bound {bound} exceeds the objective {solution.objective}")
-        status = "OPTIMAL" if solution.objective - bound <= 1e-6 * max(1.0, bound) else (
-            "TIME_LIMIT" if solution.status == "TIME_LIMIT" else "FEASIBLE"
+        status = (
+            "OPTIMAL"
+            if solution.objective - bound <= 1e-6 * max(1.0, bound)
+            else ("TIME_LIMIT" if solution.status == "TIME_LIMIT" else "FEASIBLE")
         )
         info = {
             **solution.info,
