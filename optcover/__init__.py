@@ -3,7 +3,15 @@
 import logging
 
 from .config import PlannerOptions, RobotParams, SensorModel
-from .errors import ConfigError, MeshError, OptcoverError, PlanFormatError, RobotError, SolverError
+from .errors import (
+    ConfigError,
+    InternalError,
+    MeshError,
+    OptcoverError,
+    PlanFormatError,
+    RobotError,
+    SolverError,
+)
 
 __version__ = "0.1.0"
 
@@ -12,6 +20,7 @@ logging.getLogger("optcover").addHandler(logging.NullHandler())
 
 __all__ = [
     "ConfigError",
+    "InternalError",
     "MeshError",
     "OptcoverError",
     "PlanFormatError",

@@ -1,8 +1,8 @@
 """Command line: ``optcover plan``, ``compare``, ``check`` and ``config``.
 
 Errors in the input give a one-line message on stderr and exit code 2 (a solver that returns no
-usable answer: exit code 3); a plan in which no point at all
-can be covered exits with code 1 and says why. Progress bars (tqdm) go to stderr; stdout carries only
+usable answer: exit code 3; a broken invariant of optcover's own, a bug: exit code 4); a plan in
+which no point at all can be covered exits with code 1 and says why. Progress bars (tqdm) go to stderr; stdout carries only
 the summary.
 """
 
@@ -15,11 +15,11 @@ import time
 from pathlib import Path
 
 from . import config as cfg
-from .errors import OptcoverError, SolverError
+from .errors import InternalError, OptcoverError, SolverError, one_line
 
 log = logging.getLogger("optcover")
 
-EXIT_OK, EXIT_UNCOVERABLE, EXIT_USAGE, EXIT_SOLVER = 0, 1, 2, 3
+EXIT_OK, EXIT_UNCOVERABLE, EXIT_USAGE, EXIT_SOLVER, EXIT_INTERNAL = 0, 1, 2, 3, 4
 
 
 class _Parser(argparse.ArgumentParser):
@@ -304,15 +304,18 @@ def main(argv=None) -> int:
     try:
         return args.func(args)
     except SolverError as exc:  # not the user's input: a solver gave no usable answer
-        print(f"optcover: solver failure: {exc}", file=sys.stderr)
+        print(f"optcover: solver failure: {one_line(exc)}", file=sys.stderr)
         return EXIT_SOLVER
     except OptcoverError as exc:
-        print(f"optcover: error: {exc}", file=sys.stderr)
+        print(f"optcover: error: {one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
     except OSError as exc:  # writing outputs: a full disk, a read-only folder
         name = f" {exc.filename}" if getattr(exc, "filename", None) else ""
         print(f"optcover: error: cannot write{name}: {exc.strerror or exc}", file=sys.stderr)
         return EXIT_USAGE
+    except InternalError as exc:  # a bug of ours: one line, and say so
+        print(f"optcover: internal error: {one_line(exc)} (please report)", file=sys.stderr)
+        return EXIT_INTERNAL
     except KeyboardInterrupt:
         print("optcover: interrupted", file=sys.stderr)
         return 130

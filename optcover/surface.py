@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import MeshError
+from .errors import MeshError, one_line
 
 log = logging.getLogger(__name__)
 
@@ -147,7 +147,7 @@ def load_mesh(path: str | Path, scale: float = 1.0):
             json.loads(path.read_bytes())
         except (ValueError, UnicodeDecodeError) as exc:
             raise MeshError(
-                f"{path} is not a readable GLTF mesh (not JSON: {_one_line(exc)})"
+                f"{path} is not a readable GLTF mesh (not JSON: {one_line(exc, 200)})"
             ) from None
     try:
         # process=False first: trimesh would silently drop non-finite vertices; its face normals of
@@ -157,7 +157,7 @@ def load_mesh(path: str | Path, scale: float = 1.0):
             loaded = trimesh.load(str(path), force="mesh", process=False)
     except Exception as exc:  # trimesh raises many types for garbage input
         raise MeshError(
-            f"{path} is not a readable {ext.upper()} mesh ({type(exc).__name__}: {_one_line(exc)})"
+            f"{path} is not a readable {ext.upper()} mesh ({type(exc).__name__}: {one_line(exc, 200)})"
         ) from None
     if not isinstance(loaded, trimesh.Trimesh):
         raise MeshError(f"{path} holds no triangle mesh (got {type(loaded).__name__})")
@@ -167,12 +167,6 @@ def load_mesh(path: str | Path, scale: float = 1.0):
             f"(not a valid {ext.upper()} file, or one without faces)"
         )
     return validate_mesh(loaded, scale=scale, name=str(path))
-
-
-def _one_line(exc, limit: int = 200) -> str:
-    """An exception's message on one line, shortened: the CLI prints errors as one line."""
-    text = " ".join(str(exc).split())
-    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def validate_mesh(mesh, scale: float = 1.0, name: str = "mesh"):

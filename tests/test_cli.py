@@ -98,3 +98,20 @@ def test_solver_failure_is_not_reported_as_bad_input(tmp_path, capsys, monkeypat
     code = main(["plan", "--out", str(tmp_path / "o"), "--samples", "20", "--no-progress"])
     err = capsys.readouterr().err.strip()
     assert code == 3 and err == "optcover: solver failure: HiGHS returned no solution"
+
+
+def test_internal_error_is_one_line_asking_for_a_report(tmp_path, capsys, monkeypatch):
+    from optcover import planner
+    from optcover.errors import InternalError
+
+    def broken(*args, **kwargs):
+        raise InternalError("strategy 'ilp' returned a non-cover:\n 3 points uncovered")
+
+    monkeypatch.setattr(planner, "solve_problem", broken)
+    code = main(["plan", "--out", str(tmp_path / "o"), "--samples", "20", "--no-progress"])
+    err = capsys.readouterr().err.strip()
+    assert code == 4
+    assert err == (
+        "optcover: internal error: strategy 'ilp' returned a non-cover: 3 points uncovered "
+        "(please report)"
+    )

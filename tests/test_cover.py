@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import subprocess
 import sys
@@ -21,7 +22,7 @@ from optcover.cover import (
     strategies,
     strategy_options,
 )
-from optcover.errors import ConfigError, OptcoverError, SolverError
+from optcover.errors import ConfigError, InternalError, OptcoverError
 
 STRATEGIES = ("greedy", "greedy_random", "ilp", "lp")
 REPO = Path(__file__).resolve().parents[1]
@@ -340,18 +341,60 @@ def test_check_cover():
         check_cover(dense, [2])
 
 
-def test_strategy_returning_a_non_cover_is_a_solver_error(monkeypatch):
+def _with_broken_greedy(monkeypatch, run):
     from optcover.cover import registry
-
-    def broken(problem, options, time_limit, rng, deadline):
-        return np.zeros(0, dtype=np.int64), 0.0, "FEASIBLE", "broken", {}
 
     entry = registry._STRATEGIES["greedy"]
     monkeypatch.setitem(
-        registry._STRATEGIES, "greedy", registry.Strategy("greedy", broken, entry.options)
+        registry._STRATEGIES, "greedy", registry.Strategy("greedy", run, entry.options)
     )
-    with pytest.raises(SolverError, match="non-cover"):
+
+
+@pytest.mark.parametrize(
+    "answer, message",
+    [
+        ((np.zeros(0, dtype=np.int64), 0.0, "FEASIBLE"), "non-cover"),
+        ((np.array([0, 5]), 0.0, "FEASIBLE"), "outside"),
+        ((np.array([0, 1]), 3.0, "FEASIBLE"), "lower bound 3.0 outside"),
+        ((np.array([0, 1]), float("nan"), "FEASIBLE"), "lower bound nan outside"),
+        ((np.array([0, 1]), 0.0, "OPTIMAL"), "claims OPTIMAL"),
+        ((np.array([0, 1]), 2.0, "DONE"), "unknown status"),
+    ],
+)
+def test_strategy_answer_failing_the_recheck_is_an_internal_error(monkeypatch, answer, message):
+    """A strategy's wrong answer is a bug of ours: InternalError, which no caller catching
+    OptcoverError (bad input) swallows."""
+    _with_broken_greedy(monkeypatch, lambda *args: (*answer, "broken", {}))
+    with pytest.raises(InternalError, match=message) as info:
         solve(np.eye(2, dtype=bool), "greedy")
+    assert not isinstance(info.value, OptcoverError)
+
+
+def test_own_lower_bound_above_the_cost_is_an_internal_error():
+    from optcover.cover.problem import clamp_bound
+
+    assert clamp_bound(3.0 + 1e-12, 3.0, "test") == 3.0  # rounding: clamped
+    with pytest.raises(InternalError, match="lagrangian lower bound 3.5 exceeds"):
+        clamp_bound(3.5, 3.0, "lagrangian")
+
+
+def test_highs_dual_bound_above_a_verified_cover_is_not_used(monkeypatch, caplog):
+    """HiGHS's bound is an answer we re-check: one above the cost of a cover is dropped (with a
+    warning) and our own bound takes its place."""
+    from optcover.cover import ilp
+
+    real = ilp._run_mip
+
+    def lying(*args, **kwargs):
+        run = real(*args, **kwargs)
+        return dataclasses.replace(run, dual_bound=run.objective + 5)
+
+    monkeypatch.setattr(ilp, "_run_mip", lying)
+    dense = np.array([[1, 1, 0, 0], [0, 0, 1, 1], [1, 0, 1, 0], [0, 1, 0, 1]], dtype=bool)
+    with caplog.at_level("WARNING", logger="optcover.cover.ilp"):
+        result = solve(dense, "ilp")
+    assert result.objective == 2 and result.lower_bound == 2  # the disjoint bound proves it
+    assert "HiGHS dual bound 7 exceeds the cost 2" in caplog.text
 
 
 # --- quiet: the library never prints -----------------------------------------------------------

@@ -18,7 +18,7 @@ from ..errors import ConfigError
 from . import highs as _highs
 from .bounds import disjoint_bound, lagrangian_bound
 from .greedy import greedy_fill, prune_redundant
-from .problem import FEASIBLE, OPTIMAL, TIME_LIMIT, CoverProblem, clamp_bound
+from .problem import FEASIBLE, OPTIMAL, OPTIMAL_RTOL, TIME_LIMIT, CoverProblem, clamp_bound
 
 logger = logging.getLogger(__name__)
 
@@ -156,8 +156,18 @@ def solve_ilp(problem: CoverProblem, options: IlpOptions, time_limit, rng, deadl
     objective = problem.objective(chosen)
     last = runs[-1]
 
-    # Each run's dual bound is a valid bound; the best of them counts.
-    bound = max(problem.round_bound(r.dual_bound) for r in runs)
+    # Each run's dual bound is valid up to HiGHS's tolerances; the best of them counts. A solver's
+    # bound is re-checked, not trusted: one above the cost of a verified cover is dropped.
+    bound = 0.0
+    for r in runs:
+        dual = problem.round_bound(r.dual_bound)
+        if dual > objective + OPTIMAL_RTOL * max(1.0, objective):
+            logger.warning(
+                "HiGHS dual bound %g exceeds the cost %g of a verified cover; not used",
+                dual, objective,
+            )  # fmt: skip
+            continue
+        bound = max(bound, min(dual, objective))
     details = {
         "highs_status": last.model_status,
         "highs_objective": last.reported,
@@ -176,8 +186,7 @@ def solve_ilp(problem: CoverProblem, options: IlpOptions, time_limit, rng, deadl
             max(disjoint_bound(problem), lagrangian_bound(problem, objective, time_budget=budget))
         )
         details["own_bound"] = own
-        bound = max(bound, own)
-    bound = clamp_bound(bound, objective, "HiGHS dual")
+        bound = max(bound, clamp_bound(own, objective, "combinatorial/Lagrangian"))
     if problem.is_proven(objective, bound):
         status = OPTIMAL
     elif last.time_limited:

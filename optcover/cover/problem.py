@@ -6,16 +6,14 @@ candidate (set) ``j`` covers point (element) ``i``: shape ``(n_candidates, n_poi
 
 from __future__ import annotations
 
-import logging
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
 
-from ..errors import ConfigError
+from ..errors import ConfigError, InternalError
 
-logger = logging.getLogger(__name__)
 
 #: The status vocabulary shared by every strategy.
 OPTIMAL = "OPTIMAL"
@@ -151,13 +149,13 @@ class CoverProblem:
 
 
 def clamp_bound(bound: float, objective: float, what: str) -> float:
-    """``min(bound, objective)``, logging a warning if the bound exceeded the cost beyond rounding.
+    """``min(bound, objective)`` for a bound of ours, which is proven by construction.
 
-    A valid lower bound never exceeds the cost of a cover; sums taken in another order can by
-    an ulp, which is clamped silently.
+    Sums taken in another order can exceed the cost of a cover by an ulp, which is clamped
+    silently; beyond rounding the bound or the cover is wrong: :class:`InternalError`.
     """
-    if bound > objective + 1e-9 * max(1.0, abs(objective)):
-        logger.warning("%s bound %g exceeds the cover's cost %g; clamped", what, bound, objective)
+    if not bound <= objective + 1e-9 * max(1.0, abs(objective)):  # NaN too
+        raise InternalError(f"{what} lower bound {bound:g} exceeds the cover's cost {objective:g}")
     return min(float(bound), float(objective))
 
 

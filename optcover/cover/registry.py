@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ConfigError, SolverError, unknown_option
+from ..errors import ConfigError, InternalError, unknown_option
 from .greedy import GreedyOptions, GreedyRandomOptions, solve_greedy, solve_greedy_random
 from .ilp import IlpOptions, solve_ilp
 from .lp import LpOptions, solve_lp_rounding
@@ -114,7 +114,10 @@ def solve(
     ConfigError
         Unknown strategy or option, malformed matrix, costs, time limit or seed.
     SolverError
-        A solver failed and left no usable answer, or a strategy produced a non-cover (a bug).
+        A solver failed and left no usable answer.
+    InternalError
+        A strategy's answer failed the re-check (a non-cover, an unknown status, a lower bound
+        above its objective): a bug of ours.
     """
     start = time.perf_counter()
     entry = _get(strategy)
@@ -135,17 +138,29 @@ def solve(
     else:
         chosen, bound, status, solver, info = entry.run(problem, opts, limit, rng, deadline)
         chosen = np.unique(np.asarray(chosen, dtype=np.int64))
+        if chosen.size and (chosen[0] < 0 or chosen[-1] >= problem.n_candidates):
+            raise InternalError(
+                f"strategy {strategy!r} returned candidate indices outside [0, "
+                f"{problem.n_candidates}): {chosen[0]}..{chosen[-1]}"
+            )
         missing = problem.uncovered(chosen)
         if missing.size:
-            raise SolverError(
+            raise InternalError(
                 f"strategy {strategy!r} returned a non-cover: {missing.size} coverable points "
                 f"uncovered (e.g. point {int(problem.points[missing[0]])})"
             )
     if status not in STATUSES:
-        raise SolverError(f"strategy {strategy!r} returned unknown status {status!r}")
+        raise InternalError(f"strategy {strategy!r} returned unknown status {status!r}")
     objective = problem.objective(chosen)
-    if bound > objective + 1e-9 * max(1.0, objective):
-        raise SolverError(f"strategy {strategy!r} bound {bound} exceeds its objective {objective}")
+    if not 0 <= bound <= objective + 1e-9 * max(1.0, objective):  # NaN too
+        raise InternalError(
+            f"strategy {strategy!r} returned lower bound {bound} outside [0, its objective "
+            f"{objective}]"
+        )
+    if status == OPTIMAL and not problem.is_proven(objective, bound):
+        raise InternalError(
+            f"strategy {strategy!r} claims OPTIMAL for cost {objective:g} with bound {bound:g}"
+        )
     elapsed = time.perf_counter() - start
     logger.info(
         "set cover %s: %d of %d candidates, cost %g, bound %g, %s in %.3f s "
