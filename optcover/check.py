@@ -892,7 +892,10 @@ def structure_footprint(triangles: np.ndarray, height: float):
 def _load_mesh_for_check(path: Path, scale: float):
     import trimesh
 
-    mesh = trimesh.load(str(path), force="mesh", process=True)
+    from .surface import open_mesh_file  # the file's bytes (gzip, zip) as the planner reads them
+
+    file_type, source = open_mesh_file(path)
+    mesh = trimesh.load(source, file_type=file_type, force="mesh", process=True)
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise ValueError(f"holds no triangle mesh (got {type(mesh).__name__})")
     vertices = np.asarray(mesh.vertices, dtype=float) * scale

@@ -8,6 +8,7 @@ and the area it stands for, so coverage can be reported by area.
 from __future__ import annotations
 
 import hashlib
+import io
 import logging
 import numbers
 import warnings
@@ -16,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import MeshError, one_line
+from .errors import InternalError, MeshError, one_line
 
 log = logging.getLogger(__name__)
 
@@ -96,8 +97,114 @@ def file_sha256(path: str | Path) -> str:
     return digest.hexdigest()
 
 
+#: Largest size, bytes, of a mesh unpacked from a gzip file or a zip archive.
+MAX_UNPACKED = 2 << 30
+
+_GZIP_MAGIC, _ZIP_MAGIC = b"\x1f\x8b", (b"PK\x03\x04", b"PK\x05\x06")
+
+
+def open_mesh_file(path: str | Path) -> tuple[str, str | io.BytesIO]:
+    """What to hand to ``trimesh.load`` for a mesh file: ``(file_type, source)``.
+
+    ``source`` is the path itself for a plain mesh file. A gzip file (``tank.stl.gz``, or a ``.stl``
+    that is gzip inside) and a zip archive holding exactly one mesh file (``tank.zip``, or a ``.stl``
+    that is a zip) are unpacked here with the standard library into a ``BytesIO``; the type comes
+    from the name inside (or the file's own suffix).
+
+    Raises
+    ------
+    MeshError
+        Missing, unreadable or empty file, unsupported type, a broken or ambiguous archive.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise MeshError(f"mesh file not found: {path}")
+    if not path.is_file():
+        raise MeshError(f"mesh path is not a file: {path}")
+    ext = path.suffix.lower().lstrip(".")
+    if ext not in (*MESH_TYPES, "gz", "zip"):
+        raise MeshError(
+            f"{path}: unsupported mesh type {path.suffix!r}; supported: {', '.join(MESH_TYPES)} "
+            "(also gzip-compressed, or alone in a zip archive)"
+        )
+    try:
+        with open(path, "rb") as f:
+            head = f.read(4)
+    except OSError as exc:
+        raise MeshError(f"cannot read mesh file {path}: {exc.strerror or exc}") from None
+    if not head:
+        raise MeshError(f"{path} is an empty file")
+    if ext == "gz" or head.startswith(_GZIP_MAGIC):
+        inner = ext if ext in MESH_TYPES else Path(path.stem).suffix.lower().lstrip(".")
+        if inner not in MESH_TYPES:
+            raise MeshError(
+                f"{path}: a gzip file must be named after the mesh inside (e.g. tank.stl.gz); "
+                f"supported: {', '.join(MESH_TYPES)}"
+            )
+        return inner, io.BytesIO(_gunzip(path))
+    if ext == "zip" or head in _ZIP_MAGIC:
+        return _unzip(path)
+    return ext, str(path)
+
+
+def _gunzip(path: Path) -> bytes:
+    import gzip
+    import zlib
+
+    try:
+        with gzip.open(path, "rb") as f:
+            data = f.read(MAX_UNPACKED + 1)
+    except (OSError, EOFError, zlib.error) as exc:
+        raise MeshError(f"{path} is not a readable gzip file ({one_line(exc, 200)})") from None
+    if len(data) > MAX_UNPACKED:
+        raise MeshError(f"{path} unpacks to more than {MAX_UNPACKED >> 30} GiB")
+    if not data:
+        raise MeshError(f"{path} unpacks to an empty file")
+    return data
+
+
+def _unzip(path: Path) -> tuple[str, io.BytesIO]:
+    import zipfile
+    import zlib
+
+    broken = (zipfile.BadZipFile, zlib.error, OSError, EOFError, RuntimeError, NotImplementedError)
+    try:
+        archive = zipfile.ZipFile(path)
+    except broken as exc:
+        raise MeshError(f"{path} is not a readable zip archive ({one_line(exc, 200)})") from None
+    with archive:
+        files = [m for m in archive.infolist() if not m.is_dir()]
+        members = [
+            m
+            for m in files
+            if not m.filename.startswith("__MACOSX/")
+            and Path(m.filename).suffix.lower().lstrip(".") in MESH_TYPES
+        ]
+        if len(members) != 1:
+            names = [m.filename for m in files[:5]] + (["..."] if len(files) > 5 else [])
+            raise MeshError(
+                f"{path}: a zip archive must hold exactly one mesh file ({', '.join(MESH_TYPES)}); "
+                f"it holds {len(members)} among {len(files)} files: {', '.join(names) or 'none'}"
+            )
+        member = members[0]
+        if member.file_size > MAX_UNPACKED:
+            raise MeshError(
+                f"{path}: {member.filename} unpacks to more than {MAX_UNPACKED >> 30} GiB"
+            )
+        try:
+            data = archive.read(member)
+        except broken as exc:
+            raise MeshError(
+                f"{path}: cannot unpack {member.filename} ({one_line(exc, 200)})"
+            ) from None
+    if not data:
+        raise MeshError(f"{path}: {member.filename} is an empty file")
+    return Path(member.filename).suffix.lower().lstrip("."), io.BytesIO(data)
+
+
 def load_mesh(path: str | Path, scale: float = 1.0):
-    """Read a triangle mesh from STL, OBJ, PLY, GLB/glTF or OFF and validate it.
+    """Read a triangle mesh from STL, OBJ, PLY, GLB/glTF or OFF (plain, gzip or zip: see
+    :func:`open_mesh_file`) and validate it.
 
     Parameters
     ----------
@@ -120,31 +227,18 @@ def load_mesh(path: str | Path, scale: float = 1.0):
     MeshError
         Missing or unreadable file, not a mesh, no faces, non-finite vertices, non-triangle faces or
         only degenerate faces.
+    InternalError
+        Reading the file needs a Python module that is not installed (an undeclared dependency).
     """
     import trimesh
 
+    file_type, source = open_mesh_file(path)
     path = Path(path)
-    if not path.exists():
-        raise MeshError(f"mesh file not found: {path}")
-    if not path.is_file():
-        raise MeshError(f"mesh path is not a file: {path}")
-    ext = path.suffix.lower().lstrip(".")
-    if ext not in MESH_TYPES:
-        raise MeshError(
-            f"{path}: unsupported mesh type {path.suffix!r}; supported: {', '.join(MESH_TYPES)}"
-        )
-    try:
-        with open(path, "rb") as f:
-            f.read(1)
-    except OSError as exc:
-        raise MeshError(f"cannot read mesh file {path}: {exc.strerror or exc}") from None
-    if path.stat().st_size == 0:
-        raise MeshError(f"{path} is an empty file")
-    if ext == "gltf":  # trimesh reads garbage glTF as a reference to a missing file: say what it is
+    if file_type == "gltf":  # trimesh reads garbage glTF as a reference to a missing file: say so
         import json
 
         try:
-            json.loads(path.read_bytes())
+            json.loads(source.getvalue() if isinstance(source, io.BytesIO) else path.read_bytes())
         except (ValueError, UnicodeDecodeError) as exc:
             raise MeshError(
                 f"{path} is not a readable GLTF mesh (not JSON: {one_line(exc, 200)})"
@@ -154,17 +248,22 @@ def load_mesh(path: str | Path, scale: float = 1.0):
         # NaN/inf vertices warn on stderr, which validate_mesh reports as one error instead
         with warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore")
-            loaded = trimesh.load(str(path), force="mesh", process=False)
+            loaded = trimesh.load(source, file_type=file_type, force="mesh", process=False)
+    except ImportError as exc:  # not the file's fault: a dependency we failed to declare
+        raise InternalError(
+            f"reading {path} needs the Python module {exc.name!r}, which is not installed"
+        ) from exc
     except Exception as exc:  # trimesh raises many types for garbage input
         raise MeshError(
-            f"{path} is not a readable {ext.upper()} mesh ({type(exc).__name__}: {one_line(exc, 200)})"
+            f"{path} is not a readable {file_type.upper()} mesh "
+            f"({type(exc).__name__}: {one_line(exc, 200)})"
         ) from None
     if not isinstance(loaded, trimesh.Trimesh):
         raise MeshError(f"{path} holds no triangle mesh (got {type(loaded).__name__})")
     if len(loaded.faces) == 0:
         raise MeshError(
             f"{path}: the mesh is empty: no triangles could be read "
-            f"(not a valid {ext.upper()} file, or one without faces)"
+            f"(not a valid {file_type.upper()} file, or one without faces)"
         )
     return validate_mesh(loaded, scale=scale, name=str(path))
 

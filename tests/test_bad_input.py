@@ -8,8 +8,11 @@ approach gives a plan that says so and exit code 1; a mesh in millimetres gives 
 
 from __future__ import annotations
 
+import gzip
+import io
 import os
 import subprocess
+import zipfile
 import sys
 from pathlib import Path
 
@@ -51,6 +54,17 @@ _SQUARE = [(0, 0, 1), (1, 0, 1), (1, 1, 1), (0, 1, 1)]
 _RANDOM = bytes(np.random.default_rng(5).integers(0, 256, 3000, dtype=np.uint8))
 
 
+def _zip(files: dict) -> bytes:
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w") as archive:
+        for name, data in files.items():
+            archive.writestr(name, data)
+    return buffer.getvalue()
+
+
+_BOX_STL = _ascii_stl([_TRI])
+
+
 def _write(folder: Path, name: str, content) -> Path:
     path = folder / name
     if isinstance(content, bytes):
@@ -86,6 +100,16 @@ BAD_MESHES = {
     ),
     "degenerate.stl": (_ascii_stl([[(0, 0, 1), (1, 0, 1), (2, 0, 1)]] * 3), "degenerate"),
     "mesh.xyz": ("0 0 0\n", "unsupported mesh type"),
+    # compressed and archived meshes: read with the standard library, or refused saying why
+    "box.gz": (gzip.compress(_BOX_STL.encode()), "named after the mesh inside"),
+    "broken.stl.gz": (b"\x1f\x8b" + _RANDOM, "not a readable gzip file"),
+    "truncated.stl": (gzip.compress(_BOX_STL.encode())[:20], "not a readable gzip file"),
+    "text.stl.gz": (gzip.compress(b"this is not a mesh\n"), "not a valid STL"),
+    "empty.obj.gz": (gzip.compress(b""), "unpacks to an empty file"),
+    "two.zip": (_zip({"a.stl": _BOX_STL, "b.obj": "v 0 0 0\n"}), "exactly one mesh file"),
+    "none.zip": (_zip({"readme.txt": "no mesh here"}), "exactly one mesh file"),
+    "broken.zip": (b"PK\x03\x04" + _RANDOM, "not a readable zip archive"),
+    "zip.stl": (_zip({"x.stl": "solid x\nendsolid x\n"}), "empty"),
 }
 
 
@@ -156,19 +180,30 @@ def test_directory_as_mesh(tmp_path, capsys):
         planner.plan(folder, FAST_OPTIONS)
 
 
-def test_unreadable_file(cube_stl, tmp_path, capsys):
+def _unreadable_file(cube_stl, tmp_path) -> Path:
+    """A mesh file that exists but cannot be read: mode 000, or (as root, whom modes do not stop)
+    a name for /proc/self/mem, which fails to read at offset 0 with EIO."""
     os.chmod(cube_stl, 0)
     try:
-        try:
-            cube_stl.read_bytes()
-        except PermissionError:
-            pass
-        else:
-            pytest.skip("running as root: chmod 000 does not stop reading")
-        code, err, wrote = run_cli(["plan", str(cube_stl)], tmp_path, capsys)
+        cube_stl.read_bytes()
+    except PermissionError:
+        return cube_stl
+    os.chmod(cube_stl, 0o644)
+    mem = Path("/proc/self/mem")
+    if not mem.exists():
+        pytest.skip("running as root without /proc: no way to make a file unreadable")
+    link = tmp_path / "unreadable.stl"
+    link.symlink_to(mem)
+    return link
+
+
+def test_unreadable_file(cube_stl, tmp_path, capsys):
+    path = _unreadable_file(cube_stl, tmp_path)
+    try:
+        code, err, wrote = run_cli(["plan", str(path)], tmp_path, capsys)
         assert_usage_error(code, err, wrote, "cannot read")
         with pytest.raises(MeshError, match="cannot read"):
-            planner.plan(cube_stl, FAST_OPTIONS)
+            planner.plan(path, FAST_OPTIONS)
     finally:
         os.chmod(cube_stl, 0o644)
 

@@ -324,6 +324,27 @@ def test_ik_without_urdf_fails(cube):
 # occlusion by another body
 
 
+def _upward_face_under(mesh, point) -> int:
+    """A face facing up (+z) at the point's height whose triangle holds it in plan view (the
+    lowest index of two when the point lies on their shared edge)."""
+    tri = mesh.triangles
+    flat = np.flatnonzero(
+        np.isclose(mesh.face_normals, [0, 0, 1], atol=1e-6).all(axis=1)
+        & np.isclose(tri[:, :, 2], point[2], atol=1e-6).all(axis=1)
+    )
+    a, b, c = (tri[flat, k, :2] for k in range(3))
+
+    def side(u, v):  # z of (v - u) x (p - u): >= 0 on the left of u -> v
+        return (v[:, 0] - u[:, 0]) * (point[1] - u[:, 1]) - (v[:, 1] - u[:, 1]) * (
+            point[0] - u[:, 0]
+        )
+
+    s = np.stack([side(a, b), side(b, c), side(c, a)], axis=1)
+    inside = flat[(s >= 0).all(axis=1) | (s <= 0).all(axis=1)]
+    assert len(inside) in (1, 2), inside
+    return int(inside[0])
+
+
 def test_plate_under_box_occlusion(tmp_path):
     plate = trimesh.creation.box(extents=(3.0, 3.0, 0.02))
     plate.apply_translation((0.0, 0.0, 0.01))
@@ -332,8 +353,7 @@ def test_plate_under_box_occlusion(tmp_path):
     path = tmp_path / "scene.stl"
     mesh = _write_mesh(trimesh.util.concatenate([plate, block]), path)
     points = np.array([[0.3, 0.0, 0.02], [1.0, 1.0, 0.02]])  # behind the box, open
-    _, _, faces = trimesh.proximity.closest_point(mesh, points)
-    assert np.allclose(mesh.face_normals[faces], [0, 0, 1])
+    faces = np.array([_upward_face_under(mesh, p) for p in points])
     cams = np.array([[-0.2, 0.0, 1.2], [1.0, 1.0, 1.2]])  # 23 deg and 0 deg incidence
     vps = []
     for i, (c, p) in enumerate(zip(cams, points, strict=True)):
@@ -521,14 +541,12 @@ def test_fk_check_with_toy_arm(cube, tmp_path):
     assert "ik_fk" in _failed(check_plan(bad))
 
 
-@pytest.mark.skipif(not UR5E.exists(), reason="data/robots/mm_ur5e.urdf not written yet")
 def test_fk_check_with_mm_ur5e(cube):
     import pinocchio as pin
 
-    model = pin.buildModelFromUrdf(str(UR5E))
+    model = pin.buildModelFromUrdf(str(UR5E))  # the bundled robot: it must be there
     frame = "camera_optical_frame"
-    if not model.existFrame(frame):
-        pytest.skip(f"mm_ur5e.urdf has no frame {frame!r}")
+    assert model.existFrame(frame)
     lo, hi = model.lowerPositionLimit, model.upperPositionLimit
     q = np.clip(np.array([0.2, -1.2, 1.4, -0.6, 1.3, 0.4])[: model.nq], lo, hi)
     q = np.resize(q, model.nq)

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from conftest import shared_path
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -26,11 +27,6 @@ from optcover.errors import ConfigError, InternalError, OptcoverError
 
 STRATEGIES = ("greedy", "greedy_random", "ilp", "lp")
 REPO = Path(__file__).resolve().parents[1]
-ORLIB_DIRS = [
-    REPO.parent / "shared" / "benchmarks" / "orlib",
-    Path("/work/shared/benchmarks/orlib"),
-]
-ORLIB = next((d for d in ORLIB_DIRS if (d / "scp41.txt").exists()), None)
 
 
 def brute_force(matrix: np.ndarray, costs: np.ndarray) -> float:
@@ -473,14 +469,14 @@ def test_read_orlib_missing_file(tmp_path):
         read_orlib(tmp_path / "nope.txt")
 
 
-@pytest.mark.skipif(ORLIB is None, reason="OR-Library instances (../shared) not available")
 def test_read_orlib_real_instances():
-    matrix, costs = read_orlib(ORLIB / "scp41.txt")
+    orlib = shared_path("benchmarks", "orlib")  # skips without ../shared
+    matrix, costs = read_orlib(orlib / "scp41.txt")
     assert matrix.shape == (1000, 200)
     assert costs.shape == (1000,)
     assert np.all(matrix.sum(axis=0) > 0)
     result = solve(matrix, "ilp", costs=costs, time_limit=60)
     assert result.objective == 429 and result.status == "OPTIMAL"
     for name, shape in [("scpa1", (3000, 300)), ("scpd1", (4000, 400))]:
-        matrix, costs = read_orlib(ORLIB / f"{name}.txt")
+        matrix, costs = read_orlib(orlib / f"{name}.txt")
         assert matrix.shape == shape and costs.size == shape[0]

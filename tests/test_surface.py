@@ -85,3 +85,84 @@ def test_point_cloud_is_not_a_mesh(tmp_path):
     cloud.export(path)
     with pytest.raises(MeshError):
         load_surface(path)
+
+
+# --------------------------------------------------------------------------------------------
+# compressed and archived files, and text that is not UTF-8
+
+
+def _plain_and_packed(tmp_path):
+    import gzip
+    import zipfile
+
+    box = trimesh.creation.box(extents=[1.0, 2.0, 0.5])
+    box.apply_translation([0.0, 0.0, 1.5])
+    plain = tmp_path / "box.stl"
+    box.export(plain)
+    data = plain.read_bytes()
+    packed = {
+        "box.stl.gz": gzip.compress(data),
+        "gzip_inside.stl": gzip.compress(data),
+        "box.zip": None,
+        "zip_inside.stl": None,
+    }
+    for name in ("box.zip", "zip_inside.stl"):
+        with zipfile.ZipFile(tmp_path / name, "w") as archive:
+            archive.writestr("__MACOSX/._box.stl", b"resource fork")
+            archive.writestr("readme.txt", "the box")
+            archive.writestr("models/box.stl", data)
+    for name, content in packed.items():
+        if content is not None:
+            (tmp_path / name).write_bytes(content)
+    return plain, [tmp_path / name for name in packed]
+
+
+def test_gzip_and_zip_meshes_load_like_the_plain_file(tmp_path):
+    plain, packed = _plain_and_packed(tmp_path)
+    reference = load_surface(plain)
+    for path in packed:
+        surface = load_surface(path)
+        np.testing.assert_array_equal(surface.points, reference.points, err_msg=path.name)
+        assert surface.sha256 != reference.sha256  # the file's own bytes, as the plan records
+
+
+def test_checker_reads_packed_meshes_as_the_planner_does(tmp_path):
+    from optcover import planner
+    from optcover.check import check_plan
+    from optcover.config import PlannerOptions
+
+    _, packed = _plain_and_packed(tmp_path)
+    options = PlannerOptions(samples=30, roadmap_samples=200, verify=False)
+    for path in packed[::3]:  # a .stl.gz and a .stl that is a zip
+        plan = planner.plan(path, options)
+        saved = plan.save(tmp_path / f"{path.name}.json")
+        report = check_plan(saved)
+        assert report.ok and report["mesh"].ok, report.format_report()
+
+
+def test_text_meshes_that_are_not_utf8_load(tmp_path):
+    """trimesh decodes Latin-1 text with charset_normalizer: a declared dependency."""
+    box = trimesh.creation.box()
+    box.apply_translation([0.0, 0.0, 1.5])
+    obj = tmp_path / "box.obj"
+    box.export(obj)
+    obj.write_bytes(b"# exported by caf\xe9 CAD\n" + obj.read_bytes())
+    stl = tmp_path / "box.stl"
+    box.export(stl, file_type="stl_ascii")
+    stl.write_bytes(stl.read_bytes().replace(b"solid", b"solid caf\xe9", 1))
+    for path in (obj, stl):
+        assert load_surface(path).n_points == 12, path.name
+
+
+def test_a_missing_module_is_an_internal_error_not_bad_input(tmp_path, monkeypatch):
+    """An ImportError while reading is our packaging's fault: never reported as a bad mesh."""
+    import sys
+
+    from optcover.errors import InternalError
+
+    obj = tmp_path / "box.obj"
+    trimesh.creation.box().export(obj)
+    obj.write_bytes(b"# caf\xe9\n" + obj.read_bytes())
+    monkeypatch.setitem(sys.modules, "charset_normalizer", None)  # import fails
+    with pytest.raises(InternalError, match="charset_normalizer"):
+        load_surface(obj)

@@ -14,7 +14,6 @@ import scipy.sparse as sp
 
 from ..errors import ConfigError, InternalError
 
-
 #: The status vocabulary shared by every strategy.
 OPTIMAL = "OPTIMAL"
 FEASIBLE = "FEASIBLE"
