@@ -350,11 +350,24 @@ def closed_bodies(mesh, parts=None) -> tuple:
     return tuple(p for p, volume in parts if volume > 0)
 
 
+#: A closed part whose volume is within this fraction of its area x its bounding-box diagonal is
+#: flat (two faces back to back: rounding gives it a volume of either sign, ~1e-19 of that product,
+#: where a 1 um film over 1 m has 3.5e-7): neither a solid nor inside out.
+FLAT_VOLUME = 1e-9
+
+
 def _closed_parts(mesh) -> list:
-    """``(part, signed volume)`` of each watertight connected component of ``mesh``."""
+    """``(part, signed volume)`` of each watertight connected component of ``mesh`` (0 if flat)."""
     parts = [mesh] if mesh.is_watertight else mesh.split(only_watertight=False)
+    out = []
     with np.errstate(all="ignore"):  # a flat closed part (two faces back to back) has no volume
-        return [(p, float(p.volume)) for p in parts if p.is_watertight]
+        for p in parts:
+            if not p.is_watertight:
+                continue
+            volume = float(p.volume)
+            size = float(p.area) * float(np.linalg.norm(np.ptp(p.vertices, axis=0)))
+            out.append((p, 0.0 if not abs(volume) > FLAT_VOLUME * size else volume))
+    return out
 
 
 def _warn_inside_out(parts, name) -> None:

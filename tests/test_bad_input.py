@@ -12,8 +12,8 @@ import gzip
 import io
 import os
 import subprocess
-import zipfile
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np

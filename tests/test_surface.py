@@ -166,3 +166,40 @@ def test_a_missing_module_is_an_internal_error_not_bad_input(tmp_path, monkeypat
     monkeypatch.setitem(sys.modules, "charset_normalizer", None)  # import fails
     with pytest.raises(InternalError, match="charset_normalizer"):
         load_surface(obj)
+
+
+def test_a_body_with_a_small_hole_still_counts_as_closed():
+    """trimesh fills holes of a triangle or a quad when splitting the mesh into parts (with
+    networkx, a declared dependency for this): a camera inside such a body is still rejected."""
+    box = trimesh.creation.box()
+    box.apply_translation([0.0, 0.0, 1.5])
+    for missing in (1, 2):  # one triangle, one square side
+        open_box = trimesh.Trimesh(box.vertices, box.faces[missing:])
+        assert not open_box.is_watertight
+        surface = load_surface(mesh=open_box)
+        assert len(surface.closed_bodies) == 1
+        assert surface.closed_bodies[0].contains([[0.0, 0.0, 1.5]]).all()
+        assert surface.n_points == 12 - missing  # the filled hole is no surface to inspect
+
+
+def test_flat_two_face_parts_are_not_inside_out(caplog):
+    """Two faces back to back (found in the bunny scaled from millimetres) are closed with a volume
+    of rounding noise, either sign: no warning, and no closed body to be inside of."""
+    v = np.array(
+        [[-0.03088450050354004, 0.1207509994506836, 0.0270181999206543],
+         [-0.03127690124511719, 0.11989700317382812, 0.02838809967041016],
+         [-0.03101529884338379, 0.1219010009765625, 0.025089599609375]]
+    )  # fmt: skip
+    pair = trimesh.Trimesh(v + [0, 0, 1], [[0, 1, 2], [1, 0, 2]], process=False)
+    assert pair.is_watertight and pair.volume < 0  # the sign test alone calls it inside out
+    box = trimesh.creation.box()
+    box.apply_translation([0.0, 0.0, 1.5])
+    wall = trimesh.Trimesh([[2, 0, 0], [2, 1, 0], [2, 0, 1]], [[0, 1, 2]])  # an open part
+    with caplog.at_level("WARNING", logger="optcover"):
+        surface = load_surface(mesh=trimesh.util.concatenate([box, pair, wall]))
+    assert "inside out" not in caplog.text
+    assert len(surface.closed_bodies) == 1 and len(surface.closed_bodies[0].faces) == 12
+    box.invert()  # a real inside-out solid still warns
+    with caplog.at_level("WARNING", logger="optcover"):
+        load_surface(mesh=trimesh.util.concatenate([box, pair, wall]))
+    assert "1 closed part(s) with 12 faces are inside out" in caplog.text
