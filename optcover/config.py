@@ -2,6 +2,12 @@
 
 Validation happens where the work starts (:func:`validate_options`), not in the constructors,
 in the style of scikit-learn. Units are metres and degrees throughout.
+
+Every field declares what it accepts, in one line: ``name: type = option(default, Constraint)``
+(:class:`Number`, :class:`Integer`, :class:`Boolean`, :class:`Choice`, :class:`Text`,
+:class:`Nested`), and a class may declare relations between its fields (``_relations``, e.g.
+:class:`Smaller`). One validator, :func:`validate`, walks them; each constraint also names values it
+refuses (:meth:`Constraint.invalid`), from which the tests generate a bad value for every field.
 """
 
 from __future__ import annotations
@@ -9,11 +15,253 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
-from .errors import ConfigError
+from .errors import ConfigError, unknown_option
+
+# ---------------------------------------------------------------------------------------------
+# constraints
+
+
+class Constraint:
+    """What one field accepts.
+
+    :meth:`check` raises :class:`ConfigError` naming the field; :meth:`invalid` lists values that
+    must be refused (boundaries and wrong types), for tests.
+    """
+
+    def check(self, name: str, value) -> None:
+        raise NotImplementedError
+
+    def invalid(self) -> tuple:
+        raise NotImplementedError
+
+
+def _fmt(x: float) -> str:
+    return f"{x:g}"
+
+
+@dataclass(frozen=True)
+class Number(Constraint):
+    """A finite real number (not a bool or a string) within ``[low, high]`` (an end open if
+    ``low_open``/``high_open``; None: unbounded); also None if ``optional``."""
+
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    high_open: bool = False
+    optional: bool = False
+
+    def _range(self) -> str:
+        lo, hi = self.low, self.high
+        if lo is not None and hi is not None:
+            return (
+                f"lie in {'(' if self.low_open else '['}{_fmt(lo)}, "
+                f"{_fmt(hi)}{')' if self.high_open else ']'}"
+            )
+        if lo is not None:
+            return (
+                "be positive"
+                if lo == 0 and self.low_open
+                else f"be {'>' if self.low_open else '>='} {_fmt(lo)}"
+            )
+        return f"be {'<' if self.high_open else '<='} {_fmt(hi)}"
+
+    def check(self, name, value):
+        if value is None and self.optional:
+            return
+        # a string or a bool is no number here, even when float() would convert it: the option
+        # would keep its non-numeric value and fail far from here
+        if isinstance(value, (bool, str)) or not isinstance(value, numbers.Real):
+            raise ConfigError(f"{name} must be a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(f"{name} must be finite, got {value}")
+        lo, hi = self.low, self.high
+        if (lo is not None and (value <= lo if self.low_open else value < lo)) or (
+            hi is not None and (value >= hi if self.high_open else value > hi)
+        ):
+            raise ConfigError(f"{name} must {self._range()}, got {value}")
+
+    def invalid(self):
+        bad = ["1", True, float("nan"), float("inf"), -float("inf"), [1.0]]
+        if not self.optional:
+            bad.append(None)
+        if self.low is not None:
+            bad.append(self.low if self.low_open else math.nextafter(self.low, -math.inf))
+        if self.high is not None:
+            bad.append(self.high if self.high_open else math.nextafter(self.high, math.inf))
+        return tuple(bad)
+
+
+@dataclass(frozen=True)
+class Integer(Constraint):
+    """An integer (not a bool, not a float) in ``[low, high]`` (None: unbounded above); also None
+    if ``optional``."""
+
+    low: int = 1
+    high: int | None = None
+    optional: bool = False
+
+    def check(self, name, value):
+        if value is None and self.optional:
+            return
+        what = {1: "a positive integer", 0: "a non-negative integer"}.get(
+            self.low, f"an integer >= {self.low}"
+        )
+        if (
+            not isinstance(value, numbers.Integral)
+            or isinstance(value, (bool, np.bool_))
+            or value < self.low
+        ):
+            raise ConfigError(
+                f"{name} must be {what}{' or None' if self.optional else ''}, got {value!r}"
+            )
+        if self.high is not None and value > self.high:
+            raise ConfigError(f"{name} must be at most {self.high}, got {value}")
+
+    def invalid(self):
+        bad = [self.low - 1, self.low + 0.5, float(self.low + 1), str(self.low + 1), True]
+        if not self.optional:
+            bad.append(None)
+        if self.high is not None:
+            bad.append(self.high + 1)
+        return tuple(bad)
+
+
+@dataclass(frozen=True)
+class Boolean(Constraint):
+    """True or False (numpy's too), not 0/1 or a string."""
+
+    def check(self, name, value):
+        if not isinstance(value, (bool, np.bool_)):
+            raise ConfigError(f"{name} must be true or false, got {value!r}")
+
+    def invalid(self):
+        return (1, 0, "true", None)
+
+
+@dataclass(frozen=True)
+class Choice(Constraint):
+    """One of a set of names (``values``: a tuple, or a function giving it, read when checking)."""
+
+    values: tuple | Callable[[], tuple]
+
+    def _values(self) -> tuple:
+        return tuple(self.values() if callable(self.values) else self.values)
+
+    def check(self, name, value):
+        values = self._values()
+        if not isinstance(value, str) or value not in values:
+            raise unknown_option(name, value, values)
+
+    def invalid(self):
+        return ("no_such_name", "", None, 3)
+
+
+@dataclass(frozen=True)
+class Text(Constraint):
+    """A string (non-empty unless ``empty``) that is ``what`` (for the message); also None if
+    ``optional``."""
+
+    what: str = "a string"
+    empty: bool = False
+    optional: bool = False
+
+    def check(self, name, value):
+        if value is None and self.optional:
+            return
+        if not isinstance(value, str) or (not value and not self.empty):
+            raise ConfigError(
+                f"{name} must be {self.what}{' or None' if self.optional else ''}, got {value!r}"
+            )
+
+    def invalid(self):
+        bad = [3, b"bytes", ["a"]]
+        if not self.empty:
+            bad.append("")
+        if not self.optional:
+            bad.append(None)
+        return tuple(bad)
+
+
+@dataclass(frozen=True)
+class Nested(Constraint):
+    """An instance of another config dataclass, itself valid (:func:`validate`)."""
+
+    cls: type
+
+    def check(self, name, value):
+        if not isinstance(value, self.cls):
+            raise ConfigError(f"{name} must be a {self.cls.__name__}, got {type(value).__name__}")
+        validate(value)
+
+    def invalid(self):
+        return (None, {}, "default")
+
+
+@dataclass(frozen=True)
+class Smaller:
+    """A relation of two fields of a class: ``a < b``."""
+
+    a: str
+    b: str
+
+    def check(self, obj) -> None:
+        va, vb = float(getattr(obj, self.a)), float(getattr(obj, self.b))
+        if not va < vb:
+            raise ConfigError(f"{self.a} ({va}) must be smaller than {self.b} ({vb})")
+
+
+def option(
+    default=dataclasses.MISSING, check: Constraint | None = None, *, factory=None, label=None
+):
+    """A dataclass field with its constraint: ``d_min: float = option(0.6, Number(low=0))``.
+
+    ``factory`` stands for a mutable default (``option(check=Nested(X), factory=X)``); ``label``
+    is the field's name in messages when the bare name would be unclear (``robot radius``).
+    """
+    if check is None:
+        raise TypeError("option() needs a constraint")
+    metadata = {"constraint": check, "label": label}
+    if factory is not None:
+        return field(default_factory=factory, metadata=metadata)
+    return field(default=default, metadata=metadata)
+
+
+def constraints(cls) -> dict:
+    """``{field name: Constraint}`` of a config dataclass (None for a field declared without)."""
+    return {f.name: f.metadata.get("constraint") for f in dataclasses.fields(cls)}
+
+
+def validate(obj) -> None:
+    """Raise :class:`ConfigError` naming the first field of ``obj`` (a config dataclass, nested
+    ones included) that breaks its constraint, then the first broken relation."""
+    for f in dataclasses.fields(obj):
+        constraint = f.metadata.get("constraint")
+        if constraint is not None:
+            constraint.check(f.metadata.get("label") or f.name, getattr(obj, f.name))
+    for relation in getattr(type(obj), "_relations", ()):
+        relation.check(obj)
+
+
+# ---------------------------------------------------------------------------------------------
+# the options
+
+
+def _strategies() -> tuple:
+    from .cover import strategies
+
+    return strategies()
+
+
+#: Largest accepted value of the count options (samples, roadmap samples, kept candidates):
+#: beyond it a run exhausts memory or never ends.
+MAX_COUNT = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -34,10 +282,12 @@ class SensorModel:
         Full apex angle of the view cone.
     """
 
-    d_min: float = 0.6
-    d_max: float = 2.0
-    incidence_deg: float = 30.0
-    fov_deg: float = 90.0
+    d_min: float = option(0.6, Number(low=0))
+    d_max: float = option(2.0, Number(low=0, low_open=True))
+    incidence_deg: float = option(30.0, Number(0, 90, low_open=True, high_open=True))
+    fov_deg: float = option(90.0, Number(0, 180, low_open=True, high_open=True))
+
+    _relations: ClassVar[tuple] = (Smaller("d_min", "d_max"),)
 
 
 @dataclass(frozen=True)
@@ -68,14 +318,14 @@ class RobotParams:
     shoulder height from its URDF.
     """
 
-    radius: float = 0.6
-    arm_reach: float = 0.92
-    arm_base_height: float = 0.5
-    body_height: float = 0.25
-    urdf: str | None = None
-    camera_frame: str = "camera_optical_frame"
-    optical_axis: str = "z"
-    spec: str | None = None
+    radius: float = option(0.6, Number(low=0, low_open=True), label="robot radius")
+    arm_reach: float = option(0.92, Number(low=0, low_open=True))
+    arm_base_height: float = option(0.5, Number(low=0))
+    body_height: float = option(0.25, Number(low=0))
+    urdf: str | None = option(None, Text("a file path (str)", optional=True), label="robot urdf")
+    camera_frame: str = option("camera_optical_frame", Text("a frame name"))
+    optical_axis: str = option("z", Choice(("x", "y", "z", "-x", "-y", "-z")))
+    spec: str | None = option(None, Text("a file path (str)", optional=True), label="robot spec")
 
 
 @dataclass(frozen=True)
@@ -117,133 +367,38 @@ class PlannerOptions:
         plan until all are verified. Off: the plan says its viewpoints are not verified.
     """
 
-    sensor: SensorModel = field(default_factory=SensorModel)
-    robot: RobotParams = field(default_factory=RobotParams)
-    min_height: float = 0.1
-    max_height: float = 2.0
-    samples: int = 500
-    strategy: str = "ilp"
-    seed: int = 0
-    max_edge: float | None = None
-    clearance: float = 0.05
-    roadmap_samples: int = 3000
-    roadmap_neighbors: int = 10
-    keep_per_seed: int = 8
-    max_candidates: int | None = None
-    time_limit: float | None = 60.0
-    verify: bool = True
+    sensor: SensorModel = option(check=Nested(SensorModel), factory=SensorModel)
+    robot: RobotParams = option(check=Nested(RobotParams), factory=RobotParams)
+    min_height: float = option(0.1, Number())
+    max_height: float = option(2.0, Number())
+    samples: int = option(500, Integer(1, MAX_COUNT))
+    strategy: str = option("ilp", Choice(_strategies))
+    seed: int = option(0, Integer(0))
+    max_edge: float | None = option(None, Number(low=0, low_open=True, optional=True))
+    clearance: float = option(0.05, Number(low=0))
+    roadmap_samples: int = option(3000, Integer(1, MAX_COUNT))
+    roadmap_neighbors: int = option(10, Integer(1, 1_000))
+    keep_per_seed: int = option(8, Integer(1, MAX_COUNT))
+    max_candidates: int | None = option(None, Integer(1, optional=True))
+    time_limit: float | None = option(60.0, Number(low=0, low_open=True, optional=True))
+    verify: bool = option(True, Boolean())
 
-
-#: Largest accepted value of each count option: beyond these a run exhausts memory or never ends.
-MAX_COUNTS = {
-    "samples": 1_000_000,
-    "roadmap_samples": 1_000_000,
-    "roadmap_neighbors": 1_000,
-    "keep_per_seed": 1_000_000,
-}
-
-
-def _is_int(value) -> bool:
-    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
-
-
-def _finite(name: str, value) -> float:
-    # a string or a bool is no number here, even when float() would convert it: the option would
-    # keep its non-numeric value and fail far from here
-    if isinstance(value, (bool, str)) or not isinstance(value, numbers.Real):
-        raise ConfigError(f"{name} must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ConfigError(f"{name} must be finite, got {value}")
-    return value
-
-
-def _positive(name: str, value) -> float:
-    value = _finite(name, value)
-    if value <= 0:
-        raise ConfigError(f"{name} must be positive, got {value}")
-    return value
+    _relations: ClassVar[tuple] = (Smaller("min_height", "max_height"),)
 
 
 def validate_sensor(sensor: SensorModel) -> None:
     """Raise :class:`ConfigError` if the sensor model is inconsistent."""
-    d_min = _finite("d_min", sensor.d_min)
-    d_max = _positive("d_max", sensor.d_max)
-    if d_min < 0:
-        raise ConfigError(f"d_min must be >= 0, got {d_min}")
-    if d_min >= d_max:
-        raise ConfigError(f"d_min ({d_min}) must be smaller than d_max ({d_max})")
-    inc = _finite("incidence_deg", sensor.incidence_deg)
-    if not 0 < inc < 90:
-        raise ConfigError(f"incidence_deg must lie in (0, 90), got {inc}")
-    fov = _finite("fov_deg", sensor.fov_deg)
-    if not 0 < fov < 180:
-        raise ConfigError(f"fov_deg must lie in (0, 180), got {fov}")
+    Nested(SensorModel).check("sensor", sensor)
 
 
 def validate_robot(robot: RobotParams) -> None:
     """Raise :class:`ConfigError` if the robot parameters are out of range."""
-    _positive("robot radius", robot.radius)
-    _positive("arm_reach", robot.arm_reach)
-    h = _finite("arm_base_height", robot.arm_base_height)
-    if h < 0:
-        raise ConfigError(f"arm_base_height must be >= 0, got {h}")
-    b = _finite("body_height", robot.body_height)
-    if b < 0:
-        raise ConfigError(f"body_height must be >= 0, got {b}")
-    for name in ("urdf", "spec"):
-        value = getattr(robot, name)
-        if value is not None and not isinstance(value, str):
-            raise ConfigError(f"robot {name} must be a file path (str) or None, got {value!r}")
-    if not isinstance(robot.camera_frame, str) or not robot.camera_frame:
-        raise ConfigError(f"camera_frame must be a frame name, got {robot.camera_frame!r}")
-    if not isinstance(robot.optical_axis, str) or robot.optical_axis not in (
-        "x", "y", "z", "-x", "-y", "-z"
-    ):  # fmt: skip
-        raise ConfigError(
-            f"optical_axis must be one of x, y, z, -x, -y, -z; got {robot.optical_axis!r}"
-        )
+    Nested(RobotParams).check("robot", robot)
 
 
 def validate_options(options: PlannerOptions) -> None:
     """Raise :class:`ConfigError` naming the first option that is out of range."""
-    if not isinstance(options, PlannerOptions):
-        raise ConfigError(f"options must be PlannerOptions, got {type(options).__name__}")
-    if not isinstance(options.sensor, SensorModel):
-        raise ConfigError(f"sensor must be a SensorModel, got {type(options.sensor).__name__}")
-    if not isinstance(options.robot, RobotParams):
-        raise ConfigError(f"robot must be RobotParams, got {type(options.robot).__name__}")
-    validate_sensor(options.sensor)
-    validate_robot(options.robot)
-    lo = _finite("min_height", options.min_height)
-    hi = _finite("max_height", options.max_height)
-    if lo >= hi:
-        raise ConfigError(f"min_height ({lo}) must be smaller than max_height ({hi})")
-    if not isinstance(options.strategy, str):
-        raise ConfigError(f"strategy must be a strategy name, got {options.strategy!r}")
-    for name, most in MAX_COUNTS.items():
-        value = getattr(options, name)
-        if not _is_int(value) or value < 1:
-            raise ConfigError(f"{name} must be a positive integer, got {value!r}")
-        if value > most:
-            raise ConfigError(f"{name} must be at most {most}, got {value}")
-    if options.max_candidates is not None and (
-        not _is_int(options.max_candidates) or options.max_candidates < 1
-    ):
-        raise ConfigError(
-            f"max_candidates must be a positive integer or None, got {options.max_candidates!r}"
-        )
-    if options.max_edge is not None:
-        _positive("max_edge", options.max_edge)
-    c = _finite("clearance", options.clearance)
-    if c < 0:
-        raise ConfigError(f"clearance must be >= 0, got {c}")
-    if options.time_limit is not None:
-        _positive("time_limit", options.time_limit)
-    if not isinstance(options.verify, (bool, np.bool_)):
-        raise ConfigError(f"verify must be true or false, got {options.verify!r}")
-    if not _is_int(options.seed) or options.seed < 0:
-        raise ConfigError(f"seed must be a non-negative integer, got {options.seed!r}")
+    Nested(PlannerOptions).check("options", options)
 
 
 def replace(obj, **changes):
@@ -251,8 +406,6 @@ def replace(obj, **changes):
     names = {f.name for f in dataclasses.fields(obj)}
     unknown = set(changes) - names
     if unknown:
-        from .errors import unknown_option
-
         raise unknown_option(f"{type(obj).__name__} field", sorted(unknown)[0], names)
     return dataclasses.replace(obj, **changes)
 

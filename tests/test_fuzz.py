@@ -1,5 +1,8 @@
-"""Fuzzing: random small meshes and random valid options either plan (and the plan checks) or raise
-an OptcoverError. Also random bytes to the mesh loader and random option values to the validator.
+"""Fuzzing: random small meshes and random valid options either plan (and the plan passes the
+independent checker) or are refused for a defect the generator put in on purpose (a MeshError
+naming it); any other error fails, an InternalError above all. Each test asserts that a minimum
+share of its examples gave a checked plan. Also damaged files to the mesh loader. (Random option
+values to the validator: tests/test_options.py.)
 
 Set ``OPTCOVER_FUZZ_EXAMPLES`` to run more examples than the default (for a long hunt).
 """
@@ -19,7 +22,7 @@ from hypothesis import strategies as st
 from optcover import planner
 from optcover.check import check_plan
 from optcover.config import PlannerOptions, RobotParams, SensorModel, replace, validate_options
-from optcover.errors import OptcoverError
+from optcover.errors import MeshError
 from optcover.surface import load_surface
 
 N_PLAN = int(os.environ.get("OPTCOVER_FUZZ_EXAMPLES", "30"))
@@ -148,14 +151,26 @@ def options(draw, verify=False):
     )
 
 
+#: What a generated mesh may be refused for (the generator mixes in defects on purpose): nothing
+#: else. Any other OptcoverError, and every InternalError, fails the test.
+MESH_REFUSALS = ("degenerate", "would subdivide the mesh")
+
+
 def _plan_and_check(mesh, opts, suffix=".stl"):
+    """Plan ``mesh`` with ``opts`` and check the plan independently.
+
+    Returns the plan, or None if the mesh was refused for a defect the generator puts in on purpose
+    (all faces degenerate, too many points after subdivision). Options are valid by construction.
+    """
+    validate_options(opts)
     vertices, faces = mesh
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"fuzz{suffix}"
         trimesh.Trimesh(vertices, faces, process=False).export(path)
         try:
             plan = planner.plan(path, opts)
-        except OptcoverError:
+        except MeshError as exc:
+            assert any(word in str(exc) for word in MESH_REFUSALS), str(exc)
             return None
         out = plan.save(Path(tmp) / "plan.json")  # strict JSON: no NaN may slip through
         report = check_plan(out, path)
@@ -165,6 +180,17 @@ def _plan_and_check(mesh, opts, suffix=".stl"):
         assert len(cov["uncoverable"]) == cov["n_points"] - cov["covered"]
         assert len(cov["uncoverable_reason"]) == len(cov["uncoverable"])
         return plan
+
+
+def _assert_share(outcomes, planned: float, covering: float = 0.0):
+    """At least ``planned`` of the examples gave a checked plan, ``covering`` one covering a point:
+    a generator that only makes refused meshes tests nothing."""
+    plans = [p for p in outcomes if p is not None]
+    seen = [p for p in plans if p.coverage["covered"] > 0]
+    n = len(outcomes)
+    assert n > 0
+    assert len(plans) >= planned * n, f"{len(plans)} of {n} examples planned"
+    assert len(seen) >= covering * n, f"{len(seen)} of {n} examples covered a point"
 
 
 # a floating box that every option set can see part of, and one far above the robot
@@ -236,7 +262,8 @@ FOUND = {
 @pytest.mark.parametrize("name", sorted(FOUND))
 def test_found_by_fuzzing(name):
     mesh, opts = FOUND[name]
-    assert _plan_and_check(mesh, opts) is not None
+    plan = _plan_and_check(mesh, opts)
+    assert plan is not None and plan.coverage["covered"] > 0
 
 
 def test_found_by_fuzzing_degenerate_face_on_the_floor_with_robot():
@@ -262,26 +289,45 @@ def test_found_by_fuzzing_degenerate_face_on_the_floor_with_robot():
         time_limit=5.0,
         verify=True,
     )
-    _plan_and_check((v.astype(np.float32).astype(float), f), opts)
+    plan = _plan_and_check((v.astype(np.float32).astype(float), f), opts)
+    assert plan is not None and plan.extra["verification"]["ik"]
 
 
-@settings(FUZZ, max_examples=N_PLAN)
-@given(mesh=meshes(), opts=options(), suffix=st.sampled_from([".stl", ".ply", ".obj"]))
-@example(
-    mesh=_CUBE, opts=PlannerOptions(samples=30, roadmap_samples=200, verify=False), suffix=".stl"
-)
-@example(
-    mesh=_HIGH, opts=PlannerOptions(samples=30, roadmap_samples=200, verify=False), suffix=".stl"
-)
-def test_random_meshes_plan_or_raise(mesh, opts, suffix):
-    _plan_and_check(mesh, opts, suffix)
+def test_random_meshes_plan_or_raise():
+    outcomes = []
+
+    @settings(FUZZ, max_examples=N_PLAN)
+    @given(mesh=meshes(), opts=options(), suffix=st.sampled_from([".stl", ".ply", ".obj"]))
+    @example(
+        mesh=_CUBE,
+        opts=PlannerOptions(samples=30, roadmap_samples=200, verify=False),
+        suffix=".stl",
+    )
+    @example(
+        mesh=_HIGH,
+        opts=PlannerOptions(samples=30, roadmap_samples=200, verify=False),
+        suffix=".stl",
+    )
+    def run(mesh, opts, suffix):
+        outcomes.append(_plan_and_check(mesh, opts, suffix))
+
+    run()
+    _assert_share(outcomes, planned=0.5, covering=0.25)
 
 
-@settings(FUZZ, max_examples=max(2, N_PLAN // 10))
-@given(mesh=meshes(), opts=options(verify=True))
-@example(mesh=_CUBE, opts=PlannerOptions(samples=30, roadmap_samples=200, verify=True))
-def test_random_meshes_with_robot_verification(mesh, opts):
-    _plan_and_check(mesh, opts)
+def test_random_meshes_with_robot_verification():
+    outcomes = []
+
+    @settings(FUZZ, max_examples=max(2, N_PLAN // 10))
+    @given(mesh=meshes(), opts=options(verify=True))
+    @example(mesh=_CUBE, opts=PlannerOptions(samples=30, roadmap_samples=200, verify=True))
+    def run(mesh, opts):
+        plan = _plan_and_check(mesh, opts)
+        assert plan is None or plan.extra["verification"]["ik"]
+        outcomes.append(plan)
+
+    run()
+    _assert_share(outcomes, planned=0.5, covering=0.25)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -299,62 +345,53 @@ def _good_file(suffix: str) -> bytes:
     return _GOOD[suffix]
 
 
-@settings(FUZZ, max_examples=N_FAST)
-@given(
-    suffix=st.sampled_from([".stl", ".ply", ".obj", ".off", ".glb"]),
-    cut=st.floats(0.0, 1.0),
-    noise=st.lists(st.tuples(st.floats(0.0, 1.0), st.integers(0, 255)), max_size=8),
-    garbage=st.booleans(),
-    raw=st.binary(max_size=300),
-)
-def test_corrupted_files_load_or_raise_mesh_error(suffix, cut, noise, garbage, raw):
-    data = bytearray(raw if garbage else _good_file(suffix))
-    if not garbage:
-        data = data[: max(1, int(len(data) * cut))] if cut < 0.95 else data
-        for where, value in noise:
-            if data:
+def test_corrupted_files_load_or_raise_mesh_error():
+    """Cut, overwritten or random bytes (plain or gzip-compressed) either load as a valid surface or
+    are refused with a MeshError: no other error. A fair share of the damaged files must still load
+    (another digit in a number, mostly), or the loader would be tested on refusals alone."""
+    import gzip
+
+    outcomes = []
+
+    @settings(FUZZ, max_examples=N_FAST)
+    @given(
+        suffix=st.sampled_from([".stl", ".ply", ".obj", ".off", ".glb", ".stl.gz"]),
+        damage=st.sampled_from(["digits", "cut", "noise", "cut and noise", "garbage"]),
+        cut=st.floats(0.0, 1.0),
+        noise=st.lists(st.tuples(st.floats(0.0, 1.0), st.integers(0, 255)), min_size=1, max_size=8),
+        raw=st.binary(max_size=300),
+    )
+    def run(suffix, damage, cut, noise, raw):
+        inner = suffix.removesuffix(".gz")
+        data = bytearray(raw if damage == "garbage" else _good_file(inner))
+        if "cut" in damage:
+            data = data[: max(1, int(len(data) * cut))]
+        if "noise" in damage:
+            for where, value in noise:
                 data[int(where * (len(data) - 1))] = value
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / f"f{suffix}"
-        path.write_bytes(bytes(data))
-        try:
-            surface = load_surface(path)
-        except OptcoverError:
-            return
-    assert surface.n_points > 0
-    assert np.isfinite(surface.points).all() and np.isfinite(surface.normals).all()
-    assert (surface.areas > 0).all()
-    assert np.allclose(np.linalg.norm(surface.normals, axis=1), 1.0)
+        if damage == "digits":  # another digit in a number: must still load (or be degenerate)
+            digits = [i for i, b in enumerate(data) if 48 <= b <= 57]
+            for where, value in noise if digits else ():
+                data[digits[int(where * (len(digits) - 1))]] = 48 + value % 10
+        if suffix.endswith(".gz"):
+            data = gzip.compress(bytes(data))
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / f"f{suffix}"
+            path.write_bytes(bytes(data))
+            try:
+                surface = load_surface(path)
+            except MeshError:
+                outcomes.append(False)
+                return
+        assert surface.n_points > 0
+        assert np.isfinite(surface.points).all() and np.isfinite(surface.normals).all()
+        assert (surface.areas > 0).all()
+        assert np.allclose(np.linalg.norm(surface.normals, axis=1), 1.0)
+        outcomes.append(True)
 
-
-_anything = st.one_of(
-    st.none(),
-    st.booleans(),
-    st.integers(-(2**40), 2**40),
-    st.floats(allow_nan=True, allow_infinity=True),
-    st.text(max_size=5),
-    st.lists(st.integers(), max_size=2),
-)
-
-
-@settings(FUZZ, max_examples=N_FAST * 3)
-@given(
-    target=st.sampled_from(["options", "sensor", "robot"]),
-    name=st.data(),
-    value=_anything,
-)
-def test_any_option_value_validates_or_raises_config_error(target, name, value):
-    import dataclasses
-
-    cls = {"options": PlannerOptions, "sensor": SensorModel, "robot": RobotParams}[target]
-    names = [f.name for f in dataclasses.fields(cls) if f.name not in ("sensor", "robot")]
-    field = name.draw(st.sampled_from(names))
-    obj = cls(**{field: value})
-    opts = obj if target == "options" else PlannerOptions(**{target: obj})
-    try:
-        validate_options(opts)
-    except OptcoverError as exc:
-        assert field.split("_")[0] in str(exc) or target in str(exc), str(exc)
+    run()
+    assert sum(outcomes) >= 0.1 * len(outcomes), f"{sum(outcomes)} of {len(outcomes)} loaded"
+    assert not all(outcomes)
 
 
 def test_found_by_fuzzing_rays_far_from_the_origin_hit_occluders_near_their_edges():
