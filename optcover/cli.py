@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 import time
 from pathlib import Path
 
 from . import config as cfg
-from .errors import InternalError, OptcoverError, SolverError, one_line
+from .errors import ConfigError, InternalError, OptcoverError, SolverError, one_line
 
 log = logging.getLogger("optcover")
 
@@ -131,27 +132,41 @@ class _Progress:
             bar.close()
 
 
-def _check_strategy(name: str) -> None:
-    from . import cover
+def _output_folder(text: str) -> Path:
+    """The ``--out`` folder, checked before any work and without creating anything: it is made
+    only when the outputs are written, so a run refused on the way leaves nothing behind.
 
-    if name not in cover.strategies():
-        from .errors import unknown_option
+    The folder, or the nearest existing folder above it, must take a file: a probe file is created
+    and removed there (permission bits say nothing to root, nor for read-only mounts).
+    """
+    import tempfile
 
-        raise unknown_option("strategy", name, cover.strategies())
+    if not text.strip():
+        raise ConfigError("--out must name a folder, got an empty string")
+    out = Path(text).expanduser()
+    existing = out
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise ConfigError(f"cannot use {out} as the output folder: {existing} is not a folder")
+    try:
+        fd, probe = tempfile.mkstemp(dir=existing, prefix=".optcover-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ConfigError(
+            f"cannot use {out} as the output folder: cannot write in {existing} "
+            f"({exc.strerror or type(exc).__name__})"
+        ) from None
+    return out
 
 
 def cmd_plan(args) -> int:
     from . import planner, viz
 
     options, mesh, scale = _options(args)
-    _check_strategy(options.strategy)
-    out = Path(args.out)
-    try:  # fail before the work, not after it
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OptcoverError(
-            f"cannot use {out} as the output folder: {exc.strerror or exc}"
-        ) from None
+    cfg.validate_options(options)  # before any work, and before the output folder exists
+    out = _output_folder(args.out)
     progress = _Progress(not args.no_progress)
     t0 = time.perf_counter()
     try:

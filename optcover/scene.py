@@ -302,7 +302,7 @@ def build_scene(plan, mesh, face_index=None):
         ribbon = _ribbon(path[:, :2], width=float(np.clip(0.008 * extent, 0.03, 0.25)), z=ROUTE_Z)
         if ribbon is not None:
             scene.add_geometry(ribbon, geom_name="route_ribbon")
-    elif route:
+    elif len(route.get("order") or []) > 1:  # one base needs no route: nothing is wrong
         log.warning("plan route has no usable path (need >= 2 floor points); not drawn")
 
     content = np.asarray(scene.bounds, dtype=float)

@@ -121,7 +121,7 @@ def bad_dir(tmp_path) -> Path:
 
 
 def run_cli(args, tmp_path, capsys):
-    """Run ``optcover`` in-process; returns (exit code, stderr lines, whether plan.json exists)."""
+    """Run ``optcover`` in-process; returns (exit code, stderr lines, whether --out exists)."""
     out = tmp_path / "out"
     capsys.readouterr()
     try:
@@ -129,7 +129,7 @@ def run_cli(args, tmp_path, capsys):
     except SystemExit as exc:  # argparse
         code = exc.code
     err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
-    return code, err, (out / "plan.json").exists()
+    return code, err, out.exists()  # a refused run creates nothing, not even the folder
 
 
 def assert_usage_error(code, err, wrote, *words):
@@ -452,7 +452,7 @@ def test_bad_mesh_real_stderr_is_one_line(name, bad_dir, tmp_path):
     err = r.stderr.strip().splitlines()
     assert r.returncode == 2
     assert len(err) == 1 and err[0].startswith("optcover: error: ") and words in err[0], err
-    assert not out.exists() or not any(out.iterdir())
+    assert not out.exists()
 
 
 def test_every_library_error_is_an_optcover_error():
@@ -483,3 +483,73 @@ def test_valid_files_of_every_type_still_load(tmp_path):
         path = tmp_path / f"box{suffix}"
         box.export(path)
         assert load_surface(path).n_points == 12, suffix
+
+
+# --------------------------------------------------------------------------------------------
+# the output folder
+
+
+def test_empty_out_is_refused_before_any_work(cube_stl, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # --out "" used to write into the current folder
+    code = main(["plan", str(cube_stl), "--out", "", "--no-progress", *FAST])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and err == ["optcover: error: --out must name a folder, got an empty string"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cube.stl"]
+
+
+def _unwritable_folder(tmp_path) -> Path:
+    """An existing folder that takes no file: mode 555, or (as root) /sys/kernel."""
+    folder = tmp_path / "read-only"
+    folder.mkdir()
+    folder.chmod(0o555)
+    try:
+        (folder / "probe").write_text("")
+    except PermissionError:
+        return folder
+    (folder / "probe").unlink()
+    if not Path("/sys/kernel").is_dir():
+        pytest.skip("running as root without /sys/kernel: no unwritable folder at hand")
+    return Path("/sys/kernel")
+
+
+@pytest.mark.parametrize("below", ["", "new/deeper"])
+def test_unwritable_out_is_refused_before_any_work_naming_the_folder(
+    below, cube_stl, tmp_path, capsys, monkeypatch
+):
+    folder = _unwritable_folder(tmp_path)
+    out = folder / below if below else folder
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("planning started")
+
+    monkeypatch.setattr(planner, "build_problem", no_work)
+    code = main(["plan", str(cube_stl), "--out", str(out), "--no-progress", *FAST])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1, err
+    assert err[0].startswith(f"optcover: error: cannot use {out} as the output folder: ")
+    assert f"cannot write in {folder} (" in err[0] and ".optcover-probe" not in err[0]
+    assert not (folder / "new").exists()
+
+
+def test_out_that_is_a_file_is_refused(cube_stl, tmp_path, capsys):
+    (tmp_path / "out").write_text("a file")
+    code = main(["plan", str(cube_stl), "--out", str(tmp_path / "out" / "x"), *FAST])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and err == [
+        f"optcover: error: cannot use {tmp_path / 'out' / 'x'} as the output folder: "
+        f"{tmp_path / 'out'} is not a folder"
+    ]
+
+
+def test_bad_options_and_meshes_create_no_out_folder(cube_stl, tmp_path, capsys):
+    out = tmp_path / "a" / "b"
+    for args in (
+        [str(cube_stl), "--d-min", "5"],
+        [str(cube_stl), "--strategy", "magic"],
+        [str(tmp_path / "missing.stl")],
+    ):
+        code = main(["plan", *args, "--out", str(out), "--no-progress", *FAST])
+        assert code == 2, capsys.readouterr().err
+        assert not (tmp_path / "a").exists()
+    assert main(["plan", str(cube_stl), "--out", str(out), "--no-progress", *FAST]) == 0
+    assert (out / "plan.json").is_file()

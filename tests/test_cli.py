@@ -115,3 +115,25 @@ def test_internal_error_is_one_line_asking_for_a_report(tmp_path, capsys, monkey
         "optcover: internal error: strategy 'ilp' returned a non-cover: 3 points uncovered "
         "(please report)"
     )
+
+
+def test_a_sound_one_base_plan_writes_no_warning_and_nothing_third_party(tmp_path):
+    """A wall one viewpoint covers: one base, no route to draw (nothing wrong, so no warning), and
+    neither HiGHS's banner nor any library's message on the terminal: stdout is our summary alone."""
+    import numpy as np
+    import trimesh
+
+    wall = tmp_path / "wall.stl"
+    v = np.array([[0, -0.2, 0.7], [0, 0.2, 0.7], [0, 0.2, 1.1], [0, -0.2, 1.1]], float)
+    trimesh.Trimesh(v, [[0, 1, 2], [0, 2, 3]]).export(wall)
+    out = tmp_path / "out"
+    done = subprocess.run(
+        [sys.executable, "-m", "optcover", "plan", str(wall), "--out", str(out)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert done.stderr == ""
+    lines = done.stdout.splitlines()
+    assert lines[0].startswith("plan: 1 viewpoints, 1 bases; covered 2/2 points")
+    assert all(line.startswith(("plan: ", "  verified: ", "wrote ")) for line in lines), lines
+    assert (out / "scene.html").is_file()
