@@ -307,15 +307,50 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _OwnRecords(logging.Filter):
+    """Log records of other libraries (trimesh's, say) reach the terminal only with ``-v``, marked
+    with their logger's name: the terminal carries optcover's messages, not theirs."""
+
+    def __init__(self, verbose: int):
+        super().__init__()
+        self.verbose = verbose
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.name == "optcover" or record.name.startswith("optcover."):
+            return True
+        if not self.verbose:
+            return False
+        record.msg, record.args = f"[{record.name}] {one_line(record.getMessage())}", ()
+        return True
+
+
+def _log_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """A library's Python warning (numpy's RuntimeWarning, say) as one log line, shown with -v."""
+    logging.getLogger("py.warnings").info(
+        "%s: %s (%s:%d)", category.__name__, one_line(message), Path(filename).name, lineno
+    )
+
+
 def main(argv=None) -> int:
+    import warnings
+
     parser = build_parser()
     args = parser.parse_args(argv)
-    level = (
-        logging.WARNING - 10 * min(args.verbose, 2) if hasattr(args, "verbose") else logging.WARNING
-    )
+    verbose = getattr(args, "verbose", 0)
+    level = logging.WARNING - 10 * min(verbose, 2)
+    root = logging.getLogger()
+    fresh = not root.handlers
     logging.basicConfig(
         level=level, format="optcover: %(levelname)s: %(message)s", stream=sys.stderr
     )
+    if fresh:  # the handler basicConfig made (an application or pytest may have its own)
+        root.handlers[0].addFilter(_OwnRecords(verbose))
+    with warnings.catch_warnings():
+        warnings.showwarning = _log_warning
+        return _run(args)
+
+
+def _run(args) -> int:
     try:
         return args.func(args)
     except SolverError as exc:  # not the user's input: a solver gave no usable answer

@@ -137,3 +137,33 @@ def test_a_sound_one_base_plan_writes_no_warning_and_nothing_third_party(tmp_pat
     assert lines[0].startswith("plan: 1 viewpoints, 1 bases; covered 2/2 points")
     assert all(line.startswith(("plan: ", "  verified: ", "wrote ")) for line in lines), lines
     assert (out / "scene.html").is_file()
+
+
+@pytest.mark.parametrize("verbose", [False, True])
+def test_other_libraries_messages_stay_off_the_terminal(verbose):
+    """A library's Python warning or log record is no message of ours: hidden, or with -v one line
+    marked with where it came from."""
+    code = (
+        "import logging, sys, warnings\n"
+        "from optcover import cli\n"
+        "def noisy(args):\n"
+        "    warnings.warn('divide by zero\\nencountered', RuntimeWarning)\n"
+        "    logging.getLogger('trimesh').warning('face_normals did not match triangles')\n"
+        "    logging.getLogger('optcover.planner').warning('a warning of ours')\n"
+        "    return 0\n"
+        "cli.cmd_check = noisy\n"
+        f"sys.exit(cli.main(['check', 'plan.json'] + {['-v'] if verbose else []}))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and done.stdout == ""
+    lines = done.stderr.splitlines()
+    ours = "optcover: WARNING: a warning of ours"
+    if not verbose:
+        assert lines == [ours]
+    else:
+        assert lines[1:] == [
+            "optcover: WARNING: [trimesh] face_normals did not match triangles",
+            ours,
+        ]
+        assert lines[0].startswith("optcover: INFO: [py.warnings] RuntimeWarning: divide by zero "
+                                   "encountered (")  # fmt: skip
