@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import MeshError, OptcoverError, PlanFormatError
+from .errors import InternalError, MeshError, PlanFormatError
 from .plan import write_atomic
 
 log = logging.getLogger(__name__)
@@ -431,8 +431,9 @@ def scene_html(scene) -> str:
 
     Raises
     ------
-    OptcoverError
-        If the page would load anything from the network (it never has with trimesh 4-5).
+    InternalError
+        If the page would load anything from the network (it never has with trimesh 4-5): our
+        promise of a self-contained page broken, not bad input.
     """
     from trimesh.viewer.notebook import scene_to_html
 
@@ -467,7 +468,7 @@ def scene_html(scene) -> str:
             html = html.replace(marker, marker + extra, 1)
     remote = remote_references(html)
     if remote:
-        raise OptcoverError(f"the HTML viewer would fetch remote resources: {remote[:3]}")
+        raise InternalError(f"the HTML viewer would fetch remote resources: {remote[:3]}")
     return html
 
 

@@ -1,0 +1,62 @@
+"""The verifier on known answers: a pose the arm reaches (made by forward kinematics) passes, one out
+of reach fails IK, one inside a solid fails collision, whatever the planner would like."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from optcover.robot import camera_pose, in_collision
+from optcover.verify import Verifier
+
+BASE, YAW = np.array([0.0, 0.0]), 0.3
+
+
+def _box(extents, centre):
+    box = trimesh.creation.box(extents=extents)
+    box.apply_translation(centre)
+    return box
+
+
+@pytest.fixture(scope="module")
+def far():
+    """The bundled robot beside a structure 8 m away, never in the way."""
+    return Verifier(None, _box([1.0, 1.0, 1.0], [8.0, 0.0, 0.5]), seed=0)
+
+
+@pytest.fixture(scope="module")
+def reachable(far):
+    """Camera poses of collision-free configurations within the joint limits."""
+    model = far.model
+    rng = np.random.default_rng(1)
+    poses = []
+    while len(poses) < 3:
+        q = model.lower + rng.uniform(0.2, 0.8, model.nq) * (model.upper - model.lower)
+        if not in_collision(model, q, BASE, YAW, far.structure).collides:
+            poses.append(camera_pose(model, q, BASE, YAW))
+    return poses
+
+
+def test_a_pose_reached_by_forward_kinematics_is_verified(far, reachable):
+    for k, (position, direction) in enumerate(reachable):
+        check = far.check(k, BASE, YAW, position, direction)
+        assert check.ok and check.collision_free and check.reason == "", check.reason
+        # and the answer holds by forward kinematics, not by the verifier's word
+        p, d = camera_pose(far.model, check.q, BASE, YAW)
+        assert np.linalg.norm(p - position) <= 1e-3
+        assert np.degrees(np.arccos(np.clip(d @ direction, -1, 1))) <= 1.0
+
+
+def test_a_pose_out_of_reach_is_refused(far):
+    position = np.array([0.2, 0.0, 3.5])  # 3 m above the shoulder
+    check = far.check(10, BASE, YAW, position, np.array([1.0, 0.0, 0.0]))
+    assert not check.ok and check.reason.startswith("no IK solution")
+
+
+def test_a_pose_inside_a_solid_is_refused(reachable):
+    position, direction = reachable[0]
+    walled = Verifier(None, _box([0.3, 0.3, 0.3], position), seed=0)  # the camera inside a block
+    check = walled.check(0, BASE, YAW, position, direction)
+    assert not check.ok and not check.collision_free
+    assert "collides" in check.reason
