@@ -191,14 +191,16 @@ class Text(Constraint):
 
 @dataclass(frozen=True)
 class Nested(Constraint):
-    """An instance of another config dataclass, itself valid (:func:`validate`)."""
+    """An instance of another config dataclass, itself valid (:func:`validate`). With ``qualify``
+    its fields are named ``name.field`` in messages (``joint.base_step``), else bare (``d_min``)."""
 
     cls: type
+    qualify: bool = False
 
     def check(self, name, value):
         if not isinstance(value, self.cls):
             raise ConfigError(f"{name} must be a {self.cls.__name__}, got {type(value).__name__}")
-        validate(value)
+        validate(value, prefix=f"{name}." if self.qualify else "")
 
     def invalid(self):
         return (None, {}, "default")
@@ -211,10 +213,12 @@ class Smaller:
     a: str
     b: str
 
-    def check(self, obj) -> None:
+    def check(self, obj, prefix: str = "") -> None:
         va, vb = float(getattr(obj, self.a)), float(getattr(obj, self.b))
         if not va < vb:
-            raise ConfigError(f"{self.a} ({va}) must be smaller than {self.b} ({vb})")
+            raise ConfigError(
+                f"{prefix}{self.a} ({va}) must be smaller than {prefix}{self.b} ({vb})"
+            )
 
 
 def option(
@@ -238,15 +242,16 @@ def constraints(cls) -> dict:
     return {f.name: f.metadata.get("constraint") for f in dataclasses.fields(cls)}
 
 
-def validate(obj) -> None:
+def validate(obj, prefix: str = "") -> None:
     """Raise :class:`ConfigError` naming the first field of ``obj`` (a config dataclass, nested
-    ones included) that breaks its constraint, then the first broken relation."""
+    ones included) that breaks its constraint, then the first broken relation. ``prefix`` is put
+    before every field's name in messages."""
     for f in dataclasses.fields(obj):
         constraint = f.metadata.get("constraint")
         if constraint is not None:
-            constraint.check(f.metadata.get("label") or f.name, getattr(obj, f.name))
+            constraint.check(prefix + (f.metadata.get("label") or f.name), getattr(obj, f.name))
     for relation in getattr(type(obj), "_relations", ()):
-        relation.check(obj)
+        relation.check(obj, prefix)
 
 
 # ---------------------------------------------------------------------------------------------

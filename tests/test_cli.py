@@ -87,34 +87,37 @@ def test_print_defaults_is_a_complete_config(tmp_path, capsys):
     assert options == PlannerOptions() and run == {"scale": 1.0}
 
 
-def test_solver_failure_is_not_reported_as_bad_input(tmp_path, capsys, monkeypatch):
-    from optcover import planner
-    from optcover.errors import SolverError
+@pytest.mark.parametrize(
+    "error, code, line",
+    [
+        # not the user's input: a solver gave no usable answer
+        ("SolverError", 3, "optcover: solver failure: HiGHS returned no solution"),
+        # a bug of ours: one line, and say so
+        (
+            "InternalError",
+            4,
+            "optcover: internal error: strategy 'ilp' returned a non-cover: 3 points uncovered "
+            "(please report)",
+        ),
+    ],
+)
+def test_failures_that_are_not_bad_input_have_their_own_exit_code(
+    error, code, line, tmp_path, capsys, monkeypatch
+):
+    from optcover import errors, planner
+
+    message = {
+        "SolverError": "HiGHS returned no solution",
+        "InternalError": "strategy 'ilp' returned a non-cover:\n 3 points uncovered",
+    }[error]
 
     def broken(*args, **kwargs):
-        raise SolverError("HiGHS returned no solution")
+        raise getattr(errors, error)(message)
 
     monkeypatch.setattr(planner, "solve_problem", broken)
-    code = main(["plan", "--out", str(tmp_path / "o"), "--samples", "20", "--no-progress"])
-    err = capsys.readouterr().err.strip()
-    assert code == 3 and err == "optcover: solver failure: HiGHS returned no solution"
-
-
-def test_internal_error_is_one_line_asking_for_a_report(tmp_path, capsys, monkeypatch):
-    from optcover import planner
-    from optcover.errors import InternalError
-
-    def broken(*args, **kwargs):
-        raise InternalError("strategy 'ilp' returned a non-cover:\n 3 points uncovered")
-
-    monkeypatch.setattr(planner, "solve_problem", broken)
-    code = main(["plan", "--out", str(tmp_path / "o"), "--samples", "20", "--no-progress"])
-    err = capsys.readouterr().err.strip()
-    assert code == 4
-    assert err == (
-        "optcover: internal error: strategy 'ilp' returned a non-cover: 3 points uncovered "
-        "(please report)"
-    )
+    assert main(["plan", "--out", str(tmp_path / "o"), "--samples", "20", "--no-progress"]) == code
+    assert capsys.readouterr().err.strip() == line
+    assert not (tmp_path / "o").exists()
 
 
 def test_a_sound_one_base_plan_writes_no_warning_and_nothing_third_party(tmp_path):

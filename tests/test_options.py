@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import json
+from typing import ClassVar
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -18,18 +19,6 @@ from hypothesis import strategies as st
 from optcover import config as cfg
 from optcover.configfile import options_from_mapping
 from optcover.errors import ConfigError
-
-
-def _option_classes() -> list[type]:
-    """Every option dataclass of optcover.config (not the constraint classes themselves)."""
-    return [
-        obj
-        for _, obj in inspect.getmembers(cfg, inspect.isclass)
-        if dataclasses.is_dataclass(obj)
-        and obj.__module__ == cfg.__name__
-        and not issubclass(obj, cfg.Constraint)
-        and obj is not cfg.Smaller
-    ]
 
 
 def _paths(cls, prefix=()) -> dict:
@@ -42,6 +31,20 @@ def _paths(cls, prefix=()) -> dict:
 
 
 NESTED = _paths(cfg.PlannerOptions)  # () -> PlannerOptions, ("sensor",) -> SensorModel, ...
+
+
+def _option_classes() -> list[type]:
+    """Every option dataclass of optcover.config (not the constraint classes themselves) and every
+    one nested in PlannerOptions, wherever it is defined."""
+    here = [
+        obj
+        for _, obj in inspect.getmembers(cfg, inspect.isclass)
+        if dataclasses.is_dataclass(obj)
+        and obj.__module__ == cfg.__name__
+        and not issubclass(obj, cfg.Constraint)
+        and obj is not cfg.Smaller
+    ]
+    return sorted(set(here) | set(NESTED.values()), key=lambda c: c.__name__)
 
 
 def _with(obj, path, **changes):
@@ -170,3 +173,26 @@ def test_any_option_value_is_refused_naming_it_or_recorded_faithfully(where, dat
     recorded = json.loads(json.dumps(cfg.to_dict(options), allow_nan=False))
     again, _ = options_from_mapping(recorded)
     assert again == options
+
+
+def test_a_nested_option_class_can_name_its_fields_with_their_path():
+    """How a new option class (joint.*, pool.*) is declared and named in messages: one line a field."""
+
+    @dataclasses.dataclass(frozen=True)
+    class Inner:
+        step: float = cfg.option(0.15, cfg.Number(low=0, low_open=True))
+        most: float = cfg.option(1.0, cfg.Number())
+
+        _relations: ClassVar[tuple] = (cfg.Smaller("step", "most"),)
+
+    @dataclasses.dataclass(frozen=True)
+    class Outer:
+        inner: Inner = cfg.option(check=cfg.Nested(Inner, qualify=True), factory=Inner)
+
+    cfg.validate(Outer())
+    with pytest.raises(ConfigError, match=r"^inner\.step must be positive, got 0\.0$"):
+        cfg.validate(Outer(inner=Inner(step=0)))
+    with pytest.raises(
+        ConfigError, match=r"^inner\.step \(2\.0\) must be smaller than inner\.most"
+    ):
+        cfg.validate(Outer(inner=Inner(step=2.0)))
