@@ -1,8 +1,8 @@
 """Command line: ``optcover plan``, ``compare``, ``check`` and ``config``.
 
 Errors in the input give a one-line message on stderr and exit code 2 (a solver that returns no
-usable answer: exit code 3); a plan in which no point at all
-can be covered exits with code 1 and says why. Progress bars (tqdm) go to stderr; stdout carries only
+usable answer: exit code 3; a broken invariant of optcover's own, a bug: exit code 4); a plan in
+which no point at all can be covered exits with code 1 and says why. Progress bars (tqdm) go to stderr; stdout carries only
 the summary.
 """
 
@@ -10,16 +10,17 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 import time
 from pathlib import Path
 
 from . import config as cfg
-from .errors import OptcoverError, SolverError
+from .errors import ConfigError, InternalError, OptcoverError, SolverError, one_line
 
 log = logging.getLogger("optcover")
 
-EXIT_OK, EXIT_UNCOVERABLE, EXIT_USAGE, EXIT_SOLVER = 0, 1, 2, 3
+EXIT_OK, EXIT_UNCOVERABLE, EXIT_USAGE, EXIT_SOLVER, EXIT_INTERNAL = 0, 1, 2, 3, 4
 
 
 class _Parser(argparse.ArgumentParser):
@@ -135,27 +136,41 @@ class _Progress:
             bar.close()
 
 
-def _check_strategy(name: str) -> None:
-    from . import cover
+def _output_folder(text: str) -> Path:
+    """The ``--out`` folder, checked before any work and without creating anything: it is made
+    only when the outputs are written, so a run refused on the way leaves nothing behind.
 
-    if name not in cover.strategies():
-        from .errors import unknown_option
+    The folder, or the nearest existing folder above it, must take a file: a probe file is created
+    and removed there (permission bits say nothing to root, nor for read-only mounts).
+    """
+    import tempfile
 
-        raise unknown_option("strategy", name, cover.strategies())
+    if not text.strip():
+        raise ConfigError("--out must name a folder, got an empty string")
+    out = Path(text).expanduser()
+    existing = out
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise ConfigError(f"cannot use {out} as the output folder: {existing} is not a folder")
+    try:
+        fd, probe = tempfile.mkstemp(dir=existing, prefix=".optcover-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ConfigError(
+            f"cannot use {out} as the output folder: cannot write in {existing} "
+            f"({exc.strerror or type(exc).__name__})"
+        ) from None
+    return out
 
 
 def cmd_plan(args) -> int:
     from . import planner, viz
 
     options, mesh, scale = _options(args)
-    _check_strategy(options.strategy)
-    out = Path(args.out)
-    try:  # fail before the work, not after it
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OptcoverError(
-            f"cannot use {out} as the output folder: {exc.strerror or exc}"
-        ) from None
+    cfg.validate_options(options)  # before any work, and before the output folder exists
+    out = _output_folder(args.out)
     progress = _Progress(not args.no_progress)
     t0 = time.perf_counter()
     try:
@@ -315,27 +330,65 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _OwnRecords(logging.Filter):
+    """Log records of other libraries (trimesh's, say) reach the terminal only with ``-v``, marked
+    with their logger's name: the terminal carries optcover's messages, not theirs."""
+
+    def __init__(self, verbose: int):
+        super().__init__()
+        self.verbose = verbose
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.name == "optcover" or record.name.startswith("optcover."):
+            return True
+        if not self.verbose:
+            return False
+        record.msg, record.args = f"[{record.name}] {one_line(record.getMessage())}", ()
+        return True
+
+
+def _log_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """A library's Python warning (numpy's RuntimeWarning, say) as one log line, shown with -v."""
+    logging.getLogger("py.warnings").info(
+        "%s: %s (%s:%d)", category.__name__, one_line(message), Path(filename).name, lineno
+    )
+
+
 def main(argv=None) -> int:
+    import warnings
+
     parser = build_parser()
     args = parser.parse_args(argv)
-    level = (
-        logging.WARNING - 10 * min(args.verbose, 2) if hasattr(args, "verbose") else logging.WARNING
-    )
+    verbose = getattr(args, "verbose", 0)
+    level = logging.WARNING - 10 * min(verbose, 2)
+    root = logging.getLogger()
+    fresh = not root.handlers
     logging.basicConfig(
         level=level, format="optcover: %(levelname)s: %(message)s", stream=sys.stderr
     )
+    if fresh:  # the handler basicConfig made (an application or pytest may have its own)
+        root.handlers[0].addFilter(_OwnRecords(verbose))
+    with warnings.catch_warnings():
+        warnings.showwarning = _log_warning
+        return _run(args)
+
+
+def _run(args) -> int:
     try:
         return args.func(args)
     except SolverError as exc:  # not the user's input: a solver gave no usable answer
-        print(f"optcover: solver failure: {exc}", file=sys.stderr)
+        print(f"optcover: solver failure: {one_line(exc)}", file=sys.stderr)
         return EXIT_SOLVER
     except OptcoverError as exc:
-        print(f"optcover: error: {exc}", file=sys.stderr)
+        print(f"optcover: error: {one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
     except OSError as exc:  # writing outputs: a full disk, a read-only folder
         name = f" {exc.filename}" if getattr(exc, "filename", None) else ""
         print(f"optcover: error: cannot write{name}: {exc.strerror or exc}", file=sys.stderr)
         return EXIT_USAGE
+    except InternalError as exc:  # a bug of ours: one line, and say so
+        print(f"optcover: internal error: {one_line(exc)} (please report)", file=sys.stderr)
+        return EXIT_INTERNAL
     except KeyboardInterrupt:
         print("optcover: interrupted", file=sys.stderr)
         return 130

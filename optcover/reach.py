@@ -37,11 +37,11 @@ import logging
 import math
 import os
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from .config import CapabilityMapOptions, validate
 from .errors import ConfigError
 from .kinematics_batch import ChainKinematics
 from .reach_grid import Grid, angle_bins, close, erode_rz
@@ -62,65 +62,10 @@ _FORMAT = 1  # bump when the build changes what a key stands for
 _CHUNK = 100_000  # samples per FK batch (part of the build: the random stream depends on it)
 
 
-@dataclass(frozen=True)
-class CapabilityMapOptions:
-    """Options of :func:`capability_map`.
-
-    Defaults measured on the bundled robot by ``experiments/bench_capmap.py`` (1000 poses
-    uniform over the occupied cells, IK + self- and floor collision as the Verifier checks
-    them): 1.5 M samples build in 5 s (12.6 s for 3 M, which adds 15 % cells at the same
-    agreement); the un-eroded map agrees on 84 % of poses (59 % on its r/z boundary), eroded
-    by 1 bin on 93.6 % (88 % on the boundary of what is left) keeping 73 % of the cells, by 2
-    bins on 94.6 % (92 %) keeping 54 %. IK itself reaches 99 % of the poses from erosion 1 on;
-    the rest collide with the base or the shoulder, which the map does not model.
-
-    Attributes
-    ----------
-    samples : int
-        Joint configurations sampled (before dropping those under the floor or in the base).
-    r_step, z_step : float, metres
-        Bin sizes of the horizontal distance and the height of the camera.
-    angle_step_deg : float, degrees
-        Largest bin of the optical axis' elevation and azimuth.
-    yaw_step_deg : float, degrees
-        Largest bin of the camera's bearing in the base frame (only for yaw-dependent maps).
-    erode : int
-        Bins of erosion in ``r`` and ``z`` (0: the map as sampled and closed); 1 is the
-        smallest level with >= 90 % agreement with IK.
-    seed : int
-        Seed of the joint samples.
-    """
-
-    samples: int = 1_500_000
-    r_step: float = 0.04
-    z_step: float = 0.04
-    angle_step_deg: float = 12.0
-    yaw_step_deg: float = 12.0
-    erode: int = 1
-    seed: int = 0
-
-
 def _validate_options(options: CapabilityMapOptions) -> None:
     if not isinstance(options, CapabilityMapOptions):
         raise ConfigError(f"options must be CapabilityMapOptions, got {type(options).__name__}")
-    for name, minimum in (("samples", 1), ("erode", 0), ("seed", 0)):
-        v = getattr(options, name)
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < minimum:
-            raise ConfigError(
-                f"CapabilityMapOptions.{name} must be an integer >= {minimum}, got {v!r}"
-            )
-    for name, maximum in (
-        ("r_step", 1.0),
-        ("z_step", 1.0),
-        ("angle_step_deg", 90.0),
-        ("yaw_step_deg", 180.0),
-    ):
-        v = getattr(options, name)
-        ok = not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
-        if not ok or not 0 < v <= maximum:
-            raise ConfigError(
-                f"CapabilityMapOptions.{name} must be a number in (0, {maximum}], got {v!r}"
-            )
+    validate(options, prefix="CapabilityMapOptions.")
 
 
 def default_cache_dir() -> Path:

@@ -98,14 +98,86 @@ def test_print_defaults_is_a_complete_config(tmp_path, capsys):
     assert options == PlannerOptions() and run == {"scale": 1.0}
 
 
-def test_solver_failure_is_not_reported_as_bad_input(tmp_path, capsys, monkeypatch):
-    from optcover import planner
-    from optcover.errors import SolverError
+@pytest.mark.parametrize(
+    "error, code, line",
+    [
+        # not the user's input: a solver gave no usable answer
+        ("SolverError", 3, "optcover: solver failure: HiGHS returned no solution"),
+        # a bug of ours: one line, and say so
+        (
+            "InternalError",
+            4,
+            "optcover: internal error: strategy 'ilp' returned a non-cover: 3 points uncovered "
+            "(please report)",
+        ),
+    ],
+)
+def test_failures_that_are_not_bad_input_have_their_own_exit_code(
+    error, code, line, tmp_path, capsys, monkeypatch
+):
+    from optcover import errors, planner
+
+    message = {
+        "SolverError": "HiGHS returned no solution",
+        "InternalError": "strategy 'ilp' returned a non-cover:\n 3 points uncovered",
+    }[error]
 
     def broken(*args, **kwargs):
-        raise SolverError("HiGHS returned no solution")
+        raise getattr(errors, error)(message)
 
     monkeypatch.setattr(planner, "solve_problem", broken)
-    code = main(["plan", "--out", str(tmp_path / "o"), "--samples", "20", "--no-progress"])
-    err = capsys.readouterr().err.strip()
-    assert code == 3 and err == "optcover: solver failure: HiGHS returned no solution"
+    assert main(["plan", "--out", str(tmp_path / "o"), "--samples", "20", "--no-progress"]) == code
+    assert capsys.readouterr().err.strip() == line
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_sound_one_base_plan_writes_no_warning_and_nothing_third_party(tmp_path):
+    """A wall one viewpoint covers: one base, no route to draw (nothing wrong, so no warning), and
+    neither HiGHS's banner nor any library's message on the terminal: stdout is our summary alone."""
+    import numpy as np
+    import trimesh
+
+    wall = tmp_path / "wall.stl"
+    v = np.array([[0, -0.2, 0.7], [0, 0.2, 0.7], [0, 0.2, 1.1], [0, -0.2, 1.1]], float)
+    trimesh.Trimesh(v, [[0, 1, 2], [0, 2, 3]]).export(wall)
+    out = tmp_path / "out"
+    done = subprocess.run(
+        [sys.executable, "-m", "optcover", "plan", str(wall), "--out", str(out)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert done.stderr == ""
+    lines = done.stdout.splitlines()
+    assert lines[0].startswith("plan: 1 viewpoints, 1 bases; covered 2/2 points")
+    assert all(line.startswith(("plan: ", "  verified: ", "wrote ")) for line in lines), lines
+    assert (out / "scene.html").is_file()
+
+
+@pytest.mark.parametrize("verbose", [False, True])
+def test_other_libraries_messages_stay_off_the_terminal(verbose):
+    """A library's Python warning or log record is no message of ours: hidden, or with -v one line
+    marked with where it came from."""
+    code = (
+        "import logging, sys, warnings\n"
+        "from optcover import cli\n"
+        "def noisy(args):\n"
+        "    warnings.warn('divide by zero\\nencountered', RuntimeWarning)\n"
+        "    logging.getLogger('trimesh').warning('face_normals did not match triangles')\n"
+        "    logging.getLogger('optcover.planner').warning('a warning of ours')\n"
+        "    return 0\n"
+        "cli.cmd_check = noisy\n"
+        f"sys.exit(cli.main(['check', 'plan.json'] + {['-v'] if verbose else []}))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and done.stdout == ""
+    lines = done.stderr.splitlines()
+    ours = "optcover: WARNING: a warning of ours"
+    if not verbose:
+        assert lines == [ours]
+    else:
+        assert lines[1:] == [
+            "optcover: WARNING: [trimesh] face_normals did not match triangles",
+            ours,
+        ]
+        assert lines[0].startswith("optcover: INFO: [py.warnings] RuntimeWarning: divide by zero "
+                                   "encountered (")  # fmt: skip
