@@ -149,7 +149,9 @@ def test_a_sound_one_base_plan_writes_no_warning_and_nothing_third_party(tmp_pat
     assert done.stderr == ""
     lines = done.stdout.splitlines()
     assert lines[0].startswith("plan: 1 viewpoints, 1 bases; covered 2/2 points")
-    assert all(line.startswith(("plan: ", "  verified: ", "wrote ")) for line in lines), lines
+    assert all(
+        line.startswith(("plan: ", "  mission ", "  verified: ", "wrote ")) for line in lines
+    ), lines
     assert (out / "scene.html").is_file()
 
 

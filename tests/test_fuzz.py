@@ -21,7 +21,14 @@ from hypothesis import strategies as st
 
 from optcover import planner
 from optcover.check import check_plan
-from optcover.config import PlannerOptions, RobotParams, SensorModel, replace, validate_options
+from optcover.config import (
+    PlannerOptions,
+    PoolOptions,
+    RobotParams,
+    SensorModel,
+    replace,
+    validate_options,
+)
 from optcover.errors import MeshError
 from optcover.surface import load_surface
 
@@ -132,6 +139,7 @@ def options(draw, verify=False):
             body_height=draw(st.floats(0.0, 1.0)),
         )
     lo = draw(st.floats(0.0, 1.0))
+    strategy = draw(st.sampled_from(["greedy_random", "greedy", "ilp", "lp"]))
     return PlannerOptions(
         sensor=sensor,
         robot=robot,
@@ -141,7 +149,13 @@ def options(draw, verify=False):
         roadmap_samples=draw(st.integers(200, 400)),
         roadmap_neighbors=draw(st.integers(1, 12)),
         keep_per_seed=draw(st.integers(1, 10)),
-        strategy=draw(st.sampled_from(["greedy_random", "greedy", "ilp", "lp"])),
+        strategy=strategy,
+        # the set-cover strategies solve the joint "views" order only
+        objective="views"
+        if strategy != "ilp"
+        else draw(st.sampled_from(["time", "views", "bases"])),
+        pipeline=draw(st.sampled_from(["joint", "sequential"])),
+        pool=PoolOptions(candidates_per_patch=draw(st.integers(2, 16))),
         seed=draw(st.integers(0, 2**32)),
         max_edge=draw(st.one_of(st.none(), st.floats(0.4, 2.0))),
         clearance=draw(st.floats(0.0, 0.3)),
