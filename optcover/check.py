@@ -1,11 +1,13 @@
-"""Independent re-verification of a plan file (``optcover.plan/1``).
+"""Independent re-verification of a plan file (``optcover.plan/2``, or ``/1``).
 
 The checker trusts nothing the planner computed: it reloads the mesh from the file the plan names,
 recomputes every claimed ``sees`` pair under the recorded sensor model with its own ray test (a
 vectorised Möller–Trumbore segment test behind a numpy bounding-volume hierarchy; it shares no code
 with the planner's Embree path in :mod:`optcover.visibility`), recounts the coverage, and re-derives
 reach, base clearance and, when the plan records joint angles, the camera pose by Pinocchio forward
-kinematics.
+kinematics. The floor (z = 0) is opaque: a claimed sight line that passes below it fails, and the
+structure's floor faces (when the plan dropped its ground) and what lies below the floor are no
+obstacle to a base.
 
 Every check is named and reports how many items it checked, how many failed and the first few
 failures (:class:`CheckResult`). A check whose inputs are missing or malformed is *skipped* (never a
@@ -31,22 +33,26 @@ import numpy as np
 
 from .config import RobotParams, SensorModel, validate_robot, validate_sensor
 from .errors import ConfigError, PlanFormatError
+from .plan import FORMATS, unpack, unpack_reasons
+from .surface import GROUND_TILT_DEG, GROUND_TOL
 
 log = logging.getLogger(__name__)
 
-#: The plan format this module checks.
-PLAN_FORMAT = "optcover.plan/1"
+#: The plan formats this module checks.
+PLAN_FORMATS = FORMATS
 
 #: Names of the checks, in the order they are run and reported.
 CHECK_NAMES = (
     "format",
     "mesh",
+    "ground",
     "unit_vectors",
     "points_on_faces",
     "sees_range",
     "sees_fov",
     "sees_incidence",
     "sees_occlusion",
+    "sees_floor",
     "coverage",
     "base_refs",
     "reach",
@@ -259,7 +265,7 @@ def load_plan(path: str | Path) -> dict:
     Raises
     ------
     PlanFormatError
-        The file is missing, unreadable, not JSON, or not an ``optcover.plan/1`` document.
+        The file is missing, unreadable, not JSON, or not an optcover plan (:data:`PLAN_FORMATS`).
     """
     path = Path(path)
     try:
@@ -281,9 +287,10 @@ def _require_plan(plan, where: str) -> None:
         raise PlanFormatError(f"{where} is not an optcover plan (a JSON object expected)")
     if "format" not in plan:
         raise PlanFormatError(f"{where} is not an optcover plan (no 'format' key)")
-    if plan["format"] != PLAN_FORMAT:
+    if plan["format"] not in PLAN_FORMATS:
         raise PlanFormatError(
-            f"{where}: unsupported plan format {plan['format']!r}; expected {PLAN_FORMAT!r}"
+            f"{where}: unsupported plan format {plan['format']!r}; expected one of "
+            f"{', '.join(PLAN_FORMATS)}"
         )
 
 
@@ -301,8 +308,22 @@ def _vector(x, n: int) -> np.ndarray | None:
     return None
 
 
+def _packed(x, kind: str):
+    """A packed array (format 2) decoded, None if malformed; anything else as it is."""
+    if not isinstance(x, dict):
+        return x
+    try:
+        return unpack(x, kind)
+    except PlanFormatError:
+        return None
+
+
 def _float_array(x, shape_tail: tuple[int, ...]) -> np.ndarray | None:
-    """A finite float array of shape (n, *shape_tail), or None."""
+    """A finite float array of shape (n, *shape_tail), or None (a list or a packed array)."""
+    x = _packed(x, "f")
+    if isinstance(x, np.ndarray):
+        ok = x.ndim == 1 + len(shape_tail) and x.shape[1:] == shape_tail and np.isfinite(x).all()
+        return x.astype(float) if ok else None
     if not isinstance(x, (list, tuple)):
         return None
     try:
@@ -327,6 +348,10 @@ def _flat_items(x) -> Iterator:
 
 
 def _index_list(x) -> np.ndarray | None:
+    """Integer indices (a list or a packed array), or None."""
+    x = _packed(x, "i")
+    if isinstance(x, np.ndarray):
+        return x.astype(np.int64).reshape(-1) if x.ndim == 1 else None
     if isinstance(x, (list, tuple)) and all(_is_int(v) for v in x):
         return np.asarray(x, dtype=np.int64).reshape(-1)
     return None
@@ -346,6 +371,7 @@ class _Plan:
     vps: dict | None = None
     bases: dict | None = None  # pos (b,2), yaw (b,), vps [arrays]
     coverage: dict | None = None
+    ground: dict | None = None  # dropped (bool), faces (int), area_m2 (float); None: not recorded
 
 
 def _parse(plan: dict, t: _Tally) -> _Plan:
@@ -412,6 +438,16 @@ def _parse(plan: dict, t: _Tally) -> _Plan:
             _is_num(scale) and scale > 0, f"mesh.scale must be a positive number, got {scale!r}"
         ):
             p.scale = float(scale)
+        ground = mesh.get("ground")
+        if ground is not None and t.check(
+            isinstance(ground, dict)
+            and isinstance(ground.get("dropped"), bool)
+            and _is_int(ground.get("faces"))
+            and ground["faces"] >= 0
+            and _is_num(ground.get("area_m2")),
+            f"mesh.ground must be {{dropped: bool, faces: int >= 0, area_m2: number}}, got {ground!r}",
+        ):
+            p.ground = ground
     elif "mesh" in plan:
         t.fail("mesh must be an object")
 
@@ -473,10 +509,10 @@ def _parse(plan: dict, t: _Tally) -> _Plan:
             "area": None if area is None else _float_array(area, ()),
         }
         for key, name, what in (
-            ("pos", "positions", "a list of [x, y, z] finite numbers"),
-            ("nrm", "normals", "a list of [x, y, z] finite numbers"),
-            ("face", "face", "a list of integers"),
-            ("area", "area", "a list of finite numbers"),
+            ("pos", "positions", "[x, y, z] finite numbers (a list or a packed array)"),
+            ("nrm", "normals", "[x, y, z] finite numbers (a list or a packed array)"),
+            ("face", "face", "integers (a list or a packed array)"),
+            ("area", "area", "finite numbers (a list or a packed array)"),
         ):
             if points.get(name) is not None:
                 t.check(arrs[key] is not None, f"points.{name} must be {what}")
@@ -620,6 +656,7 @@ def _parse(plan: dict, t: _Tally) -> _Plan:
         if unc is not None:
             idx = _index_list(unc)
             if t.check(idx is not None, "coverage.uncoverable must be a list of point indices"):
+                c["n_uncoverable"] = len(idx)
                 if n_points is not None:
                     bad = (idx < 0) | (idx >= n_points)
                     if not t.check(
@@ -629,15 +666,15 @@ def _parse(plan: dict, t: _Tally) -> _Plan:
                         idx = idx[~bad]
                 t.check(len(np.unique(idx)) == len(idx), "coverage.uncoverable repeats indices")
                 c["uncoverable"] = np.unique(idx)
-                c["n_uncoverable"] = len(unc)
         reasons = need(cov, "uncoverable_reason", "coverage")
         if reasons is not None:
-            t.check(
-                isinstance(reasons, list)
-                and all(isinstance(r, str) for r in reasons)
-                and (unc is None or not isinstance(unc, list) or len(reasons) == len(unc)),
-                "coverage.uncoverable_reason must be one string per uncoverable index",
-            )
+            n_unc = c.get("n_uncoverable")
+            try:
+                unpack_reasons(reasons, n_unc if n_unc is not None else len(reasons))
+                fine = n_unc is not None or isinstance(reasons, list)
+            except PlanFormatError:
+                fine = False
+            t.check(fine, "coverage.uncoverable_reason must be one string per uncoverable index")
         frac = need(cov, "area_fraction", "coverage")
         if frac is not None and t.check(
             _is_num(frac), f"coverage.area_fraction must be a number, got {frac!r}"
@@ -838,51 +875,110 @@ def _children(n: np.ndarray) -> np.ndarray:
     return c
 
 
-def structure_footprint(triangles: np.ndarray, height: float):
-    """The floor shadow of the structure below ``height``: one convex shapely geometry per face.
+def _solid(tri: np.ndarray) -> np.ndarray:
+    """Faces the planner keeps: neither of zero area nor slivers (height under 1e-5 of the longest
+    edge), as it drops them when it loads a mesh."""
+    longest = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
+    area2 = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    span = float(np.linalg.norm(np.ptp(tri.reshape(-1, 3), axis=0))) if len(tri) else 0.0
+    heights = np.divide(area2, longest, out=np.zeros(len(tri)), where=longest > 0)
+    return (heights > 1e-9 * max(span, 1e-12)) & (heights > 1e-5 * longest)
+
+
+def floor_faces(triangles: np.ndarray) -> np.ndarray:
+    """Faces on the floor plane facing up: each vertex within ``GROUND_TOL`` of z = 0, the normal
+    within ``GROUND_TILT_DEG`` of +z, and not degenerate (the rule the planner's ground follows).
+
+    Parameters
+    ----------
+    triangles : (f, 3, 3) float, metres
+
+    Returns
+    -------
+    (f,) bool
+    """
+    tri = np.asarray(triangles, dtype=float)
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.linalg.norm(cross, axis=1)
+    up = np.divide(cross[:, 2], norm, out=np.zeros(len(tri)), where=norm > 0)
+    flat = np.abs(tri[:, :, 2]).max(axis=1) <= GROUND_TOL
+    return flat & (up >= math.cos(math.radians(GROUND_TILT_DEG))) & _solid(tri)
+
+
+def structure_footprint(triangles: np.ndarray, height: float, floor: float = 0.0):
+    """The floor shadow of the structure between the floor and ``height``: one convex shapely
+    geometry per face.
 
     Parameters
     ----------
     triangles : (f, 3, 3) float, metres
     height : float, metres
-        Each face is clipped to ``z <= height`` and projected to the floor.
+        Each face is clipped to ``floor <= z <= height`` and projected to the floor.
+    floor : float, metres
+        Below the floor nothing is an obstacle to the base.
 
     Returns
     -------
     geometries : (m,) object array of shapely geometries (polygons, or lines / points for
-        faces seen edge-on), and ``faces`` : (m,) int, the face each comes from.
+        faces seen edge-on), and ``faces`` : (m,) int, the face each comes from; -1 for the
+        floor inside closed loops that faces crossing the floor trace on it (a solid's section).
     """
     import shapely
 
     tri = np.asarray(triangles, dtype=float)
-    # the planner drops zero-area faces and slivers (height under 1e-5 of the longest edge) when
-    # it loads a mesh: they are no obstacle there, so none here either
-    longest = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
-    area2 = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    span = float(np.linalg.norm(np.ptp(tri.reshape(-1, 3), axis=0))) if len(tri) else 0.0
-    heights = np.divide(area2, longest, out=np.zeros(len(tri)), where=longest > 0)
-    solid = (heights > 1e-9 * max(span, 1e-12)) & (heights > 1e-5 * longest)
     z = tri[:, :, 2]
-    below = (z <= height) & solid[:, None]
-    faces = np.flatnonzero(below.any(axis=1))
-    if len(faces) == 0:
-        return np.empty(0, dtype=object), faces
-    tri, z, below = tri[faces], z[faces], below[faces]
+    inside = (z >= floor) & (z <= height)
+    # the part of a face in the slab is the convex polygon of its vertices inside the slab and its
+    # edges' crossings of either plane
     coords, mask = [], []
     for a in range(3):
         b = (a + 1) % 3
         coords.append(tri[:, a, :2])
-        mask.append(below[:, a])
-        cross = below[:, a] != below[:, b]
+        mask.append(inside[:, a])
         dz = z[:, b] - z[:, a]
-        s = np.divide(height - z[:, a], dz, out=np.zeros_like(dz), where=cross)
-        coords.append(tri[:, a, :2] + s[:, None] * (tri[:, b, :2] - tri[:, a, :2]))
-        mask.append(cross)
-    coords = np.stack(coords, axis=1)  # (m, 6, 2)
-    mask = np.stack(mask, axis=1)
+        for level in (floor, height):
+            cross = (z[:, a] - level) * (z[:, b] - level) < 0
+            s = np.divide(level - z[:, a], dz, out=np.zeros_like(dz), where=cross)
+            coords.append(tri[:, a, :2] + s[:, None] * (tri[:, b, :2] - tri[:, a, :2]))
+            mask.append(cross)
+    coords = np.stack(coords, axis=1)  # (f, 9, 2)
+    mask = np.stack(mask, axis=1) & _solid(tri)[:, None]
+    faces = np.flatnonzero(mask.any(axis=1))
+    section = _floor_section(tri, z, floor)
+    if len(faces) == 0 and section is None:
+        return np.empty(0, dtype=object), faces
+    coords, mask = coords[faces], mask[faces]
     owner = np.repeat(np.arange(len(faces)), mask.sum(axis=1))
     geoms = shapely.convex_hull(shapely.multipoints(coords[mask], indices=owner))
+    if section is not None:
+        geoms, faces = np.append(geoms, section), np.append(faces, -1)
     return geoms, faces
+
+
+def _floor_section(tri, z, floor: float):
+    """The floor inside the closed loops traced by faces that cross ``z = floor`` (or None)."""
+    import shapely
+
+    lo, hi = z.min(axis=1), z.max(axis=1)
+    cut = np.flatnonzero((lo < floor) & (hi > floor))
+    if len(cut) == 0:
+        return None
+    points = []
+    for a in range(3):
+        b = (a + 1) % 3
+        za, zb = z[cut, a], z[cut, b]
+        crosses = (za < floor) != (zb < floor)
+        s = np.divide(floor - za, zb - za, out=np.full(len(cut), np.nan), where=crosses)
+        points.append(tri[cut, a, :2] + s[:, None] * (tri[cut, b, :2] - tri[cut, a, :2]))
+    points = np.stack(points, axis=1)  # (c, 3, 2), NaN for the edge that does not cross
+    # the corners split into those below the floor and the others: exactly two edges cross
+    segments = points[~np.isnan(points[:, :, 0])].reshape(-1, 2, 2)
+    # ends of neighbouring segments differ by rounding: snap them to a fine grid, then polygonize
+    extent = max(float(np.ptp(tri[:, :, :2].reshape(-1, 2), axis=0).max()), 1e-9)
+    lines = shapely.set_precision(shapely.linestrings(segments), 1e-9 * extent)
+    loops = shapely.polygonize(shapely.get_parts(shapely.union_all(lines)))
+    area = shapely.union_all(shapely.get_parts(loops))
+    return None if area.is_empty else area
 
 
 # --------------------------------------------------------------------------------------------
@@ -937,6 +1033,67 @@ def _check_mesh(p: _Plan, mesh_path, plan_dir):
         )
     t.notes.append(f"{path.name}: {len(faces)} faces, scale {p.scale:g}")
     return t.result(), vertices[faces], str(path)
+
+
+def _check_ground(p: _Plan, tri) -> tuple[CheckResult, np.ndarray | None]:
+    """The plan's ground claim recounted (:func:`floor_faces`); no point on a floor face it dropped.
+
+    Returns the result and the mask of faces that are ground (None when none were dropped).
+    """
+    if p.ground is None:
+        return _skip("ground", "the plan records no ground handling (mesh.ground)"), None
+    if tri is None:
+        return _skip("ground", "needs the mesh (see mesh)"), None
+    t = _Tally("ground")
+    claim = p.ground
+    if not claim["dropped"]:
+        t.check(claim["faces"] == 0, f"ground handling was off, yet {claim['faces']} faces dropped")
+        t.notes.append("ground handling off: every face is structure")
+        return t.result(), None
+    mask = floor_faces(tri)
+    area = (
+        0.5
+        * np.linalg.norm(
+            np.cross(tri[mask, 1] - tri[mask, 0], tri[mask, 2] - tri[mask, 0]), axis=1
+        ).sum()
+    )
+    t.check(
+        int(mask.sum()) == claim["faces"],
+        f"{int(mask.sum())} faces lie on the floor facing up, the plan says {claim['faces']}",
+    )
+    t.check(
+        abs(area - claim["area_m2"]) <= 1e-6 * max(area, 1.0),
+        f"the floor faces cover {area:.6g} m^2, the plan says {claim['area_m2']:.6g}",
+    )
+    if p.points is not None:
+        face = p.points["face"]
+        valid = (face >= 0) & (face < len(tri))
+        on = np.flatnonzero(valid & mask[np.where(valid, face, 0)])
+        t.bulk(len(face), on, lambda i: f"point {i} lies on face {face[i]}, a floor face (ground)")
+    t.notes.append(f"{int(mask.sum())} floor faces, {area:.4g} m^2")
+    return t.result(), mask
+
+
+def _check_floor(p: _Plan, tol: float) -> CheckResult:
+    """No claimed sight line passes below the floor (z = 0): both its ends lie above it."""
+    if p.vps is None or p.points is None:
+        return _skip("sees_floor", "needs valid viewpoints and points (see format)")
+    t = _Tally("sees_floor")
+    tol = max(tol, 1e-6)
+    vp, pt = _sees_pairs(p)
+    cam_z = p.vps["pos"][vp, 2]
+    pt_z = p.points["pos"][pt, 2]
+    bad = np.flatnonzero((cam_z < -tol) | (pt_z < -tol))
+
+    def describe(i: int) -> str:
+        where = f"viewpoint {vp[i]} -> point {pt[i]}"
+        if pt_z[i] < -tol:
+            return f"{where}: the point lies {-pt_z[i]:.4g} m below the floor (z = 0)"
+        return f"{where}: the camera stands {-cam_z[i]:.4g} m below the floor (z = 0)"
+
+    t.bulk(len(vp), bad, describe)
+    t.notes.append(f"tolerance {tol:.2g} m")
+    return t.result()
 
 
 def _check_unit_vectors(p: _Plan) -> CheckResult:
@@ -1130,7 +1287,7 @@ def _check_reach(p: _Plan) -> CheckResult:
     return t.result()
 
 
-def _check_base_clearance(p: _Plan, tri) -> CheckResult:
+def _check_base_clearance(p: _Plan, tri, ground=None) -> CheckResult:
     if p.bases is None or p.robot is None:
         return _skip("base_clearance", "needs valid bases and robot (see format)")
     if tri is None:
@@ -1140,7 +1297,11 @@ def _check_base_clearance(p: _Plan, tri) -> CheckResult:
     t = _Tally("base_clearance")
     r = p.robot
     xy = p.bases["pos"]
-    geoms, faces = structure_footprint(tri, r.body_height)
+    keep = np.arange(len(tri)) if ground is None else np.flatnonzero(~ground)
+    geoms, faces = structure_footprint(tri[keep], r.body_height)
+    faces = keep[faces]
+    if ground is not None:
+        t.notes.append(f"{int(ground.sum())} floor faces (ground) are no obstacle")
     if len(geoms) == 0:
         t.n_checked += len(xy)
         t.notes.append(f"no part of the structure lies below body_height {r.body_height:g} m")
@@ -1310,7 +1471,7 @@ def check_plan(
     Raises
     ------
     PlanFormatError
-        The file is unreadable or not JSON, or the document is not an ``optcover.plan/1`` plan
+        The file is unreadable or not JSON, or the document is not an optcover plan
         (not an object, no ``format`` key, another format). Everything else is a failed check.
     """
     if isinstance(plan, (str, Path)):
@@ -1328,14 +1489,16 @@ def check_plan(
     if tri is not None:
         extent = tri.reshape(-1, 3)
         tol = REL_LENGTH_TOL * float(np.linalg.norm(extent.max(axis=0) - extent.min(axis=0)))
+    results["ground"], ground = _check_ground(parsed, tri)
     results["unit_vectors"] = _check_unit_vectors(parsed)
     results["points_on_faces"] = _check_points_on_faces(parsed, tri, tol)
     for r in _check_visibility(parsed, tri, tol):
         results[r.name] = r
+    results["sees_floor"] = _check_floor(parsed, tol)
     results["coverage"] = _check_coverage(parsed)
     results["base_refs"] = _check_base_refs(parsed)
     results["reach"] = _check_reach(parsed)
-    results["base_clearance"] = _check_base_clearance(parsed, tri)
+    results["base_clearance"] = _check_base_clearance(parsed, tri, ground)
     results["ik_claims"] = _check_ik_claims(parsed)
     results["ik_fk"] = _check_ik_fk(parsed, plan_dir)
     checks = tuple(results[n] for n in CHECK_NAMES)

@@ -65,6 +65,10 @@ def _add_plan_options(p: argparse.ArgumentParser) -> None:
         "--no-verify", action="store_true",
         help="skip IK and collision checks (the plan then says its viewpoints are unverified)",
     )  # fmt: skip
+    p.add_argument(
+        "--keep-ground", action="store_true",
+        help="keep faces on the floor plane facing up as structure (default: dropped as ground)",
+    )  # fmt: skip
     g = p.add_argument_group("options (defaults: optcover config --print-defaults)")
     for flag, key, kind, help_text in FLAGS:
         g.add_argument(flag, dest=key.replace(".", "__"), type=kind, default=None, help=help_text)
@@ -85,6 +89,8 @@ def _options(args) -> tuple[cfg.PlannerOptions, str | None, float]:
         options = cfg.replace(options, robot=cfg.replace(derived, spec=str(spec.source)))
     if args.no_verify:
         options = cfg.replace(options, verify=False)
+    if args.keep_ground:
+        options = cfg.replace(options, ground=False)
     mesh = args.mesh if args.mesh is not None else run.get("mesh")
     scale = run.get("scale", 1.0)
     top, sensor, robot = {}, {}, {}

@@ -115,6 +115,10 @@ class PlannerOptions:
     verify : bool
         Verify every viewpoint with the robot model (Pinocchio IK, fcl collision) and repair the
         plan until all are verified. Off: the plan says its viewpoints are not verified.
+    ground : bool
+        Recognise faces lying on the floor plane facing up as a scanned ground and drop them from
+        the structure and from the points to cover (reported in the plan's ``mesh.ground``). Off
+        (``--keep-ground``): every face is structure.
     """
 
     sensor: SensorModel = field(default_factory=SensorModel)
@@ -132,6 +136,7 @@ class PlannerOptions:
     max_candidates: int | None = None
     time_limit: float | None = 60.0
     verify: bool = True
+    ground: bool = True
 
 
 #: Largest accepted value of each count option: beyond these a run exhausts memory or never ends.
@@ -242,6 +247,8 @@ def validate_options(options: PlannerOptions) -> None:
         _positive("time_limit", options.time_limit)
     if not isinstance(options.verify, (bool, np.bool_)):
         raise ConfigError(f"verify must be true or false, got {options.verify!r}")
+    if not isinstance(options.ground, (bool, np.bool_)):
+        raise ConfigError(f"ground must be true or false, got {options.ground!r}")
     if not _is_int(options.seed) or options.seed < 0:
         raise ConfigError(f"seed must be a non-negative integer, got {options.seed!r}")
 

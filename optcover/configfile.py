@@ -31,6 +31,7 @@ HELP = {
     "max_candidates": "cap on the candidate pool",
     "time_limit": "set-cover solver time limit (s)",
     "verify": "verify every viewpoint by IK and collision checks with the robot model",
+    "ground": "drop faces lying on the floor plane facing up (a scanned ground) from the structure",
     "d_min": "closest viewing distance (m)",
     "d_max": "farthest viewing distance (m)",
     "incidence_deg": "largest angle between a surface normal and the view ray (deg)",

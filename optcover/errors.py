@@ -28,7 +28,7 @@ class SolverError(OptcoverError):
 
 
 class PlanFormatError(OptcoverError):
-    """A plan file does not follow the ``optcover.plan/1`` format."""
+    """A plan file does not follow the ``optcover.plan`` format (see :mod:`optcover.plan`)."""
 
 
 def unknown_option(kind: str, name: object, valid) -> ConfigError:

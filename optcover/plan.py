@@ -1,11 +1,15 @@
-"""The result of a planning run and its JSON form, ``plan.json`` (format ``optcover.plan/1``).
+"""The result of a planning run and its JSON form, ``plan.json`` (format ``optcover.plan/2``).
 
 Keys and what they mean (a contract other tools re-check; units metres, angles in degrees unless a key
 says radians):
 
 - ``mesh``: ``path`` (absolute; null for an in-memory mesh), ``n_faces`` (faces as trimesh loads the
   file), ``sha256`` of the file's bytes (null for an in-memory mesh), ``scale`` applied to its
-  vertices, ``watertight``.
+  vertices, ``watertight`` (of the structure planned: above the floor, without its ground),
+  ``ground`` (faces on the floor plane facing up, dropped as a scanned ground: ``dropped`` (whether
+  ground handling was on, option ``ground``), ``faces``, ``area_m2``) and ``below_floor`` (the mesh
+  clipped at the floor z = 0: ``faces`` cut or removed, ``area_m2`` removed; nothing below the floor
+  is seen).
 - ``sensor``: ``d_min``, ``d_max``, ``incidence_deg``, ``fov_deg`` (full apex angle of the view cone).
 - ``robot``: ``radius``, ``arm_reach``, ``arm_base_height``, ``body_height`` (the geometry every check
   uses), ``urdf``, ``camera_frame``, ``optical_axis``, ``spec`` (robot config TOML).
@@ -14,10 +18,10 @@ says radians):
   round), ``gap``, ``solver``, ``time_s``, ``n_candidates`` (the pool, including candidates the repair
   loop added) and ``n_candidates_allowed`` (those not dropped).
 - ``points``: ``positions``, ``normals`` (unit), ``face`` (face index as trimesh loads the file),
-  ``area`` (m^2 each point stands for).
+  ``area`` (m^2 each point stands for); packed arrays (see below).
 - ``viewpoints``, in execution order: ``position``, ``direction`` (unit optical axis), ``base`` (index
   into ``bases``), ``sees`` (every point visible from it under the sensor model, not only those it
-  newly covers), ``seed_point`` (the point whose view cone it was sampled in), ``candidate`` (its row
+  newly covers; a packed array), ``seed_point`` (the point whose view cone it was sampled in), ``candidate`` (its row
   in the visibility matrix), and when verified ``ik``: ``ok``, ``q`` (configuration of the model
   ``pinocchio.buildModelFromUrdf(urdf)`` builds), ``position_error_m``, ``angle_error_deg`` (by forward
   kinematics), ``collision_free``.
@@ -28,16 +32,27 @@ says radians):
 - ``route``: ``order`` (base indices), ``path`` (floor polyline through the bases), ``length_m``,
   ``legs`` (``from``, ``to``, ``length_m``, ``path`` between consecutive bases), ``complete``.
 - ``coverage``: ``n_points``, ``covered`` (points seen by at least one viewpoint), ``uncoverable``
-  (indices of the points no viewpoint sees), ``uncoverable_reason`` (one string per uncoverable point),
-  ``area_fraction`` (covered area / total area).
+  (indices of the points no viewpoint sees; a packed array), ``uncoverable_reason`` (one reason per
+  uncoverable point, as ``{"values": [distinct strings], "codes": packed int32 array}``: point
+  ``uncoverable[i]``'s reason is ``values[codes[i]]``), ``area_fraction`` (covered area / total area).
 - ``verification``: ``ik`` and ``collision`` (whether viewpoints were verified by the robot model),
   ``verified``, ``rounds``, ``dropped_candidates``, ``dropped_reasons``, ``ik_checks``.
 - ``timings_s``: seconds per stage; ``options``: the full effective configuration; ``stats``: pool
   and base counts; ``linkage``: the complete-linkage matrix (scipy) of the last clustering.
+
+Packed arrays (format 2). Per-point data would make most of a large plan's JSON, so each of
+``points.positions``, ``points.normals``, ``points.face``, ``points.area``, ``coverage.uncoverable``
+and ``viewpoints[i].sees`` is an object ``{"dtype": "<f8", "shape": [n, 3], "base64": "..."}``: the
+array's bytes in C order, little-endian, base64-encoded (``numpy.frombuffer(base64.b64decode(s),
+dtype).reshape(shape)`` reads it). Positions and areas are float64 (``<f8``), normals float32
+(``<f4``: unit vectors to 1e-7), indices int32 (``<i4``). A reader accepts a plain JSON list in the
+place of any packed array, and ``uncoverable_reason`` as a list of strings: that is format
+``optcover.plan/1``, which :meth:`Plan.load`, :func:`plan_view` and ``optcover check`` still read.
 """
 
 from __future__ import annotations
 
+import base64
 import json
 import os
 import tempfile
@@ -48,7 +63,155 @@ import numpy as np
 
 from .errors import PlanFormatError
 
-FORMAT = "optcover.plan/1"
+FORMAT = "optcover.plan/2"
+#: Formats :meth:`Plan.load` and ``optcover check`` read.
+FORMATS = ("optcover.plan/1", FORMAT)
+
+#: dtype of each packed array, by (section, key); see the module docstring.
+PACKED = {
+    ("points", "positions"): "<f8",
+    ("points", "normals"): "<f4",
+    ("points", "face"): "<i4",
+    ("points", "area"): "<f8",
+    ("coverage", "uncoverable"): "<i4",
+    ("viewpoints", "sees"): "<i4",
+}
+#: Trailing shape of each packed points array (one row per point).
+_TAIL = {"positions": (3,), "normals": (3,), "face": (), "area": ()}
+
+
+def pack(array, dtype: str) -> dict:
+    """A packed array: ``{"dtype", "shape", "base64"}`` (see the module docstring).
+
+    Parameters
+    ----------
+    array : array_like
+    dtype : str
+        Little-endian numpy dtype, e.g. ``"<f8"``, ``"<f4"``, ``"<i4"``.
+    """
+    src = np.asarray(array)
+    a = np.ascontiguousarray(src, dtype=np.dtype(dtype))
+    if a.dtype.kind == "i" and src.size and not np.array_equal(a, src):
+        raise OverflowError(f"values do not fit {dtype}")
+    return {"dtype": dtype, "shape": list(a.shape), "base64": base64.b64encode(a).decode("ascii")}
+
+
+def unpack(value, kind: str | None = None) -> np.ndarray:
+    """The numpy array of a packed array or a plain (nested) list.
+
+    Parameters
+    ----------
+    value : dict or list
+    kind : {"f", "i"} or None
+        Required kind: float or integer (a list of booleans is neither).
+
+    Raises
+    ------
+    PlanFormatError
+        Not a list nor a well-formed packed array, or not of the required kind.
+    """
+    if isinstance(value, dict):
+        try:
+            dtype = np.dtype(value["dtype"])
+            shape = tuple(int(n) for n in value["shape"])
+            raw = base64.b64decode(value["base64"], validate=True)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise PlanFormatError(f"malformed packed array ({exc})") from None
+        if dtype.kind not in "fiu" or dtype.byteorder == ">" or any(n < 0 for n in shape):
+            raise PlanFormatError(f"packed array of unsupported dtype {value['dtype']!r}")
+        if len(raw) != dtype.itemsize * int(np.prod(shape, dtype=np.int64)):
+            raise PlanFormatError(
+                f"packed array holds {len(raw)} bytes, not {shape} of {dtype.str}"
+            )
+        array = np.frombuffer(raw, dtype=dtype).reshape(shape)
+    elif isinstance(value, (list, tuple, np.ndarray)):
+        try:
+            array = np.asarray(value)
+        except ValueError as exc:  # ragged
+            raise PlanFormatError(f"not a regular array ({exc})") from None
+        if array.size == 0:
+            array = array.astype(float if kind == "f" else np.int64)
+    else:
+        raise PlanFormatError(f"expected an array, got {type(value).__name__}")
+    if kind == "f" and array.dtype.kind not in "fiu":
+        raise PlanFormatError(f"expected numbers, got {array.dtype}")
+    if kind == "i" and array.dtype.kind not in "iu":
+        raise PlanFormatError(f"expected integers, got {array.dtype}")
+    return array.astype(float) if kind == "f" else array.astype(np.int64) if kind == "i" else array
+
+
+def unpack_reasons(value, n: int) -> list[str]:
+    """``coverage.uncoverable_reason`` as one string per uncoverable point (both formats).
+
+    Raises
+    ------
+    PlanFormatError
+        Not a list of ``n`` strings nor ``{"values", "codes"}`` with ``n`` codes in range.
+    """
+    if isinstance(value, dict):
+        values, codes = value.get("values"), value.get("codes")
+        if not isinstance(values, list) or not all(isinstance(v, str) for v in values):
+            raise PlanFormatError("uncoverable_reason.values must be a list of strings")
+        codes = unpack(codes, "i") if codes is not None else None
+        if codes is None or codes.ndim != 1 or len(codes) != n:
+            raise PlanFormatError(f"uncoverable_reason.codes must hold {n} indices")
+        if len(codes) and (codes.min() < 0 or codes.max() >= len(values)):
+            raise PlanFormatError("uncoverable_reason.codes index past its values")
+        return [values[c] for c in codes.tolist()]
+    if not isinstance(value, list) or len(value) != n or not all(isinstance(v, str) for v in value):
+        raise PlanFormatError(f"uncoverable_reason must be {n} strings")
+    return list(value)
+
+
+def pack_reasons(reasons) -> dict:
+    """One string per point as ``{"values": distinct strings, "codes": packed int32}``."""
+    values = list(dict.fromkeys(reasons))
+    index = {v: k for k, v in enumerate(values)}
+    return {"values": values, "codes": pack([index[r] for r in reasons], "<i4")}
+
+
+def plan_view(plan) -> dict:
+    """A plan's dict form for reading: per-point data as numpy arrays (both formats).
+
+    Parameters
+    ----------
+    plan : Plan or dict
+        A plan, or the ``to_dict()`` / JSON form of either format.
+
+    Returns
+    -------
+    dict
+        The keys of the JSON form; ``points`` arrays, ``coverage["uncoverable"]`` and each
+        viewpoint's ``sees`` as numpy arrays, ``uncoverable_reason`` as a list of strings. Shares
+        what it does not convert with ``plan``: do not modify it.
+
+    Raises
+    ------
+    PlanFormatError
+        ``plan`` is neither a plan nor a dict, or holds a malformed packed array.
+    """
+    if isinstance(plan, Plan):
+        return plan.view()
+    if not isinstance(plan, dict):
+        raise PlanFormatError(f"expected a Plan or its dict, got {type(plan).__name__}")
+    out = dict(plan)
+    if isinstance(plan.get("points"), dict):
+        kinds = {"face": "i"}
+        out["points"] = {
+            k: unpack(v, kinds.get(k, "f")) if k in _TAIL else v for k, v in plan["points"].items()
+        }
+    if isinstance(plan.get("viewpoints"), list):
+        out["viewpoints"] = [
+            {**v, "sees": unpack(v["sees"], "i")} if isinstance(v, dict) and "sees" in v else v
+            for v in plan["viewpoints"]
+        ]
+    cov = plan.get("coverage")
+    if isinstance(cov, dict) and "uncoverable" in cov:
+        out["coverage"] = dict(cov, uncoverable=unpack(cov["uncoverable"], "i"))
+        if "uncoverable_reason" in cov:
+            n = len(out["coverage"]["uncoverable"])
+            out["coverage"]["uncoverable_reason"] = unpack_reasons(cov["uncoverable_reason"], n)
+    return out
 
 
 @dataclass(frozen=True)
@@ -105,8 +268,9 @@ class Plan:
         n = self.coverage["n_points"]
         return self.coverage["covered"] / n if n else 1.0
 
-    def to_dict(self) -> dict:
-        out = {
+    def view(self) -> dict:
+        """The dict form with arrays as they are (no copies, no packing): for reading only."""
+        return {
             "format": FORMAT,
             "units": "m",
             "mesh": self.mesh,
@@ -121,7 +285,7 @@ class Plan:
                     "position": list(v.position),
                     "direction": list(v.direction),
                     "base": v.base,
-                    "sees": list(v.sees),
+                    "sees": np.asarray(v.sees, dtype=np.int64),
                     "seed_point": v.seed_point,
                     **v.extra,
                 }
@@ -142,29 +306,52 @@ class Plan:
             "options": self.options,
             **self.extra,
         }
+
+    def to_dict(self, compact: bool = False) -> dict:
+        """The JSON form (plain Python): with ``compact``, per-point arrays packed as
+        :meth:`save` writes them; else plain lists (which format-2 readers accept too)."""
+        out = self.view()
+        if compact:
+            out["points"] = {
+                k: pack(v, PACKED[("points", k)]) if ("points", k) in PACKED else v
+                for k, v in out["points"].items()
+            }
+            out["viewpoints"] = [
+                {**v, "sees": pack(v["sees"], PACKED[("viewpoints", "sees")])}
+                for v in out["viewpoints"]
+            ]
+            cov = dict(out["coverage"])
+            if "uncoverable" in cov:
+                cov["uncoverable"] = pack(cov["uncoverable"], PACKED[("coverage", "uncoverable")])
+            if "uncoverable_reason" in cov:
+                cov["uncoverable_reason"] = pack_reasons(cov["uncoverable_reason"])
+            out["coverage"] = cov
         return _plain(out)
 
-    def to_json(self, indent: int | None = 1) -> str:
-        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
+    def to_json(self, indent: int | None = 1, compact: bool = True) -> str:
+        return json.dumps(self.to_dict(compact=compact), indent=indent, allow_nan=False)
 
     def save(self, path: str | Path) -> Path:
-        """Write ``plan.json`` atomically (temporary file, then rename)."""
+        """Write ``plan.json`` atomically (temporary file, then rename), per-point data packed."""
         return write_atomic(path, self.to_json())
 
     @classmethod
     def from_dict(cls, data: dict) -> Plan:
-        if not isinstance(data, dict) or data.get("format") != FORMAT:
-            raise PlanFormatError(f"not an {FORMAT} plan")
+        """A plan from its dict form, of either format (:data:`FORMATS`)."""
+        if not isinstance(data, dict) or data.get("format") not in FORMATS:
+            raise PlanFormatError(f"not an optcover plan (formats {', '.join(FORMATS)})")
         known = {
             "format", "units", "mesh", "sensor", "robot", "strategy", "seed", "cover", "points",
             "viewpoints", "bases", "coverage", "timings_s", "options",
         }  # fmt: skip
         try:
+            data = plan_view(data)
             vkeys = {"position", "direction", "base", "sees", "seed_point"}
             bkeys = {"position", "yaw", "viewpoints", "margin"}
             viewpoints = tuple(
                 Viewpoint(
-                    tuple(v["position"]), tuple(v["direction"]), int(v["base"]), tuple(v["sees"]),
+                    tuple(v["position"]), tuple(v["direction"]), int(v["base"]),
+                    tuple(np.asarray(v["sees"]).tolist()),
                     int(v.get("seed_point", -1)), {k: x for k, x in v.items() if k not in vkeys},
                 )
                 for v in data["viewpoints"]
@@ -184,8 +371,10 @@ class Plan:
                 options=data.get("options", {}),
                 extra={k: x for k, x in data.items() if k not in known},
             )  # fmt: skip
+        except PlanFormatError as exc:
+            raise PlanFormatError(f"malformed {data.get('format')} plan: {exc}") from None
         except (KeyError, TypeError, ValueError) as exc:
-            raise PlanFormatError(f"malformed {FORMAT} plan: {exc!r}") from None
+            raise PlanFormatError(f"malformed {data.get('format')} plan: {exc!r}") from None
 
     @classmethod
     def load(cls, path: str | Path) -> Plan:

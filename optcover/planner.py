@@ -103,10 +103,8 @@ def build_problem(
     t0 = time.perf_counter()
     if source is None:
         source = default_mesh_path()
-    if isinstance(source, (str, Path)):
-        surface = load_surface(source, scale=scale, max_edge=options.max_edge)
-    else:
-        surface = load_surface(mesh=source, scale=scale, max_edge=options.max_edge)
+    where = {"path": source} if isinstance(source, (str, Path)) else {"mesh": source}
+    surface = load_surface(**where, scale=scale, max_edge=options.max_edge, ground=options.ground)
     _check_size(surface, options)
     timings["load"] = time.perf_counter() - t0
     rng = np.random.default_rng(options.seed)
@@ -739,6 +737,8 @@ def _assemble(
             "sha256": surface.sha256,
             "scale": surface.scale,
             "watertight": bool(surface.mesh.is_watertight),
+            "ground": surface.ground,
+            "below_floor": surface.below_floor,
         },
         sensor=cfg.to_dict(options.sensor),
         robot=robot,

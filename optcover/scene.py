@@ -6,6 +6,8 @@
 - ``structure``: the mesh, one colour per face from its coverage count (how many viewpoints see its
   points, the smallest over the face's points): 0 red, 1 yellow, 2 and more greens getting darker;
   grey for a face without inspection points. Vertices are unshared so that colours stay per face.
+  A mesh of more than :data:`MAX_DRAWN_FACES` faces is drawn decimated (:mod:`optcover.decimate`:
+  a drawn face shows the smallest count of the faces it stands for); the plan is not.
 - ``frustum_{i}``: viewpoint ``i`` as a pyramid, apex at the camera, opening along its direction over
   the sensor's field of view, :data:`FRUSTUM_LENGTH` long, in the colour of its base.
 - ``base_{k}``: base ``k`` as a flat disc of the robot's radius on the floor; ``heading_{k}``: a white
@@ -17,7 +19,8 @@
 
 :func:`write_scene` writes the GLB with glTF's y-up convention (the scene is rotated about x by -90
 degrees: plan z becomes glTF y) and the HTML viewer of ``trimesh.viewer.notebook.scene_to_html``,
-which embeds three.js and the GLB as base64 and fetches nothing.
+which embeds three.js and the GLB as base64 and fetches nothing, with a legend of the colours
+(:func:`legend_html`, an element ``#optcover-legend`` over the view).
 """
 
 from __future__ import annotations
@@ -29,9 +32,12 @@ from pathlib import Path
 import numpy as np
 
 from .errors import MeshError, OptcoverError, PlanFormatError
-from .plan import write_atomic
+from .plan import plan_view, write_atomic
 
 log = logging.getLogger(__name__)
+
+MAX_DRAWN_FACES = 150_000
+"""Most faces of the structure the scene draws (about 13 MB of GLB)."""
 
 FRUSTUM_LENGTH = 0.12
 """Length of a viewpoint's pyramid along its optical axis, metres."""
@@ -222,7 +228,7 @@ def frustum(apex, direction, length: float = FRUSTUM_LENGTH, fov_deg: float = 60
     return mesh
 
 
-def build_scene(plan, mesh, face_index=None):
+def build_scene(plan, mesh, face_index=None, max_faces: int = MAX_DRAWN_FACES):
     """The plan as a 3-D scene (see the module docstring for its contents and names).
 
     Parameters
@@ -233,6 +239,8 @@ def build_scene(plan, mesh, face_index=None):
         The structure as the planner used it (scaled, metres).
     face_index : (n_points,) int, optional
         Face of ``mesh`` each inspection point lies on (default ``plan["points"]["face"]``).
+    max_faces : int
+        Most faces of the structure to draw (a larger mesh is decimated for drawing).
 
     Returns
     -------
@@ -262,7 +270,7 @@ def build_scene(plan, mesh, face_index=None):
 
     scene = trimesh.Scene()
     scene.metadata["optcover"] = {"frame": "plan, z up, metres"}
-    scene.add_geometry(_structure(d, mesh, face_index), geom_name="structure")
+    scene.add_geometry(_structure(d, mesh, face_index, max_faces), geom_name="structure")
 
     for i, v in enumerate(viewpoints):
         f = frustum(v["position"], v["direction"], FRUSTUM_LENGTH, fov)
@@ -288,7 +296,8 @@ def build_scene(plan, mesh, face_index=None):
         scene.add_geometry(links, geom_name="links")
 
     route = d.get("route") or {}
-    path = np.asarray(route.get("path") or [], dtype=float)
+    path = route.get("path")
+    path = np.asarray(path if path is not None else [], dtype=float)
     if path.ndim == 2 and len(path) >= 2 and path.shape[1] >= 2:
         # process=False keeps the polyline as given (load_path would merge and reorder vertices)
         line = trimesh.path.Path3D(
@@ -333,13 +342,13 @@ def write_scene(plan, mesh, out_dir, face_index=None) -> tuple[Path, Path]:
     -----
     The GLB is :func:`gltf_ready`: y up as glTF requires (plan z is glTF y), matte materials, linear
     vertex colours. The HTML is :func:`scene_html`: trimesh's three.js viewer with the GLB inlined as
-    base64; it opens from disk without a server or network.
+    base64 and the legend of :func:`legend_html`; it opens from disk without a server or network.
     """
     scene = build_scene(plan, mesh, face_index=face_index)
     out_dir = Path(out_dir)
     yup = gltf_ready(scene)
     glb = yup.export(file_type="glb")
-    html = scene_html(yup)
+    html = scene_html(yup, glb=glb, legend=legend_html(plan_view(plan), scene))
     glb_path = write_atomic(out_dir / "scene.glb", glb)
     html_path = write_atomic(out_dir / "scene.html", html)
     log.info("scene: %s (%d bytes), %s (%d bytes)", glb_path, len(glb), html_path, len(html))
@@ -411,7 +420,7 @@ def srgb_to_linear(colors) -> np.ndarray:
     return out
 
 
-def scene_html(scene) -> str:
+def scene_html(scene, glb: bytes | None = None, legend: str = "") -> str:
     """Self-contained HTML viewer of a y-up scene (:func:`gltf_ready`): three.js and GLB inlined.
 
     trimesh's viewer, changed in four places when its template has the expected text (else a
@@ -424,6 +433,10 @@ def scene_html(scene) -> str:
     Parameters
     ----------
     scene : trimesh.Scene
+    glb : bytes, optional
+        The scene already exported as GLB (saves exporting it again).
+    legend : str
+        HTML put at the end of the page's body (:func:`legend_html`).
 
     Returns
     -------
@@ -434,9 +447,7 @@ def scene_html(scene) -> str:
     OptcoverError
         If the page would load anything from the network (it never has with trimesh 4-5).
     """
-    from trimesh.viewer.notebook import scene_to_html
-
-    html = scene_to_html(scene)
+    html = _viewer(scene, glb)
     target = scene.metadata.get("optcover", {}).get("camera_target")
     edits = [
         (
@@ -465,10 +476,109 @@ def scene_html(scene) -> str:
             html = html.replace(marker, extra[1:], 1)
         else:
             html = html.replace(marker, marker + extra, 1)
+    if legend:
+        html = (
+            html.replace("</body>", legend + "</body>", 1) if "</body>" in html else html + legend
+        )
     remote = remote_references(html)
     if remote:
         raise OptcoverError(f"the HTML viewer would fetch remote resources: {remote[:3]}")
     return html
+
+
+def _viewer(scene, glb: bytes | None) -> str:
+    """trimesh's viewer page of ``scene`` (``scene_to_html``), with ``glb`` when given."""
+    import base64
+
+    from trimesh import resources, util
+    from trimesh.viewer.notebook import scene_to_html
+
+    if glb is None:
+        return scene_to_html(scene)
+    try:  # what scene_to_html does, without exporting the GLB a second time
+        template = util.decompress(resources.get_bytes("templates/viewer.zip"), file_type="zip")
+        page = template["viewer.html.template"].read().decode("utf-8")
+    except (KeyError, OSError, ValueError) as exc:
+        log.info("trimesh's viewer template not found (%s): exporting the scene again", exc)
+        return scene_to_html(scene)
+    return page.replace("$B64GLTF", base64.b64encode(glb).decode("ascii"))
+
+
+def legend_html(plan, scene) -> str:
+    """The legend of the scene's colours, as an HTML element ``#optcover-legend`` over the view.
+
+    Coverage counts (:data:`COVERAGE_COLORS`, :data:`NO_POINT_COLOR`) with how many drawn faces
+    have each, one swatch per base (:func:`base_color`) with its number and viewpoint count, the
+    route and the floor grid, and how many of the mesh's faces are drawn.
+
+    Parameters
+    ----------
+    plan : dict
+        The plan's dict form (:func:`optcover.plan.plan_view`).
+    scene : trimesh.Scene
+        From :func:`build_scene` (its ``structure`` says what was drawn).
+
+    Returns
+    -------
+    str
+    """
+    from html import escape
+
+    meta = scene.geometry["structure"].metadata if "structure" in scene.geometry else {}
+    colors = scene.geometry["structure"].visual.face_colors if "structure" in scene.geometry else []
+    drawn = np.asarray(colors, dtype=np.uint8)[:, :3] if len(colors) else np.zeros((0, 3), np.uint8)
+
+    def swatch(rgb, kind: str, label: str, title: str = "") -> str:
+        hexa = "#" + "".join(f"{int(c):02x}" for c in rgb[:3])
+        tip = f' title="{escape(title)}"' if title else ""
+        return (
+            f'<div class="ocl-row" data-legend="{kind}"{tip}><span class="ocl-sw" '
+            f'style="background:{hexa}"></span>{escape(label)}</div>'
+        )
+
+    def n_drawn(rgb) -> int:
+        return int(np.all(drawn == np.asarray(rgb[:3], dtype=np.uint8), axis=1).sum())
+
+    rows = ['<div class="ocl-head">Structure: viewpoints that see a face</div>']
+    names = ["0: not seen", "1", "2", "3", "4", f"{len(COVERAGE_COLORS) - 1} or more"]
+    for k, (rgb, name) in enumerate(zip(COVERAGE_COLORS, names)):
+        rows.append(swatch(rgb, f"coverage-{k}", f"{name} ({n_drawn(rgb)} faces)"))
+    rows.append(
+        swatch(
+            NO_POINT_COLOR, "no-points", f"no inspection point ({n_drawn(NO_POINT_COLOR)} faces)"
+        )
+    )
+    bases = plan.get("bases") or []
+    rows.append(
+        f'<div class="ocl-head">Bases ({len(bases)}): disc on the floor, white bar its heading; '
+        "camera frusta and links in their base's colour</div>"
+    )
+    cells = []
+    for k, b in enumerate(bases):
+        n = len(b.get("viewpoints", []))
+        hexa = "#" + "".join(f"{int(c):02x}" for c in base_color(k))
+        cells.append(
+            f'<span class="ocl-base" data-base="{k}" title="base {k}: {n} viewpoints">'
+            f'<span class="ocl-sw" style="background:{hexa}"></span>{k}</span>'
+        )
+    rows.append(f'<div class="ocl-bases">{"".join(cells)}</div>')
+    rows.append(swatch((40, 40, 40), "route", "route between the bases"))
+    rows.append(swatch((190, 190, 190), "grid", "floor grid, 1 m"))
+    if meta.get("faces_in_mesh", 0) > meta.get("faces_drawn", 0):
+        rows.append(
+            f'<div class="ocl-note">{meta["faces_drawn"]} of {meta["faces_in_mesh"]} faces drawn '
+            "(decimated for display: a drawn face shows its least-seen part)</div>"
+        )
+    style = (
+        "<style>#optcover-legend{position:fixed;top:10px;left:10px;z-index:10;max-width:330px;"
+        "max-height:calc(100% - 40px);overflow:auto;background:rgba(255,255,255,.93);"
+        "border:1px solid #999;border-radius:4px;padding:6px 9px;font:12px/1.45 sans-serif;"
+        "color:#222}#optcover-legend .ocl-head{font-weight:bold;margin-top:4px}"
+        ".ocl-sw{display:inline-block;width:14px;height:11px;margin-right:5px;"
+        "border:1px solid #555;vertical-align:-1px}.ocl-base{display:inline-block;margin-right:7px;"
+        "white-space:nowrap}.ocl-note{margin-top:4px;color:#555}</style>"
+    )
+    return f'{style}<div id="optcover-legend">{"".join(rows)}</div>'
 
 
 _REMOTE = re.compile(
@@ -497,9 +607,7 @@ def remote_references(html: str) -> list[str]:
 
 
 def _as_dict(plan) -> dict:
-    d = plan.to_dict() if hasattr(plan, "to_dict") else plan
-    if not isinstance(d, dict):
-        raise PlanFormatError(f"expected a Plan or its dict, got {type(plan).__name__}")
+    d = plan_view(plan)
     for key in ("points", "viewpoints", "bases", "robot"):
         if key not in d:
             raise PlanFormatError(f"plan has no {key!r}")
@@ -533,11 +641,15 @@ def _face_index(d, n_faces: int, face_index=None) -> np.ndarray:
     return faces
 
 
-def _structure(d, mesh, face_index):
+def _structure(d, mesh, face_index, max_faces: int):
     import trimesh
 
-    tris = np.asarray(mesh.triangles, dtype=float)
-    counts = face_coverage(d, len(tris), face_index)
+    from .decimate import aggregate_min, decimate
+
+    counts = face_coverage(d, len(mesh.faces), face_index)
+    drawn = decimate(mesh.vertices, mesh.faces, max_faces)
+    counts = aggregate_min(drawn, counts)
+    tris = drawn.vertices[drawn.faces]
     n = len(tris)
     out = trimesh.Trimesh(
         vertices=tris.reshape(-1, 3),
@@ -549,6 +661,8 @@ def _structure(d, mesh, face_index):
         coverage_colors={"0": "red", "1": "yellow", "2+": "greens, darker with more views"},
         faces_unseen=int((counts == 0).sum()),
         faces_without_points=int((counts < 0).sum()),
+        faces_drawn=n,
+        faces_in_mesh=len(mesh.faces),
     )
     return out
 

@@ -6,7 +6,9 @@ A point ``p`` with unit normal ``n`` is seen from a camera at ``c`` looking alon
 - the angle between ``u`` and ``p - c`` is at most ``fov / 2``,
 - the angle between ``n`` and ``c - p`` is at most the incidence angle, and
 - the segment ``c -> p`` crosses no face before it reaches ``p``: a ray cast from ``c`` towards ``p``
-  (Embree) first hits the mesh at distance ``t >= d - tol``.
+  (Embree) first hits the mesh at distance ``t >= d - tol``, and
+- it does not pass below the floor: the floor (z = 0) is opaque, so both ends lie at z >= 0 (within
+  :data:`optcover.surface.FLOOR_EPS`); the segment between them then stays above it.
 
 Distances are compared, never face ids (a ray through an edge hits the neighbour face), and rays start
 at the camera, never on the surface (no self-hits). This is the hot path: the geometric tests are
@@ -23,6 +25,7 @@ from scipy import sparse
 
 from .config import SensorModel
 from .errors import ConfigError
+from .surface import FLOOR_EPS
 
 log = logging.getLogger(__name__)
 
@@ -87,6 +90,8 @@ class RayCaster:
     def unoccluded(self, origins, targets) -> np.ndarray:
         """Whether each segment ``origins[i] -> targets[i]`` reaches its target unblocked.
 
+        Blocked by a face of the mesh before the target, or by the floor (an end below z = 0).
+
         Parameters
         ----------
         origins, targets : (k, 3) float, metres
@@ -122,6 +127,7 @@ class RayCaster:
         visible = np.zeros(len(origins), dtype=bool)
         # a miss cannot happen for a target inside a face it looks at: treat it as not visible
         visible[ok] = t >= dist[ok] - self.tol
+        visible &= (origins[:, 2] >= -FLOOR_EPS) & (targets[:, 2] >= -FLOOR_EPS)  # opaque floor
         return visible
 
 

@@ -4,6 +4,10 @@
 - :func:`plot_top`: top-down view like the report's Figure 5: footprint, free-space samples, viewpoints
   and their base in one colour per base, the arm reach as a circle around each base.
 - :func:`plot_dendrogram`: the complete-linkage dendrogram (report Figure 6) with the cut at 2 x reach.
+
+A picture draws at most :data:`MAX_DRAWN_FACES` faces of the structure (:mod:`optcover.decimate`; a
+drawn face shows the least coverage of the faces it stands for), and each kind of mark in one
+collection, so a picture costs about the same whatever the mesh.
 """
 
 from __future__ import annotations
@@ -12,14 +16,21 @@ from pathlib import Path
 
 import numpy as np
 
+from .decimate import aggregate_min, decimate
+from .plan import plan_view
 
-def _pyplot():
-    import matplotlib
+#: Most faces of the structure a picture draws.
+MAX_DRAWN_FACES = 12_000
 
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
 
-    return plt
+def _figure(width: float, height: float, margins=(0.08, 0.08, 0.98, 0.93)):
+    """A matplotlib figure without pyplot (no display, no global state), fixed margins."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height))
+    left, bottom, right, top = margins
+    fig.subplots_adjust(left=left, bottom=bottom, right=right, top=top)
+    return fig
 
 
 def _colors(n: int):
@@ -34,23 +45,22 @@ def plot_3d(plan, mesh, path: str | Path, face_index=None) -> Path:
 
     ``face_index`` gives the face of ``mesh`` each point lies on (default: the plan's ``face``).
     """
-    plt = _pyplot()
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    d = plan.to_dict() if hasattr(plan, "to_dict") else plan
-    fig = plt.figure(figsize=(9, 7))
+    from .scene import face_coverage
+
+    d = plan_view(plan)
+    fig = _figure(9, 7, margins=(0.0, 0.02, 0.97, 0.95))
     ax = fig.add_subplot(projection="3d")
-    tris = np.asarray(mesh.triangles)
-    face_of_point = np.asarray(d["points"]["face"])
-    seen = np.zeros(len(face_of_point), dtype=bool)
-    for v in d["viewpoints"]:
-        seen[v["sees"]] = True
-    # colour the loaded mesh's faces by their points (a face is covered when all its points are)
-    face_cov = np.ones(len(tris), dtype=bool)
-    np.logical_and.at(face_cov, _mesh_face(d, mesh, face_index), seen)
-    colors = np.where(face_cov[:, None], [[0.55, 0.8, 0.55, 0.55]], [[0.9, 0.35, 0.3, 0.7]])
+    counts = face_coverage(d, len(mesh.faces), _mesh_face(d, mesh, face_index))
+    drawn = decimate(mesh.vertices, mesh.faces, MAX_DRAWN_FACES)
+    counts = aggregate_min(drawn, counts)
+    palette = np.array([[0.9, 0.35, 0.3, 0.7], [0.55, 0.8, 0.55, 0.55], [0.7, 0.7, 0.7, 0.5]])
+    colors = palette[np.where(counts < 0, 2, np.minimum(counts, 1))]
     ax.add_collection3d(
-        Poly3DCollection(tris, facecolors=colors, edgecolors=(0, 0, 0, 0.08), lw=0.2)
+        Poly3DCollection(
+            drawn.vertices[drawn.faces], facecolors=colors, edgecolors=(0, 0, 0, 0.08), lw=0.2
+        )
     )
     palette = _colors(len(d["bases"]))
     if d["viewpoints"]:
@@ -59,12 +69,12 @@ def plot_3d(plan, mesh, path: str | Path, face_index=None) -> Path:
         col = [palette[v["base"]] if v["base"] >= 0 else "k" for v in d["viewpoints"]]
         ax.scatter(*pos.T, c=col, s=14, depthshade=False)
         ax.quiver(*pos.T, *(0.3 * dirs).T, colors=col, lw=0.8)
-    for k, b in enumerate(d["bases"]):
-        x, y = b["position"]
-        ax.scatter([x], [y], [0], marker="^", s=60, color=palette[k], edgecolor="k")
-    route = d.get("route", {}).get("path")
-    if route:
-        r = np.array(route)
+    if d["bases"]:
+        xy = np.array([b["position"] for b in d["bases"]], dtype=float).reshape(-1, 2)
+        ax.scatter(*xy.T, np.zeros(len(xy)), marker="^", s=60, c=palette[: len(xy)], edgecolor="k")
+    route = (d.get("route") or {}).get("path")
+    if route is not None and len(route):
+        r = np.asarray(route, dtype=float)
         ax.plot(r[:, 0], r[:, 1], np.zeros(len(r)), "k--", lw=1)
     extent = [np.asarray(mesh.bounds)]
     if d["viewpoints"]:
@@ -102,33 +112,47 @@ def _mesh_face(d, mesh, face_index=None):
 
 def plot_top(plan, mesh, path: str | Path, roadmap=None, footprint=None) -> Path:
     """Top-down view: footprint, free space, viewpoints and bases coloured by base, reach circles."""
-    plt = _pyplot()
-    d = plan.to_dict() if hasattr(plan, "to_dict") else plan
-    fig, ax = plt.subplots(figsize=(9, 8))
-    tris = np.asarray(mesh.triangles)
-    for t in tris[:: max(1, len(tris) // 4000)]:
-        ax.fill(t[:, 0], t[:, 1], color="0.85", lw=0)
+    from matplotlib.collections import LineCollection, PatchCollection, PolyCollection
+    from matplotlib.patches import Circle
+
+    d = plan_view(plan)
+    fig = _figure(9, 8, margins=(0.09, 0.07, 0.98, 0.95))
+    ax = fig.add_subplot()
+    drawn = decimate(mesh.vertices, mesh.faces, MAX_DRAWN_FACES)
+    ax.add_collection(
+        PolyCollection(drawn.vertices[drawn.faces][:, :, :2], facecolors="0.85", linewidths=0)
+    )
     if footprint is not None and len(footprint.triangles):
-        for t in footprint.triangles:
-            ax.fill(t[:, 0], t[:, 1], color="0.35", lw=0.3)
+        shadow = np.asarray(footprint.triangles, dtype=float)[:, :, :2]
+        ax.add_collection(
+            PolyCollection(shadow, facecolors="0.35", edgecolors="0.35", linewidths=0.3)
+        )
     if roadmap is not None and len(roadmap.nodes):
         ax.scatter(*roadmap.nodes.T, s=1, color="0.75", zorder=1, label="free floor samples")
     reach = d["robot"]["arm_reach"]
     palette = _colors(len(d["bases"]))
-    for k, b in enumerate(d["bases"]):
-        x, y = b["position"]
-        ax.add_patch(plt.Circle((x, y), reach, fill=False, color=palette[k], lw=0.8))
-        ax.scatter([x], [y], marker="v", s=70, color=palette[k], edgecolor="k", zorder=4)
-        for i in b["viewpoints"]:
-            v = d["viewpoints"][i]["position"]
-            ax.scatter(
-                [v[0]], [v[1]], marker="o", s=22, facecolor="none", color=palette[k], zorder=3
+    if d["bases"]:
+        xy = np.array([b["position"] for b in d["bases"]], dtype=float).reshape(-1, 2)
+        ax.add_collection(
+            PatchCollection(
+                [Circle(c, reach) for c in xy], facecolors="none",
+                edgecolors=palette[: len(xy)], linewidths=0.8,
             )
-            ax.plot([x, v[0]], [y, v[1]], color=palette[k], lw=0.4)
-    route = d.get("route", {}).get("path")
-    if route:
-        r = np.array(route)
+        )  # fmt: skip
+        ax.scatter(*xy.T, marker="v", s=70, c=palette[: len(xy)], edgecolor="k", zorder=4)
+        members = [(k, i) for k, b in enumerate(d["bases"]) for i in b["viewpoints"]]
+        if members:
+            owner = np.array([k for k, _ in members])
+            vp = np.array([d["viewpoints"][i]["position"][:2] for _, i in members], dtype=float)
+            colors = [palette[k] for k in owner]
+            ax.scatter(*vp.T, marker="o", s=22, facecolors="none", edgecolors=colors, zorder=3)
+            links = np.stack([xy[owner], vp], axis=1)
+            ax.add_collection(LineCollection(links, colors=colors, linewidths=0.4))
+    route = (d.get("route") or {}).get("path")
+    if route is not None and len(route):
+        r = np.asarray(route, dtype=float)
         ax.plot(r[:, 0], r[:, 1], "k--", lw=1.2, label="route")
+    ax.autoscale_view()
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
@@ -138,10 +162,10 @@ def plot_top(plan, mesh, path: str | Path, roadmap=None, footprint=None) -> Path
 
 def plot_dendrogram(linkage_matrix, threshold: float, path: str | Path) -> Path:
     """The complete-linkage dendrogram with the cut at ``threshold`` (2 x arm reach) dashed."""
-    plt = _pyplot()
     from scipy.cluster.hierarchy import dendrogram
 
-    fig, ax = plt.subplots(figsize=(10, 5))
+    fig = _figure(10, 5, margins=(0.08, 0.12, 0.98, 0.92))
+    ax = fig.add_subplot()
     if linkage_matrix is not None and len(linkage_matrix):
         z = np.asarray(linkage_matrix, dtype=float)
         finite = z[:, 2][z[:, 2] < 1e5]
@@ -159,15 +183,14 @@ def plot_dendrogram(linkage_matrix, threshold: float, path: str | Path) -> Path:
 
 
 def _save(fig, path) -> Path:
-    import matplotlib.pyplot as plt
+    import io
 
     from .plan import write_atomic
 
     path = Path(path)
-    import io
-
     buf = io.BytesIO()
-    fig.tight_layout()
-    fig.savefig(buf, format=path.suffix.lstrip(".") or "png", dpi=110)
-    plt.close(fig)
+    kind = path.suffix.lstrip(".").lower() or "png"
+    # fast PNG compression: the files are a little larger, written several times faster
+    extra = {"pil_kwargs": {"compress_level": 1}} if kind == "png" else {}
+    fig.savefig(buf, format=kind, dpi=110, **extra)
     return write_atomic(path, buf.getvalue())

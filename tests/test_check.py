@@ -290,7 +290,7 @@ def test_schema_violations_fail_format(cube):
 
 @pytest.mark.parametrize(
     "content",
-    ["not json {", "[1, 2]", '{"hello": 1}', '{"format": "optcover.plan/2"}'],
+    ["not json {", "[1, 2]", '{"hello": 1}', '{"format": "optcover.plan/3"}'],
 )
 def test_not_a_plan_raises(tmp_path, content):
     path = tmp_path / "plan.json"

@@ -5,6 +5,7 @@ import sys
 import pytest
 
 from optcover.cli import main
+from optcover.plan import plan_view
 
 
 def test_plan_on_bundled_tank_writes_plan_and_pictures(tmp_path, capsys):
@@ -13,12 +14,16 @@ def test_plan_on_bundled_tank_writes_plan_and_pictures(tmp_path, capsys):
     assert code == 0
     for name in ("plan.json", "plan_3d.png", "plan_top.png", "dendrogram.png"):
         assert (out / name).stat().st_size > 0
-    plan = json.loads((out / "plan.json").read_text())
-    assert plan["format"] == "optcover.plan/1"
+    raw = json.loads((out / "plan.json").read_text())
+    assert raw["format"] == "optcover.plan/2"
+    assert raw["points"]["positions"]["dtype"] == "<f8"  # per-point data packed
+    plan = plan_view(raw)
     assert plan["mesh"]["path"].endswith("tank.stl")
     assert plan["coverage"]["covered"] > 0
     # the tank's top is out of the arm's reach: reported, not hidden
     assert len(plan["coverage"]["uncoverable"]) > 0
+    assert len(plan["coverage"]["uncoverable_reason"]) == len(plan["coverage"]["uncoverable"])
+    assert plan["mesh"]["ground"] == {"dropped": True, "faces": 0, "area_m2": 0.0}
     stdout = capsys.readouterr().out
     assert "uncoverable" in stdout and "viewpoints" in stdout
 

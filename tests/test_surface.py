@@ -61,6 +61,7 @@ def test_nan_vertices_raise():
 
 def test_degenerate_faces_dropped_and_all_degenerate_raises():
     good = trimesh.creation.box()
+    good.apply_translation([0, 0, 1])  # above the floor
     v = np.vstack([good.vertices, [[5, 5, 5], [6, 6, 6], [7, 7, 7]]])
     f = np.vstack([good.faces, [[8, 9, 10]]])  # a zero-area sliver
     s = load_surface(mesh=trimesh.Trimesh(v, f, process=False))

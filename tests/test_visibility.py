@@ -15,8 +15,9 @@ def _points(mesh):
 
 def test_camera_in_front_of_cube_sees_exactly_the_near_face():
     cube = trimesh.creation.box(extents=[1, 1, 1])
+    cube.apply_translation([0, 0, 1])
     points, normals = _points(cube)
-    m = visibility_matrix([[1.5, 0, 0]], [[-1, 0, 0]], points, normals, cube, SENSOR)
+    m = visibility_matrix([[1.5, 0, 1]], [[-1, 0, 0]], points, normals, cube, SENSOR)
     seen = set(m[0].indices)
     near = set(np.flatnonzero(normals[:, 0] > 0.99))
     assert seen == near and len(near) == 2
@@ -29,8 +30,9 @@ def test_far_faces_are_occluded_not_just_facing_away():
     b = trimesh.creation.box(extents=[1, 1, 1])
     b.apply_translation([-2.0, 0, 0])
     scene = trimesh.util.concatenate([a, b])
+    scene.apply_translation([0, 0, 1])
     points, normals = _points(scene)
-    m = visibility_matrix([[1.5, 0, 0]], [[-1, 0, 0]], points, normals, scene, wide)
+    m = visibility_matrix([[1.5, 0, 1]], [[-1, 0, 0]], points, normals, scene, wide)
     hidden_face = np.flatnonzero((normals[:, 0] > 0.99) & (points[:, 0] < -1.0))  # b's +x face
     assert len(hidden_face) == 2
     assert not set(hidden_face) & set(m[0].indices)

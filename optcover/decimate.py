@@ -1,0 +1,159 @@
+"""Fewer faces to draw: vertex clustering on a grid, with per-face values aggregated.
+
+Pictures and the 3-D scene draw the structure; a scanned mesh of a million faces makes them slow and
+huge while adding nothing a person sees at their resolution. What is *planned* is never decimated:
+only what is drawn. :func:`decimate` merges the vertices in each cell of a regular grid (at their
+mean), keeps the faces whose corners fall in three different cells (once, whatever their
+orientation), and records which drawn face each face of the mesh became (-1 when it collapsed).
+:func:`aggregate_min` gives each drawn face the smallest value over the faces it stands for, collapsed
+ones included (they pass theirs to the drawn faces around their cells): a gap in coverage never
+disappears from the picture, it may only look a little wider.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Largest number of grid refinements tried before the coarsest grid is used as it is.
+MAX_TRIES = 30
+#: Each try widens the cells by this factor.
+GROWTH = 1.15
+
+
+@dataclass(frozen=True)
+class Decimated:
+    """A mesh drawn with fewer faces.
+
+    Attributes
+    ----------
+    vertices : (k, 3) float, metres
+        One vertex per grid cell holding a vertex of the mesh (the mean of those vertices).
+    faces : (m, 3) int
+        Faces to draw, indices into ``vertices``.
+    owner : (f,) int
+        For each face of the original mesh, the drawn face it became, -1 if it collapsed.
+    corners : (f, 3) int
+        For each face of the original mesh, the vertex (cell) each of its corners went to.
+    cell : float, metres
+        Edge of the grid cells (0 when the mesh was small enough to keep).
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    owner: np.ndarray
+    corners: np.ndarray
+    cell: float
+
+    @property
+    def n_faces(self) -> int:
+        return len(self.faces)
+
+
+def decimate(vertices, faces, max_faces: int) -> Decimated:
+    """At most ``max_faces`` faces that draw like ``(vertices, faces)``.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float, metres
+    faces : (f, 3) int
+    max_faces : int
+        Largest number of faces to draw (>= 1).
+
+    Returns
+    -------
+    Decimated
+        The mesh itself (``cell`` 0, ``owner`` the identity) when it has at most ``max_faces``
+        faces; else the finest grid tried whose clustering keeps at most ``max_faces`` faces.
+    """
+    vertices = np.asarray(vertices, dtype=float)
+    faces = np.asarray(faces, dtype=np.int64)
+    if max_faces < 1:
+        raise ValueError(f"max_faces must be at least 1, got {max_faces}")
+    if len(faces) <= max_faces:
+        return Decimated(vertices, faces, np.arange(len(faces)), faces, 0.0)
+    tri = vertices[faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    lo = vertices.min(axis=0)
+    span = float(np.ptp(vertices, axis=0).max())
+    # a surface of area A crosses about 1.5 A / h^2 cells of edge h, with two faces per vertex
+    cell = max(np.sqrt(2.0 * float(area.sum()) / max_faces), 1e-9 * max(span, 1e-9))
+    best = None
+    for _ in range(MAX_TRIES):
+        best = _cluster(vertices, faces, lo, cell)
+        if best.n_faces <= max_faces:
+            return best
+        cell *= GROWTH
+    # pathological input (faces far larger than the grid): keep the largest faces of the last try
+    keep = np.sort(np.argsort(-_areas(best))[:max_faces])
+    remap = np.full(best.n_faces, -1)
+    remap[keep] = np.arange(len(keep))
+    owner = np.where(best.owner >= 0, remap[np.maximum(best.owner, 0)], -1)
+    return Decimated(best.vertices, best.faces[keep], owner, best.corners, best.cell)
+
+
+def _areas(d: Decimated) -> np.ndarray:
+    tri = d.vertices[d.faces]
+    return np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+
+
+def _cluster(vertices, faces, lo, cell: float) -> Decimated:
+    ijk = np.floor((vertices - lo) / cell).astype(np.int64)
+    dims = ijk.max(axis=0) + 1
+    key = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
+    cells, of_vertex = np.unique(key, return_inverse=True)
+    n_cells = len(cells)
+    counts = np.bincount(of_vertex, minlength=n_cells).astype(float)
+    centre = (
+        np.column_stack(
+            [np.bincount(of_vertex, weights=vertices[:, k], minlength=n_cells) for k in range(3)]
+        )
+        / counts[:, None]
+    )
+    corners = of_vertex[faces]
+    a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]
+    alive = np.flatnonzero((a != b) & (b != c) & (a != c))
+    # one drawn face per set of three cells, whichever way the faces on it were wound
+    s = np.sort(corners[alive], axis=1)
+    tri_key = (s[:, 0] * n_cells + s[:, 1]) * n_cells + s[:, 2]
+    _, first, which = np.unique(tri_key, return_index=True, return_inverse=True)
+    order = np.argsort(first, kind="stable")  # drawn faces in the order of the mesh's faces
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    owner = np.full(len(faces), -1, dtype=np.int64)
+    owner[alive] = rank[which.ravel()]
+    drawn = corners[alive[np.sort(first)]]
+    return Decimated(centre, drawn, owner, corners, float(cell))
+
+
+def aggregate_min(decimated: Decimated, values, missing: int = -1) -> np.ndarray:
+    """Each drawn face's smallest value over the mesh faces it stands for.
+
+    Parameters
+    ----------
+    decimated : Decimated
+    values : (f,) int
+        A value per face of the original mesh (e.g. how many viewpoints see it).
+    missing : int
+        The value meaning "no data" (a face without inspection points): ignored unless every face
+        a drawn face stands for has it.
+
+    Returns
+    -------
+    (m,) int
+        Faces that collapsed pass their value to every drawn face with a corner in their cells.
+    """
+    values = np.asarray(values, dtype=np.int64)
+    big = np.iinfo(np.int64).max
+    v = np.where(values == missing, big, values)
+    out = np.full(decimated.n_faces, big, dtype=np.int64)
+    kept = decimated.owner >= 0
+    np.minimum.at(out, decimated.owner[kept], v[kept])
+    gone = np.flatnonzero(~kept)
+    if len(gone):
+        at_cell = np.full(len(decimated.vertices), big, dtype=np.int64)
+        np.minimum.at(at_cell, decimated.corners[gone].ravel(), np.repeat(v[gone], 3))
+        out = np.minimum(out, at_cell[decimated.faces].min(axis=1))
+    out[out == big] = missing
+    return out
