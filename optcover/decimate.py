@@ -16,10 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: Largest number of grid refinements tried before the coarsest grid is used as it is.
-MAX_TRIES = 30
-#: Each try widens the cells by this factor.
-GROWTH = 1.15
+#: The search for the finest grid that fits stops once the cells of the fitting grid are at most
+#: this factor wider than those of a grid that does not fit.
+PRECISION = 1.2
 
 
 @dataclass(frozen=True)
@@ -65,7 +64,8 @@ def decimate(vertices, faces, max_faces: int) -> Decimated:
     -------
     Decimated
         The mesh itself (``cell`` 0, ``owner`` the identity) when it has at most ``max_faces``
-        faces; else the finest grid tried whose clustering keeps at most ``max_faces`` faces.
+        faces; else the clustering on the finest grid found (to :data:`PRECISION`) that keeps at
+        most ``max_faces`` faces.
     """
     vertices = np.asarray(vertices, dtype=float)
     faces = np.asarray(faces, dtype=np.int64)
@@ -73,29 +73,31 @@ def decimate(vertices, faces, max_faces: int) -> Decimated:
         raise ValueError(f"max_faces must be at least 1, got {max_faces}")
     if len(faces) <= max_faces:
         return Decimated(vertices, faces, np.arange(len(faces)), faces, 0.0)
-    tri = vertices[faces]
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    # the total area only guides the first grid: a sample of the faces estimates it
+    sample = faces[:: max(1, len(faces) // 20_000)]
+    tri = vertices[sample]
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    area = 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1).mean() * len(faces)
     lo = vertices.min(axis=0)
-    span = float(np.ptp(vertices, axis=0).max())
-    # a surface of area A crosses about 1.5 A / h^2 cells of edge h, with two faces per vertex
-    cell = max(np.sqrt(2.0 * float(area.sum()) / max_faces), 1e-9 * max(span, 1e-9))
-    best = None
-    for _ in range(MAX_TRIES):
-        best = _cluster(vertices, faces, lo, cell)
-        if best.n_faces <= max_faces:
-            return best
-        cell *= GROWTH
-    # pathological input (faces far larger than the grid): keep the largest faces of the last try
-    keep = np.sort(np.argsort(-_areas(best))[:max_faces])
-    remap = np.full(best.n_faces, -1)
-    remap[keep] = np.arange(len(keep))
-    owner = np.where(best.owner >= 0, remap[np.maximum(best.owner, 0)], -1)
-    return Decimated(best.vertices, best.faces[keep], owner, best.corners, best.cell)
-
-
-def _areas(d: Decimated) -> np.ndarray:
-    tri = d.vertices[d.faces]
-    return np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    span = max(float(np.ptp(vertices, axis=0).max()), 1e-9)
+    # a surface of area A crosses about A / h^2 cells of edge h, with two faces per vertex
+    finest = 1e-6 * span  # (a mesh that fits even there has duplicate faces: they merge)
+    cell = float(np.clip(np.sqrt(2.0 * float(area) / max_faces), finest, span))
+    fits, too_fine = None, 0.0  # the coarsest grid known too fine, the finest known to fit
+    while fits is None or (fits.cell > PRECISION * too_fine and fits.cell > finest):
+        trial = _cluster(vertices, faces, lo, cell)
+        if trial.n_faces <= max_faces:
+            fits = trial
+        else:
+            too_fine = cell
+        if fits is None:  # faces fall about as the square of the cell: aim a little past
+            cell = min(cell * 1.05 * np.sqrt(trial.n_faces / max_faces), 2.0 * span)
+        elif too_fine == 0.0:
+            shrink = max(1.05 * np.sqrt(max_faces / max(trial.n_faces, 1)), PRECISION)
+            cell = max(cell / shrink, finest)
+        else:
+            cell = float(np.sqrt(fits.cell * too_fine))
+    return fits
 
 
 def _cluster(vertices, faces, lo, cell: float) -> Decimated:

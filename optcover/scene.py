@@ -81,6 +81,9 @@ BASE_COLORS = np.array(
     ],
     dtype=np.uint8,
 )
+LEGEND_SPACE = 0.3
+"""Share of the view's width the HTML viewer keeps free on the left for the legend."""
+
 HEADLIGHT = 0.75
 """Intensity of the HTML viewer's light at the camera (trimesh's template uses 1.75)."""
 
@@ -428,7 +431,7 @@ def scene_html(scene, glb: bytes | None = None, legend: str = "") -> str:
     softer headlight (:data:`HEADLIGHT`) and a hemisphere fill light, so faces turned away from the
     camera stay readable; and the orbit target taken from ``scene.metadata["optcover"]
     ["camera_target"]`` instead of the centre of the scene's box, which keeps the framing of
-    :func:`build_scene`.
+    :func:`build_scene`, with the picture moved right beside the legend (:data:`LEGEND_SPACE`).
 
     Parameters
     ----------
@@ -459,10 +462,13 @@ def scene_html(scene, glb: bytes | None = None, legend: str = "") -> str:
     ]
     if target is not None and np.all(np.isfinite(target)):
         x, y, z = (float(c) for c in target)
+        # the picture moves right by half the legend's space (the orbit centre stays)
+        shift = -LEGEND_SPACE / 2
         edits.append(
             (
                 "centerControls(scene,camera,controls);",
-                f"@controls.target.set({x:.6g},{y:.6g},{z:.6g});controls.update();",
+                f"@controls.target.set({x:.6g},{y:.6g},{z:.6g});controls.update();"
+                f"camera.setViewOffset(1,1,{shift:g},0,1,1);camera.updateProjectionMatrix();",
             )
         )
     for marker, extra in edits:
@@ -570,7 +576,8 @@ def legend_html(plan, scene) -> str:
             "(decimated for display: a drawn face shows its least-seen part)</div>"
         )
     style = (
-        "<style>#optcover-legend{position:fixed;top:10px;left:10px;z-index:10;max-width:330px;"
+        "<style>#optcover-legend{position:fixed;top:10px;left:10px;z-index:10;"
+        f"max-width:calc({100 * LEGEND_SPACE:g}vw - 30px);"
         "max-height:calc(100% - 40px);overflow:auto;background:rgba(255,255,255,.93);"
         "border:1px solid #999;border-radius:4px;padding:6px 9px;font:12px/1.45 sans-serif;"
         "color:#222}#optcover-legend .ocl-head{font-weight:bold;margin-top:4px}"
@@ -781,7 +788,9 @@ def _floor_grid(bounds, step: float = 1.0):
 def _set_camera(scene, fov_y: float = 40.0, aspect: float = 4 / 3) -> np.ndarray:
     """Look at the scene from the front-right and above, its vertices filling the view.
 
-    The floor grid is left out of the fit. Returns the point looked at ((3,), metres), also stored as
+    The floor grid is left out of the fit. The vertices fit in the view narrowed by
+    :data:`LEGEND_SPACE` (the HTML viewer shifts the picture right by that much, beside its legend).
+    Returns the point looked at ((3,), metres), also stored as
     ``scene.metadata["optcover"]["camera_target"]`` for viewers that orbit around a target.
     """
     import trimesh
@@ -795,7 +804,8 @@ def _set_camera(scene, fov_y: float = 40.0, aspect: float = 4 / 3) -> np.ndarray
     back = _unit([0.55, -1.0, 0.7])  # from the target towards the eye
     right = _unit(np.cross(-back, [0.0, 0.0, 1.0]))
     up = np.cross(back, right)
-    tan = np.array([aspect * np.tan(np.radians(fov_y / 2)), np.tan(np.radians(fov_y / 2))])
+    full = np.array([aspect * np.tan(np.radians(fov_y / 2)), np.tan(np.radians(fov_y / 2))])
+    tan = full * [1.0 - LEGEND_SPACE, 1.0]
     target = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
     for _ in range(4):
         rel = pts - target
@@ -810,7 +820,7 @@ def _set_camera(scene, fov_y: float = 40.0, aspect: float = 4 / 3) -> np.ndarray
     dist = max(float((np.abs(xy) / tan / 0.92 + depth[:, None]).max()), 1e-2)
     pose = np.eye(4)
     pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = right, up, back, target + dist * back
-    fov_x = float(np.degrees(2 * np.arctan(tan[0])))
+    fov_x = float(np.degrees(2 * np.arctan(full[0])))
     scene.camera = trimesh.scene.Camera(
         resolution=(1200, round(1200 / aspect)), fov=(fov_x, fov_y), z_near=max(0.01, dist / 200)
     )

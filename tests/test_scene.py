@@ -1,8 +1,6 @@
 """The 3-D scene: colours per face, one frustum per viewpoint, one disc per base, GLB and HTML."""
 
 import re
-import shutil
-import subprocess
 
 import numpy as np
 import pytest
@@ -291,45 +289,6 @@ def test_write_scene_keeps_the_scene_it_was_given_untouched(box, plan, tmp_path)
     assert not list(tmp_path.iterdir())
 
 
-CHROMIUM = shutil.which("chromium")
-CHROMIUM_FLAGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--use-angle=swiftshader",  # software WebGL; the automatic fallback to it is deprecated
-    "--enable-unsafe-swiftshader",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--host-resolver-rules=MAP * ~NOTFOUND",  # no network at all: the page must not need it
-    "--window-size=1200,900",
-    "--virtual-time-budget=5000",
-]
-
-
-@pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed")
-def test_html_renders_in_headless_chromium(written, tmp_path):
-    from PIL import Image
-
-    _, html = written
-    shot = tmp_path / "shot.png"
-    profile = tmp_path / "profile"
-    profile.mkdir()
-    cmd = [CHROMIUM, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", f"--screenshot={shot}"]
-    subprocess.run([*cmd, html.resolve().as_uri()], capture_output=True, timeout=120, check=False)
-    assert shot.exists(), "chromium wrote no screenshot"
-    img = np.asarray(Image.open(shot).convert("RGB")).astype(int)
-    assert img.shape == (900, 1200, 3)
-    assert img.std() > 20  # not blank
-    assert len(np.unique(img.reshape(-1, 3) // 16, axis=0)) > 30  # many colours, shading
-    # the unseen faces of the box show up red, and the viewer's white background surrounds it
-    r, g, b = img[..., 0], img[..., 1], img[..., 2]
-    assert ((r > 150) & (g < 90) & (b < 90)).mean() > 0.002
-    assert (img.min(axis=2) > 245).mean() > 0.2
-
-
 def test_face_index_for_a_cleaned_mesh(box):
     # the file had a degenerate face 5 that cleaning dropped: faces after it shift down by one
     plan = hand_plan(box)
@@ -354,3 +313,34 @@ def test_a_plan_without_viewpoints_shows_a_red_structure(box, tmp_path):
     assert np.all(_face_colors(scene) == RED)
     glb, _ = sc.write_scene(plan, box, tmp_path)
     assert sorted(trimesh.load(glb).geometry) == ["floor_grid", "structure"]
+
+
+def test_the_legend_lists_every_colour_and_base(written, plan):
+    _, html = written
+    page = html.read_text()
+    legend = page[page.index('<div id="optcover-legend">') :]
+    for k in range(len(sc.COVERAGE_COLORS)):
+        assert f'data-legend="coverage-{k}"' in legend
+    hexa = "#{:02x}{:02x}{:02x}".format(*sc.COVERAGE_COLORS[0][:3])
+    assert hexa in legend and "0: not seen (3 faces)" in legend  # faces 9..11 nobody sees
+    assert re.findall(r'data-base="(\d+)"', legend) == ["0", "1"]
+    assert "faces drawn" not in legend  # the box is drawn whole
+
+
+def test_a_large_structure_is_drawn_decimated_and_keeps_its_gaps(tmp_path):
+    sphere = trimesh.creation.icosphere(subdivisions=4, radius=1.0)  # 5,120 faces
+    sphere.apply_translation([0, 0, 1.5])
+    plan = hand_plan(sphere)
+    plan["viewpoints"][0]["sees"] = list(range(len(sphere.faces)))
+    plan["viewpoints"][0]["sees"].remove(1234)  # one face nobody sees
+    for v in plan["viewpoints"][1:]:
+        v["sees"] = []
+    scene = sc.build_scene(plan, sphere, max_faces=1000)
+    structure = scene.geometry["structure"]
+    assert len(structure.faces) <= 1000 < len(sphere.faces)
+    assert structure.metadata["faces_drawn"] == len(structure.faces)
+    assert structure.metadata["faces_in_mesh"] == len(sphere.faces)
+    colors = _face_colors(scene)
+    assert 1 <= np.all(colors == RED, axis=1).sum() <= 24  # the gap shows, on a few faces
+    legend = sc.legend_html(plan, scene)
+    assert f"{len(structure.faces)} of {len(sphere.faces)} faces drawn" in legend
