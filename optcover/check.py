@@ -1299,7 +1299,7 @@ def _check_base_clearance(p: _Plan, tri, ground=None) -> CheckResult:
     xy = p.bases["pos"]
     keep = np.arange(len(tri)) if ground is None else np.flatnonzero(~ground)
     geoms, faces = structure_footprint(tri[keep], r.body_height)
-    faces = keep[faces]
+    faces = np.where(faces >= 0, keep[np.maximum(faces, 0)], -1)
     if ground is not None:
         t.notes.append(f"{int(ground.sum())} floor faces (ground) are no obstacle")
     if len(geoms) == 0:
@@ -1320,7 +1320,8 @@ def _check_base_clearance(p: _Plan, tri, ground=None) -> CheckResult:
         bad,
         lambda k: (
             f"base {k} at ({xy[k, 0]:.4g}, {xy[k, 1]:.4g}): {best[k]:.4g} m from the "
-            f"footprint (face {near[k]}) < radius {r.radius:g}"
+            f"footprint ({f'face {near[k]}' if near[k] >= 0 else 'a section at the floor'}) "
+            f"< radius {r.radius:g}"
         ),
     )
     return t.result()

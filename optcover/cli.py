@@ -202,6 +202,12 @@ def cmd_plan(args) -> int:
         )
     else:
         print("  not verified: viewpoints were not checked by IK or collision (--no-verify)")
+    ground = plan.mesh.get("ground") or {}
+    if ground.get("faces"):
+        print(
+            f"  ground: {ground['faces']} faces ({ground['area_m2']:.1f} m^2) on the floor plane "
+            "dropped from the structure (--keep-ground keeps them)"
+        )
     if len(cov["uncoverable"]):
         from collections import Counter
 

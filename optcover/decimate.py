@@ -7,7 +7,8 @@ mean), keeps the faces whose corners fall in three different cells (once, whatev
 orientation), and records which drawn face each face of the mesh became (-1 when it collapsed).
 :func:`aggregate_min` gives each drawn face the smallest value over the faces it stands for, collapsed
 ones included (they pass theirs to the drawn faces around their cells): a gap in coverage never
-disappears from the picture, it may only look a little wider.
+disappears from the picture, it may only look a little wider. :func:`aggregate_mean` gives the
+area-weighted mean instead: what a picture too small to show single faces would blend them into.
 """
 
 from __future__ import annotations
@@ -100,6 +101,17 @@ def decimate(vertices, faces, max_faces: int) -> Decimated:
     return fits
 
 
+def decimate_mesh(mesh, max_faces: int) -> Decimated:
+    """:func:`decimate` of a ``trimesh.Trimesh``, kept in the mesh's cache (which trimesh clears
+    when the mesh changes): pictures of one plan draw the same mesh several times."""
+    key = f"optcover_decimated_{int(max_faces)}"
+    cached = mesh._cache[key]  # (indexing the cache verifies the mesh is unchanged)
+    if cached is None:
+        cached = decimate(mesh.vertices, mesh.faces, max_faces)
+        mesh._cache[key] = cached
+    return cached
+
+
 def _cluster(vertices, faces, lo, cell: float) -> Decimated:
     ijk = np.floor((vertices - lo) / cell).astype(np.int64)
     dims = ijk.max(axis=0) + 1
@@ -159,3 +171,30 @@ def aggregate_min(decimated: Decimated, values, missing: int = -1) -> np.ndarray
         out = np.minimum(out, at_cell[decimated.faces].min(axis=1))
     out[out == big] = missing
     return out
+
+
+def aggregate_mean(decimated: Decimated, values, weights) -> np.ndarray:
+    """Each drawn face's mean value over the mesh faces it stands for, weighted (by area, say).
+
+    Parameters
+    ----------
+    decimated : Decimated
+    values : (f,) float
+        A value per face of the original mesh; NaN for "no data" (left out of the mean).
+    weights : (f,) float
+        A weight per face of the original mesh (its area).
+
+    Returns
+    -------
+    (m,) float
+        NaN where no face with data stands behind a drawn face. Collapsed faces are left out.
+    """
+    values = np.asarray(values, dtype=float)
+    weights = np.asarray(weights, dtype=float)
+    use = (decimated.owner >= 0) & np.isfinite(values)
+    owner = decimated.owner[use]
+    total = np.bincount(owner, weights=weights[use], minlength=decimated.n_faces)
+    summed = np.bincount(owner, weights=(weights * np.where(use, values, 0.0))[use],
+                         minlength=decimated.n_faces)  # fmt: skip
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(total > 0, summed / total, np.nan)

@@ -21,8 +21,9 @@ says radians):
   ``area`` (m^2 each point stands for); packed arrays (see below).
 - ``viewpoints``, in execution order: ``position``, ``direction`` (unit optical axis), ``base`` (index
   into ``bases``), ``sees`` (every point visible from it under the sensor model, not only those it
-  newly covers; a packed array), ``seed_point`` (the point whose view cone it was sampled in), ``candidate`` (its row
-  in the visibility matrix), and when verified ``ik``: ``ok``, ``q`` (configuration of the model
+  newly covers; a packed array), ``seed_point`` (the point whose view cone it was sampled in),
+  ``candidate`` (its row in the visibility matrix), and when verified ``ik``: ``ok``, ``q``
+  (configuration of the model
   ``pinocchio.buildModelFromUrdf(urdf)`` builds), ``position_error_m``, ``angle_error_deg`` (by forward
   kinematics), ``collision_free``.
 - ``bases``, in route order: ``position`` [x, y], ``yaw`` (radians about z; the robot's root frame

@@ -450,7 +450,9 @@ def scene_html(scene, glb: bytes | None = None, legend: str = "") -> str:
     OptcoverError
         If the page would load anything from the network (it never has with trimesh 4-5).
     """
-    html = _viewer(scene, glb)
+    import base64
+
+    html = _viewer_template()
     target = scene.metadata.get("optcover", {}).get("camera_target")
     edits = [
         (
@@ -486,28 +488,29 @@ def scene_html(scene, glb: bytes | None = None, legend: str = "") -> str:
         html = (
             html.replace("</body>", legend + "</body>", 1) if "</body>" in html else html + legend
         )
-    remote = remote_references(html)
+    remote = remote_references(html)  # the page around the GLB: base64 holds no such text
     if remote:
         raise OptcoverError(f"the HTML viewer would fetch remote resources: {remote[:3]}")
-    return html
+    glb = scene.export(file_type="glb") if glb is None else glb
+    return html.replace(_PAYLOAD, base64.b64encode(glb).decode("ascii"), 1)
 
 
-def _viewer(scene, glb: bytes | None) -> str:
-    """trimesh's viewer page of ``scene`` (``scene_to_html``), with ``glb`` when given."""
-    import base64
+#: Where trimesh's viewer template takes the scene's GLB, base64-encoded.
+_PAYLOAD = "$B64GLTF"
 
+
+def _viewer_template() -> str:
+    """trimesh's three.js viewer page (what ``trimesh.viewer.notebook.scene_to_html`` fills in)."""
     from trimesh import resources, util
-    from trimesh.viewer.notebook import scene_to_html
 
-    if glb is None:
-        return scene_to_html(scene)
-    try:  # what scene_to_html does, without exporting the GLB a second time
-        template = util.decompress(resources.get_bytes("templates/viewer.zip"), file_type="zip")
-        page = template["viewer.html.template"].read().decode("utf-8")
+    try:
+        archive = util.decompress(resources.get_bytes("templates/viewer.zip"), file_type="zip")
+        page = archive["viewer.html.template"].read().decode("utf-8")
     except (KeyError, OSError, ValueError) as exc:
-        log.info("trimesh's viewer template not found (%s): exporting the scene again", exc)
-        return scene_to_html(scene)
-    return page.replace("$B64GLTF", base64.b64encode(glb).decode("ascii"))
+        raise OptcoverError(f"trimesh's HTML viewer template is missing ({exc})") from None
+    if _PAYLOAD not in page:
+        raise OptcoverError(f"trimesh's HTML viewer template has no {_PAYLOAD} to fill in")
+    return page
 
 
 def legend_html(plan, scene) -> str:
@@ -651,10 +654,10 @@ def _face_index(d, n_faces: int, face_index=None) -> np.ndarray:
 def _structure(d, mesh, face_index, max_faces: int):
     import trimesh
 
-    from .decimate import aggregate_min, decimate
+    from .decimate import aggregate_min, decimate_mesh
 
     counts = face_coverage(d, len(mesh.faces), face_index)
-    drawn = decimate(mesh.vertices, mesh.faces, max_faces)
+    drawn = decimate_mesh(mesh, max_faces)
     counts = aggregate_min(drawn, counts)
     tris = drawn.vertices[drawn.faces]
     n = len(tris)
@@ -806,18 +809,22 @@ def _set_camera(scene, fov_y: float = 40.0, aspect: float = 4 / 3) -> np.ndarray
     up = np.cross(back, right)
     full = np.array([aspect * np.tan(np.radians(fov_y / 2)), np.tan(np.radians(fov_y / 2))])
     tan = full * [1.0 - LEGEND_SPACE, 1.0]
+    axes = np.column_stack([right, up, back])
+    proj = pts @ axes  # every vertex in the view's axes, once: the target moves, not the points
     target = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
-    for _ in range(4):
-        rel = pts - target
-        xy, depth = np.column_stack([rel @ right, rel @ up]), rel @ back
+
+    def fit(target):
+        rel = proj - target @ axes
+        xy, depth = rel[:, :2], rel[:, 2]
         # distance at which every vertex lies in the view, 8 % inside its edges
-        dist = max(float((np.abs(xy) / tan / 0.92 + depth[:, None]).max()), 1e-2)
+        return xy, depth, max(float((np.abs(xy) / tan / 0.92 + depth[:, None]).max()), 1e-2)
+
+    for _ in range(4):
+        xy, depth, dist = fit(target)
         ndc = xy / np.maximum(dist - depth, 1e-6)[:, None] / tan  # -1..1 across the view
         shift = 0.5 * (ndc.min(axis=0) + ndc.max(axis=0))  # centre the picture
         target = target + dist * tan[0] * shift[0] * right + dist * tan[1] * shift[1] * up
-    rel = pts - target
-    xy, depth = np.column_stack([rel @ right, rel @ up]), rel @ back
-    dist = max(float((np.abs(xy) / tan / 0.92 + depth[:, None]).max()), 1e-2)
+    _, _, dist = fit(target)
     pose = np.eye(4)
     pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = right, up, back, target + dist * back
     fov_x = float(np.degrees(2 * np.arctan(full[0])))

@@ -6,8 +6,9 @@
 - :func:`plot_dendrogram`: the complete-linkage dendrogram (report Figure 6) with the cut at 2 x reach.
 
 A picture draws at most :data:`MAX_DRAWN_FACES` faces of the structure (:mod:`optcover.decimate`; a
-drawn face shows the least coverage of the faces it stands for), and each kind of mark in one
-collection, so a picture costs about the same whatever the mesh.
+drawn face blends green and red by the share of its area that is seen, as the full mesh would look
+at the picture's size), and each kind of mark in one collection, so a picture costs about the same
+whatever the mesh.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .decimate import aggregate_min, decimate
+from .decimate import aggregate_mean, decimate_mesh
 from .plan import plan_view
 
 #: Most faces of the structure a picture draws.
@@ -53,10 +54,14 @@ def plot_3d(plan, mesh, path: str | Path, face_index=None) -> Path:
     fig = _figure(9, 7, margins=(0.0, 0.02, 0.97, 0.95))
     ax = fig.add_subplot(projection="3d")
     counts = face_coverage(d, len(mesh.faces), _mesh_face(d, mesh, face_index))
-    drawn = decimate(mesh.vertices, mesh.faces, MAX_DRAWN_FACES)
-    counts = aggregate_min(drawn, counts)
-    palette = np.array([[0.9, 0.35, 0.3, 0.7], [0.55, 0.8, 0.55, 0.55], [0.7, 0.7, 0.7, 0.5]])
-    colors = palette[np.where(counts < 0, 2, np.minimum(counts, 1))]
+    drawn = decimate_mesh(mesh, MAX_DRAWN_FACES)
+    seen = aggregate_mean(drawn, np.where(counts < 0, np.nan, counts > 0), mesh.area_faces)
+    red, green = np.array([0.9, 0.35, 0.3, 0.7]), np.array([0.55, 0.8, 0.55, 0.55])
+    colors = np.where(
+        np.isnan(seen)[:, None],
+        [[0.7, 0.7, 0.7, 0.5]],
+        red + np.nan_to_num(seen)[:, None] * (green - red),
+    )
     ax.add_collection3d(
         Poly3DCollection(
             drawn.vertices[drawn.faces], facecolors=colors, edgecolors=(0, 0, 0, 0.08), lw=0.2
@@ -118,15 +123,16 @@ def plot_top(plan, mesh, path: str | Path, roadmap=None, footprint=None) -> Path
     d = plan_view(plan)
     fig = _figure(9, 8, margins=(0.09, 0.07, 0.98, 0.95))
     ax = fig.add_subplot()
-    drawn = decimate(mesh.vertices, mesh.faces, MAX_DRAWN_FACES)
+    drawn = decimate_mesh(mesh, MAX_DRAWN_FACES)
     ax.add_collection(
         PolyCollection(drawn.vertices[drawn.faces][:, :, :2], facecolors="0.85", linewidths=0)
     )
     if footprint is not None and len(footprint.triangles):
-        shadow = np.asarray(footprint.triangles, dtype=float)[:, :, :2]
-        ax.add_collection(
-            PolyCollection(shadow, facecolors="0.35", edgecolors="0.35", linewidths=0.3)
-        )
+        from matplotlib.patches import PathPatch
+
+        shadow = _shapely_path(footprint.geometry)  # the union: a few rings, not every triangle
+        if shadow is not None:
+            ax.add_patch(PathPatch(shadow, facecolor="0.35", edgecolor="0.35", lw=0.3))
     if roadmap is not None and len(roadmap.nodes):
         ax.scatter(*roadmap.nodes.T, s=1, color="0.75", zorder=1, label="free floor samples")
     reach = d["robot"]["arm_reach"]
@@ -158,6 +164,27 @@ def plot_top(plan, mesh, path: str | Path, roadmap=None, footprint=None) -> Path
     ax.set_ylabel("y (m)")
     ax.set_title("Top view: viewpoints (o) and bases (v), arm reach circles")
     return _save(fig, path)
+
+
+def _shapely_path(geometry):
+    """A matplotlib Path of the polygons in a shapely geometry (holes kept), None if none."""
+    import shapely
+    from matplotlib.path import Path as MplPath
+
+    rings = []
+    for poly in shapely.get_parts(geometry):
+        if isinstance(poly, shapely.Polygon) and not poly.is_empty:
+            rings.extend([poly.exterior, *poly.interiors])
+    if not rings:
+        return None
+    vertices, codes = [], []
+    for ring in rings:
+        xy = np.asarray(ring.coords, dtype=float)[:, :2]
+        vertices.append(xy)
+        code = np.full(len(xy), MplPath.LINETO, dtype=np.uint8)
+        code[0], code[-1] = MplPath.MOVETO, MplPath.CLOSEPOLY
+        codes.append(code)
+    return MplPath(np.concatenate(vertices), np.concatenate(codes))
 
 
 def plot_dendrogram(linkage_matrix, threshold: float, path: str | Path) -> Path:

@@ -65,3 +65,34 @@ def test_small_separate_parts_are_not_merged_away():
     d = decimate(vertices, faces, 150)
     assert 100 < d.n_faces <= 150
     assert np.count_nonzero(d.owner >= 0) == d.n_faces  # each drawn face is one of them
+
+
+def test_a_mesh_is_decimated_once_until_it_changes(sphere):
+    from optcover.decimate import decimate_mesh
+
+    mesh = sphere.copy()
+    first = decimate_mesh(mesh, 1000)
+    assert decimate_mesh(mesh, 1000) is first
+    mesh.vertices = mesh.vertices * 2.0
+    again = decimate_mesh(mesh, 1000)
+    assert again is not first and again.vertices.max() == pytest.approx(2 * first.vertices.max())
+
+
+def test_the_area_weighted_mean_is_what_the_full_mesh_blends_into(sphere):
+    from optcover.decimate import aggregate_mean
+
+    d = decimate(sphere.vertices, sphere.faces, 500)
+    area = sphere.area_faces
+    seen = (sphere.triangles_center[:, 2] > 0).astype(float)  # the upper half is seen
+    mean = aggregate_mean(d, seen, area)
+    assert np.all((mean >= 0) & (mean <= 1))
+    centre_z = d.vertices[d.faces].mean(axis=1)[:, 2]
+    assert np.all(mean[centre_z > 2 * d.cell] == 1) and np.all(mean[centre_z < -2 * d.cell] == 0)
+    # the drawn faces carry the seen share of the area (collapsed faces left out)
+    kept = d.owner >= 0
+    drawn_area = np.bincount(d.owner[kept], weights=area[kept], minlength=d.n_faces)
+    assert (mean * drawn_area).sum() / drawn_area.sum() == pytest.approx(
+        (seen * area)[kept].sum() / area[kept].sum()
+    )
+    no_data = aggregate_mean(d, np.full(len(area), np.nan), area)
+    assert np.isnan(no_data).all()

@@ -254,9 +254,56 @@ def test_keep_ground_keeps_the_floor_faces_as_structure(box_and_scan, tmp_path, 
     out = tmp_path / "o"
     args = ["plan", str(scan), "--out", str(out), "--no-progress", "--no-verify", "--no-pictures"]
     args += ["--samples", "40", "--roadmap-samples", "300", "--arm-reach", "2"]
+    assert main(args) == 0
+    assert "ground: 32 faces (400.0 m^2) on the floor plane dropped" in capsys.readouterr().out
     assert main(args + ["--keep-ground"]) in (0, 1)
+    assert "ground:" not in capsys.readouterr().out
     d = plan_view(json.loads((out / "plan.json").read_text()))
     assert d["options"]["ground"] is False
     assert d["mesh"]["ground"]["dropped"] is False
     assert d["coverage"]["n_points"] == 12 + 32
     assert sorted(p.name for p in out.iterdir()) == ["plan.json"]  # --no-pictures
+
+
+def test_a_base_inside_the_floor_section_of_a_sunk_box_fails_clearance(tmp_path):
+    # a 4 m box through the floor: its walls are far from a base at its centre, its section is not
+    sunk = box(-1.0, 1.0, size=4.0)
+    path = tmp_path / "sunk.stl"
+    sunk.export(path)
+    mesh = trimesh.load(path, force="mesh", process=True)
+    plan = {
+        "format": "optcover.plan/2",
+        "units": "m",
+        "mesh": {"path": str(path), "n_faces": len(mesh.faces), "sha256": None, "scale": 1.0},
+        "sensor": {"d_min": 0.6, "d_max": 2.0, "incidence_deg": 30.0, "fov_deg": 90.0},
+        "robot": {
+            "radius": 0.5,
+            "arm_reach": 0.9,
+            "arm_base_height": 0.5,
+            "body_height": 0.3,
+            "urdf": None,
+            "camera_frame": "c",
+            "optical_axis": "z",
+        },  # fmt: skip
+        "strategy": "hand",
+        "seed": 0,
+        "cover": {"status": "x", "objective": 0, "lower_bound": 0, "gap": 0},  # fmt: skip
+        "points": {"positions": [], "normals": [], "face": [], "area": []},
+        "viewpoints": [],
+        "bases": [
+            {"position": [0.0, 0.0], "yaw": 0.0, "viewpoints": []},
+            {"position": [4.0, 0.0], "yaw": 0.0, "viewpoints": []},
+        ],  # fmt: skip
+        "coverage": {
+            "n_points": 0,
+            "covered": 0,
+            "uncoverable": [],
+            "uncoverable_reason": [],
+            "area_fraction": 1.0,
+        },  # fmt: skip
+        "timings_s": {},
+        "options": {},
+    }
+    result = check_plan(plan)["base_clearance"]
+    assert result.n_checked == 2 and result.n_failed == 1
+    assert "base 0" in result.examples[0] and "a section at the floor" in result.examples[0]
