@@ -1300,7 +1300,7 @@ def _check_base_clearance(p: _Plan, tri, ground=None) -> CheckResult:
     keep = np.arange(len(tri)) if ground is None else np.flatnonzero(~ground)
     geoms, faces = structure_footprint(tri[keep], r.body_height)
     faces = np.where(faces >= 0, keep[np.maximum(faces, 0)], -1)
-    if ground is not None:
+    if ground is not None and ground.any():
         t.notes.append(f"{int(ground.sum())} floor faces (ground) are no obstacle")
     if len(geoms) == 0:
         t.n_checked += len(xy)
