@@ -13,6 +13,8 @@ def mesh_record(surface) -> dict:
         "sha256": surface.sha256,
         "scale": surface.scale,
         "watertight": bool(surface.mesh.is_watertight),
+        "ground": surface.ground,
+        "below_floor": surface.below_floor,
     }
 
 

@@ -495,6 +495,10 @@ class PlannerOptions:
     pool, time_model, joint, reach :
         Options of the dense pool, the time model, the joint model and the capability map (the
         robot's reach model, :mod:`optcover.reach`).
+    ground : bool
+        Recognise faces lying on the floor plane facing up as a scanned ground and drop them from
+        the structure and from the points to cover (reported in the plan's ``mesh.ground``). Off
+        (``--keep-ground``): every face is structure.
     """
 
     sensor: SensorModel = option(check=Nested(SensorModel), factory=SensorModel)
@@ -512,6 +516,7 @@ class PlannerOptions:
     max_candidates: int | None = option(None, Integer(1, optional=True))
     time_limit: float | None = option(10.0, Number(low=0, low_open=True, optional=True))
     verify: bool = option(True, Boolean())
+    ground: bool = option(True, Boolean())
     pipeline: str = option("joint", Choice(("joint", "sequential")))
     objective: str = option("time", Choice(("time", "views", "bases")))
     pool: PoolOptions = option(check=Nested(PoolOptions, qualify=True), factory=PoolOptions)

@@ -35,7 +35,7 @@ class SolverError(OptcoverError):
 
 
 class PlanFormatError(OptcoverError):
-    """A plan file does not follow the ``optcover.plan/1`` format."""
+    """A plan file does not follow the ``optcover.plan`` format (see :mod:`optcover.plan`)."""
 
 
 class InternalError(RuntimeError):
