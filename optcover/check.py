@@ -479,9 +479,7 @@ def _parse(plan: dict, t: _Tally) -> _Plan:
             v = need(robot, key, "robot")
             if key == "arm_reach" and key in robot and v is None:
                 vals[key] = None  # no extra reach limit (the capability map is the reach model)
-            elif v is not None and t.check(
-                _is_num(v), f"robot.{key} must be a number, got {v!r}"
-            ):
+            elif v is not None and t.check(_is_num(v), f"robot.{key} must be a number, got {v!r}"):
                 vals[key] = float(v)
         urdf = need(robot, "urdf", "robot")
         if urdf is not None:

@@ -407,6 +407,15 @@ class JointOptions:
     repair_checks : int
         Pair checks a lazy-verification round may spend replacing views that failed by views the
         chosen bases verifiably serve, before solving again (0: always solve again).
+    resolve_time_limit : float or None, seconds
+        Time limit of each solve again in the lazy verification (warm started from the previous
+        answer), when below ``time_limit``; None: ``time_limit``.
+    polish : bool
+        With ``ilp``: fix the verified bases (and each one left out in turn) and choose the fewest
+        views again, exactly, keeping what lowers the objective (:mod:`optcover.joint.polish`).
+    polish_rounds : int
+        Most solves of each polish attempt's lazy verification (an attempt that needs more is
+        dropped).
     """
 
     base_step: float = option(0.15, Number(low=0, low_open=True))
@@ -415,6 +424,9 @@ class JointOptions:
     mip_rel_gap: float = option(1e-4, Number(0, 1, high_open=True))
     neighborhood: float = option(0.35, Number(low=0, low_open=True))
     repair_checks: int = option(200, Integer(0, 1_000_000))
+    polish: bool = option(True, Boolean())
+    polish_rounds: int = option(8, Integer(1, 100_000))
+    resolve_time_limit: float | None = option(3.0, Number(low=0, low_open=True, optional=True))
 
 
 @dataclass(frozen=True)

@@ -55,6 +55,10 @@ HELP = {
     "yaw_bins": "base yaws per cell when the reach depends on the base yaw",
     "max_rounds": "most solves of the lazy verification loop",
     "mip_rel_gap": "relative gap at which HiGHS stops the joint ILP",
+    "resolve_time_limit": "time limit of each warm-started solve again in the lazy verification (s)",
+    "polish_rounds": "most solves of each polish attempt's lazy verification",
+    "polish": "with ilp: re-choose the views of the verified bases exactly (and try one base fewer)",
+    "repair_checks": "pair checks a lazy round may spend replacing failed views before solving again",
     "neighborhood": "large models: restrict the MIP to base poses this near a minimum base cover (m)",
 }
 

@@ -27,14 +27,16 @@ from scipy import sparse
 from scipy.spatial import cKDTree
 
 from .config import PlannerOptions
-from .sampling import REASONS, surface_distance_at_least
+from .sampling import REASONS, cone_z_range, surface_distance_at_least
 from .surface import inside_closed_bodies
 from .visibility import to_csr, visible_pairs
 
 log = logging.getLogger(__name__)
 
-#: Filters in the order a sample meets them: a patch's reason is the furthest any sample got.
-STAGES = ("height", "reach", "inside", "occluded")
+#: Why a point is uncoverable, by the furthest filter any sample of its seed passed (-1: none): the
+#: filters in the order a sample meets them are the height band, inside a closed body, seeing its
+#: seed, reached by a base on the map, clear of the surface.
+REASON_AFTER = {-1: "height", 0: "inside", 1: "occluded", 2: "reach", 3: "inside", 4: "occluded"}
 
 #: Cone samples drawn per candidate wanted (most fail a filter near the structure's top or floor).
 OVERSAMPLE = 4
@@ -197,12 +199,10 @@ def reach_matrix(grid, capmap, positions, directions, limit=None) -> sparse.csr_
     step = max(1, PAIR_BLOCK // max(1, _expected_pairs(tree, radius, len(grid))))
     for start in range(0, m, step):
         pos = positions[start : start + step]
-        near = tree.query_ball_point(pos[:, :2], radius)
-        counts = np.fromiter((len(x) for x in near), dtype=np.int64, count=len(near))
-        if counts.sum() == 0:
+        pairs = cKDTree(pos[:, :2]).sparse_distance_matrix(tree, radius, output_type="ndarray")
+        if len(pairs) == 0:
             continue
-        rows = np.repeat(np.arange(len(pos)), counts)
-        cols = np.fromiter((c for x in near for c in x), dtype=np.int64, count=int(counts.sum()))
+        rows, cols = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
         ok = capmap.reaches(grid.xy[cols], grid.yaw[cols], pos[rows], directions[start + rows])
         if limit is not None:
             ok &= limit(grid.xy[cols], pos[rows])
@@ -263,13 +263,15 @@ def build_dense_pool(
     seen = np.zeros(n, dtype=bool)
     seen[cols] = True
     # second round: points their patch's candidates do not see seed candidates of their own
-    second = np.flatnonzero(~seen & (stage >= STAGES.index("reach")))
+    low, high = cone_z_range(points, normals, options.sensor)
+    in_band = (high >= options.min_height) & (low <= options.max_height)
+    second = np.flatnonzero(~seen & in_band)
     n_second = 0
     if len(second):
         extra = _sample(surface, grid, capmap, options, rng, caster, second,
                         max(4, popts.candidates_per_patch // 4), limit)  # fmt: skip
         n_sampled += extra.n_drawn
-        stage[second] = np.maximum(stage[second], extra.stage)
+        stage[second] = extra.stage  # each point's own cone says best why it stays unseen
         r2, c2 = _visibility(surface, extra, caster, options, None, 0, len(second))
         rows = np.concatenate([rows, r2 + len(found.positions)])
         cols = np.concatenate([cols, c2])
@@ -290,9 +292,7 @@ def build_dense_pool(
     covered = np.zeros(n, dtype=bool)
     covered[matrix.indices] = True
     uncoverable = np.flatnonzero(~covered)
-    reasons = tuple(
-        REASONS[STAGES[max(0, min(stage[i] + 1, len(STAGES) - 1))]] for i in uncoverable
-    )
+    reasons = tuple(REASONS[REASON_AFTER[int(stage[i])]] for i in uncoverable)
     log.info(
         "dense pool: %d patches, %d candidates (%d from a second round for %d points), %d after "
         "removing dominated ones; %d of %d points uncoverable",
@@ -323,7 +323,12 @@ class _Sampled:
 
 
 def _sample(surface, grid, capmap, options, rng, caster, seeds, k, limit) -> _Sampled:
-    """Up to ``k`` feasible candidates looking at each of ``seeds`` (point indices)."""
+    """Up to ``k`` feasible candidates looking at each of ``seeds`` (point indices).
+
+    The cheap filters (height band, inside a closed body, sees its seed) run on every sample; the
+    costly ones (some base reaches it on the map, clearance from the surface) only on as many
+    samples per seed, in their random order, as it takes to find ``k``.
+    """
     points, normals = surface.points, surface.normals
     seeds = np.asarray(seeds, dtype=int)
     draws = OVERSAMPLE * k
@@ -332,44 +337,72 @@ def _sample(surface, grid, capmap, options, rng, caster, seeds, k, limit) -> _Sa
     flat = samples.reshape(-1, 3)
     passed = np.full(len(seeds), -1)
     z = flat[:, 2]
-    ok = (z >= options.min_height) & (z <= options.max_height)
-    np.maximum.at(passed, owner[ok], 0)
-    idx = np.flatnonzero(ok)
-    target = points[seeds[owner[idx]]]
-    direction = target - flat[idx]
+    idx = np.flatnonzero((z >= options.min_height) & (z <= options.max_height))
+    np.maximum.at(passed, owner[idx], 0)
+    idx = idx[~inside_closed_bodies(surface.closed_bodies, flat[idx])]
+    np.maximum.at(passed, owner[idx], 1)
+    if len(idx):
+        idx = idx[caster.unoccluded(flat[idx], points[seeds[owner[idx]]])]
+    np.maximum.at(passed, owner[idx], 2)
+    direction = points[seeds[owner]] - flat
     direction /= np.linalg.norm(direction, axis=1)[:, None]
-    reach = reach_matrix(grid, capmap, flat[idx], direction, limit)
-    good = np.diff(reach.indptr) > 0
-    np.maximum.at(passed, owner[idx[good]], 1)
-    idx, direction, reach = idx[good], direction[good], reach[good]
-    # keep at most 2 k per seed before the costlier filters (samples are in random order)
-    rank = _rank_within(owner[idx])
-    first = rank < 2 * k
-    idx, direction, reach = idx[first], direction[first], reach[first]
-    inside = inside_closed_bodies(surface.closed_bodies, flat[idx])
-    if options.clearance > 0 and len(idx):
-        inside[~inside] = ~surface_distance_at_least(
-            surface.mesh, flat[idx[~inside]], options.clearance
-        )
-    np.maximum.at(passed, owner[idx[~inside]], 2)
-    idx, direction, reach = idx[~inside], direction[~inside], reach[~inside]
-    sees = (
-        caster.unoccluded(flat[idx], points[seeds[owner[idx]]]) if len(idx) else np.zeros(0, bool)
-    )
-    np.maximum.at(passed, owner[idx[sees]], 3)
-    idx, direction, reach = idx[sees], direction[sees], reach[sees]
-    first = _rank_within(owner[idx]) < k
-    idx, direction, reach = idx[first], direction[first], reach[first]
-    order = np.argsort(owner[idx], kind="stable")
-    idx, direction, reach = idx[order], direction[order], reach[order]
+
+    found = {}  # sample -> its reach row, for the samples kept
+
+    def feasible(cand):
+        rows = reach_matrix(grid, capmap, flat[cand], direction[cand], limit)
+        ok = np.diff(rows.indptr) > 0
+        for local in np.flatnonzero(ok):
+            found[int(cand[local])] = rows.indices[rows.indptr[local] : rows.indptr[local + 1]]
+        np.maximum.at(passed, owner[cand[ok]], 3)
+        if options.clearance > 0 and ok.any():
+            ok[ok] = surface_distance_at_least(surface.mesh, flat[cand[ok]], options.clearance)
+        np.maximum.at(passed, owner[cand[ok]], 4)
+        return ok
+
+    idx = _first_per_group(idx, owner, k, feasible)
+    idx = idx[np.argsort(owner[idx], kind="stable")]
     return _Sampled(
         positions=flat[idx],
-        directions=direction,
+        directions=direction[idx],
         seeds=seeds[owner[idx]],
-        reach=reach.tocsr(),
+        reach=_rows([found[int(i)] for i in idx], len(grid)),
         stage=passed,
         n_drawn=int(len(flat)),
     )
+
+
+def _rows(rows, width: int) -> sparse.csr_matrix:
+    """A boolean CSR matrix from per-row column arrays."""
+    counts = np.array([len(r) for r in rows], dtype=np.int64)
+    cols = np.concatenate(rows) if rows else np.zeros(0, dtype=np.int64)
+    return to_csr(np.repeat(np.arange(len(rows)), counts), cols, (len(rows), width))
+
+
+def _first_per_group(idx, owner, n: int, predicate, chunk: int | None = None) -> np.ndarray:
+    """The first ``n`` of ``idx`` per group ``owner[idx]`` (in order) for which ``predicate``
+    holds, evaluating it on chunks of ``chunk`` per group (default ``n``) while groups are short."""
+    idx = np.asarray(idx, dtype=int)
+    if len(idx) == 0:
+        return idx
+    chunk = n if chunk is None else chunk
+    groups = owner[idx]
+    rank = _rank_within(groups)
+    count = np.zeros(int(owner.max()) + 1, dtype=int)
+    chosen = []
+    start = 0
+    while start <= rank.max():
+        window = np.flatnonzero((rank >= start) & (rank < start + chunk) & (count[groups] < n))
+        start += chunk
+        if len(window) == 0:
+            continue
+        ok = window[predicate(idx[window])]
+        take = ok[_rank_within(groups[ok]) + count[groups[ok]] < n]
+        np.add.at(count, groups[take], 1)
+        chosen.append(take)
+    if not chosen:
+        return idx[:0]
+    return idx[np.sort(np.concatenate(chosen))]
 
 
 def _rank_within(groups) -> np.ndarray:

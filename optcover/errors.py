@@ -53,4 +53,3 @@ def unknown_option(kind: str, name: object, valid) -> ConfigError:
     """Build the error for an unknown option name, listing the valid ones."""
     valid = sorted(valid)
     return ConfigError(f"unknown {kind} {name!r}; valid: {', '.join(map(str, valid))}")
-

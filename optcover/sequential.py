@@ -643,5 +643,3 @@ def _lost_reasons(pool, dropped, uncoverable, pool_reason) -> dict:
         elif why:
             out[i] = "the repair loop stopped before covering it again"
     return out
-
-

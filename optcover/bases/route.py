@@ -463,7 +463,13 @@ def plan_route(roadmap, positions) -> dict:
     positions = np.asarray(positions, dtype=float).reshape(-1, 2)
     n = len(positions)
     if n == 0:
-        return {"order": [], "path": np.zeros((0, 2)), "length_m": 0.0, "legs": [], "complete": True}
+        return {
+            "order": [],
+            "path": np.zeros((0, 2)),
+            "length_m": 0.0,
+            "legs": [],
+            "complete": True,
+        }
     if n == 1:
         return {"order": [0], "path": positions[:1].copy(), "length_m": 0.0, "legs": [],
                 "complete": True}  # fmt: skip

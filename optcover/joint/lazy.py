@@ -125,13 +125,15 @@ class LazyVerification:
         return JointProblem(p.matrix, self._reach, p.view_cost, p.base_cost)
 
     def _forbid(self, pairs) -> None:
-        reach = self._reach.tolil()
+        reach = self._reach.copy()  # the answers handed out keep the matrix they were given
         for view, base in pairs:
-            reach[view, base] = False
+            row = slice(reach.indptr[view], reach.indptr[view + 1])
+            k = np.searchsorted(reach.indices[row], base)
+            if k < row.stop - row.start and reach.indices[row.start + k] == base:
+                reach.data[row.start + k] = False
             self.forbidden.add((view, base))
-        self._reach = reach.tocsr()
-        self._reach.eliminate_zeros()
-        self._reach.sort_indices()
+        reach.eliminate_zeros()
+        self._reach = reach
 
     def run(self) -> VerifiedPlan:
         """Run the loop to its end; returns the verified answer."""

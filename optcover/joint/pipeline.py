@@ -13,6 +13,7 @@ Stages (each takes the previous one's typed result):
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass
@@ -23,7 +24,8 @@ from .. import config as cfg
 from ..bases.grid import BaseGrid, base_grid
 from ..plan import Base, Plan, Viewpoint
 from .lazy import LazyVerification, VerifiedPlan
-from .problem import JointProblem, costs_for
+from .polish import polish
+from .problem import JointProblem, costs_for, solve_joint
 from .solver import JointSolver
 
 log = logging.getLogger(__name__)
@@ -127,7 +129,7 @@ def solve_joint_plan(problem) -> Plan:
 
     solve = JointSolver(
         options.strategy, options.objective, grid.xy, options.time_limit, options.seed,
-        options.joint.mip_rel_gap, options.joint.neighborhood,
+        options.joint.mip_rel_gap, options.joint.neighborhood, options.joint.resolve_time_limit,
     )  # fmt: skip
 
     verifier = problem.verifier if options.verify else None
@@ -147,16 +149,32 @@ def solve_joint_plan(problem) -> Plan:
         gap = np.linalg.norm(grid.xy[bases] - pool.positions[view, :2], axis=1)
         return np.asarray(bases)[np.argsort(gap, kind="stable")]
 
-    lazy = LazyVerification(model, check, solve, options.joint.max_rounds, order=nearest)
+    lazy = LazyVerification(
+        model, check, solve, options.joint.max_rounds, order=nearest,
+        repair_checks=options.joint.repair_checks,
+    )  # fmt: skip
     result = lazy.run()
     timings["solve_verify"] = time.perf_counter() - t0
+    before = (len(result.views), len(result.bases))
+    if options.strategy == "ilp" and options.joint.polish and len(result.bases):
+        t0 = time.perf_counter()
+
+        def exact(p, warm):
+            return solve_joint(
+                p, "ilp", options.time_limit, options.seed, warm, options.joint.mip_rel_gap
+            )
+
+        polished = polish(result, check, exact, options.joint.polish_rounds, order=nearest)
+        # the main solve's bound and record stay; the plan uses the polished assignment
+        result = dataclasses.replace(result, assignment=polished.assignment, checks=polished.checks)
+        timings["polish"] = time.perf_counter() - t0
     if verifier is not None:
         timings["verify"] = verifier.seconds
     t0 = time.perf_counter()
     route = _route(problem, result, yaws)
     timings["route"] = time.perf_counter() - t0
     timings["total"] = sum(v for k, v in timings.items() if k not in ("total", "verify"))
-    return _assemble(problem, result, yaws, route, timings, verifier)
+    return _assemble(problem, result, yaws, route, timings, verifier, before)
 
 
 def _route(problem, result: VerifiedPlan, yaws) -> dict:
@@ -166,7 +184,7 @@ def _route(problem, result: VerifiedPlan, yaws) -> dict:
     return plan_route(problem.roadmap, positions)
 
 
-def _assemble(problem, result: VerifiedPlan, yaws, route, timings, verifier) -> Plan:
+def _assemble(problem, result: VerifiedPlan, yaws, route, timings, verifier, before) -> Plan:
     from ..assembly import coverage_record, mesh_record
     from ..bases import route as routing
     from ..bases.route import route_in_order
@@ -232,6 +250,7 @@ def _assemble(problem, result: VerifiedPlan, yaws, route, timings, verifier) -> 
             "pairs_forbidden": result.n_forbidden,
             "failure_reasons": _short_counts(result.failures),
             "stopped_after_rounds": result.rounds if result.stopped else None,
+            "before_polish": {"views": before[0], "bases": before[1]},
             "ik_checks": verifier.n_checks,
         }
     scope = {

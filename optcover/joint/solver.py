@@ -49,6 +49,8 @@ class JointSolver:
     mip_rel_gap : float
     neighborhood : float, metres
         Radius of the restriction around each base of the base cover.
+    resolve_time_limit : float or None, seconds
+        Budget of a solve again from a previous answer (warm started), if lower.
     """
 
     def __init__(
@@ -60,11 +62,13 @@ class JointSolver:
         seed: int = 0,
         mip_rel_gap: float = 1e-4,
         neighborhood: float = 0.35,
+        resolve_time_limit: float | None = None,
     ):
         self.strategy, self.objective = strategy, objective
         self.base_xy = np.asarray(base_xy, dtype=float).reshape(-1, 2)
         self.time_limit, self.seed, self.gap = time_limit, int(seed), float(mip_rel_gap)
         self.neighborhood = float(neighborhood)
+        self.resolve_time_limit = resolve_time_limit
         self._allowed = None  # (b,) bool: the restriction
         self._bound = None
         self._first_cover = None
@@ -76,20 +80,26 @@ class JointSolver:
             return "two_stage"
         return "restricted" if self._allowed is not None else "exact"
 
+    def _limit(self, warm) -> float | None:
+        """The time limit of a solve: ``time_limit``, or ``resolve_time_limit`` (if lower) for a
+        solve again from a previous answer."""
+        if warm is None or self.resolve_time_limit is None:
+            return self.time_limit
+        if self.time_limit is None:
+            return self.resolve_time_limit
+        return min(self.time_limit, self.resolve_time_limit)
+
     def __call__(self, problem: JointProblem, warm=None) -> JointSolution:
+        limit = self._limit(warm)
         if self.objective == "views" or self.strategy != "ilp":
-            return solve_joint(problem, self.strategy, self.time_limit, self.seed, warm, self.gap)
+            return solve_joint(problem, self.strategy, limit, self.seed, warm, self.gap)
         if self._allowed is None and problem.reach.nnz <= EXACT_PAIRS:
-            return solve_joint(problem, "ilp", self.time_limit, self.seed, warm, self.gap)
+            return solve_joint(problem, "ilp", limit, self.seed, warm, self.gap)
         start = time.perf_counter()
         if self._bound is None:
             self._bound = self._whole_bound(problem)
         sub = self._restricted(problem, warm)
-        left = (
-            None
-            if self.time_limit is None
-            else max(1e-3, self.time_limit - (time.perf_counter() - start))
-        )
+        left = None if limit is None else max(1e-3, limit - (time.perf_counter() - start))
         solution = solve_joint(sub, "ilp", left, self.seed, warm, self.gap)
         problem.verify(solution.views, solution.bases)
         bound = min(self._bound, solution.objective)

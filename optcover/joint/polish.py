@@ -1,0 +1,106 @@
+"""Polish a verified answer: with its bases fixed (and then with each one left out in turn), choose
+again the fewest views those bases verifiably serve, and keep what lowers the objective.
+
+With the bases fixed the joint model is small (only the views those few bases reach), so HiGHS
+solves it exactly in well under a second where the whole model stops on its time limit; each
+polished answer is verified lazily again (:class:`~optcover.joint.lazy.LazyVerification`, the same
+check, whose answers the verifier caches). A polished answer is kept only if it sees every point
+the original saw and costs less.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+
+import numpy as np
+from scipy import sparse
+
+from .lazy import LazyVerification, VerifiedPlan
+from .problem import JointProblem
+
+log = logging.getLogger(__name__)
+
+
+def _cost(plan: VerifiedPlan) -> float:
+    return plan.problem.objective(plan.views, plan.bases)
+
+
+def _seen(problem: JointProblem, views) -> np.ndarray:
+    seen = np.zeros(problem.n_points, dtype=bool)
+    if len(views):
+        seen[problem.matrix.tocsr()[np.asarray(views, dtype=int)].indices] = True
+    return seen
+
+
+def polish(
+    plan: VerifiedPlan,
+    check: Callable,
+    solve: Callable,
+    max_rounds: int,
+    order: Callable | None = None,
+    drop: bool = True,
+) -> VerifiedPlan:
+    """The best of ``plan`` and its polished variants (see the module docstring).
+
+    Parameters
+    ----------
+    plan : VerifiedPlan
+        A verified answer (its ``problem`` holds the pairs still allowed).
+    check, order : callables
+        As for :class:`LazyVerification`.
+    solve : callable
+        ``solve(problem, warm) -> JointSolution`` for the small fixed-base models.
+    max_rounds : int
+    drop : bool
+        Also try leaving out each base in turn (fewest views first).
+
+    Returns
+    -------
+    VerifiedPlan
+    """
+    best = plan
+    target = _seen(plan.problem, plan.views)
+    reach = plan.problem.reach.tocsr()
+    tried: set = set()
+
+    def attempt(bases) -> VerifiedPlan | None:
+        key = tuple(sorted(int(b) for b in bases))
+        if key in tried or not key:
+            return None
+        tried.add(key)
+        mask = np.zeros(plan.problem.n_bases, dtype=np.float64)
+        mask[list(key)] = 1.0
+        sub_reach = (reach @ sparse.diags(mask)).astype(bool).tocsr()
+        sub_reach.eliminate_zeros()
+        sub = JointProblem(
+            plan.problem.matrix, sub_reach, plan.problem.view_cost, plan.problem.base_cost
+        )
+        if (_seen(sub, sub.usable) < target).any():
+            return None  # these bases cannot see all the original saw
+        # exact solves are cheap here: solve again rather than patch failed views
+        result = LazyVerification(sub, check, solve, max_rounds, order=order, repair_checks=0).run()
+        if result.stopped or (_seen(sub, result.views) < target).any():
+            return None
+        return result
+
+    improved = attempt(plan.bases)
+    if improved is not None and _cost(improved) < _cost(best) - 1e-9:
+        best = improved
+    if drop:
+        load = {b: 0 for b in best.bases.tolist()}
+        for b in best.assignment.values():
+            load[b] += 1
+        for base in sorted(load, key=lambda b: (load[b], b)):
+            if base not in best.bases:
+                continue
+            result = attempt(np.setdiff1d(best.bases, [base]))
+            if result is not None and _cost(result) < _cost(best) - 1e-9:
+                best = result
+    if best is not plan:
+        log.info(
+            "polish: %d views from %d bases -> %d views from %d bases (objective %.6g -> %.6g)",
+            len(plan.views), len(plan.bases), len(best.views), len(best.bases), _cost(plan),
+            _cost(best),
+        )  # fmt: skip
+    return best
