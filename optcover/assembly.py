@@ -18,6 +18,16 @@ def mesh_record(surface) -> dict:
     }
 
 
+def points_record(surface) -> dict:
+    """``plan.points``: the inspection points (positions, unit normals, source face, area)."""
+    return {
+        "positions": surface.points,
+        "normals": surface.normals,
+        "face": surface.source_face,
+        "area": surface.areas,
+    }
+
+
 def coverage_record(surface, viewpoints, reason_of) -> dict:
     """``plan.coverage`` of the plan's viewpoints.
 

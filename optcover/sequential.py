@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import config as cfg
-from .assembly import coverage_record, mesh_record
+from .assembly import coverage_record, mesh_record, points_record
 from .bases import clustering
 from .plan import Base, Plan, Viewpoint
 
@@ -568,12 +568,7 @@ def _assemble(
             "n_candidates": int(pool.matrix.shape[0]),
             "n_candidates_allowed": int(pool.matrix.shape[0] - len(dropped)),
         },
-        points={
-            "positions": surface.points,
-            "normals": surface.normals,
-            "face": surface.source_face,
-            "area": surface.areas,
-        },
+        points=points_record(surface),
         viewpoints=tuple(viewpoints),
         bases=tuple(bases),
         coverage=coverage,

@@ -207,3 +207,49 @@ def test_lazy_verification_stops_at_max_rounds_with_only_verified_pairs():
     assert plan.stopped
     assert plan.rounds == 2
     assert plan.assignment == {}
+
+
+def test_polish_keeps_only_verified_pairs_and_never_costs_more():
+    from optcover.joint.polish import polish
+
+    rng = np.random.default_rng(11)
+    for _ in range(10):
+        matrix, reach = random_instance(rng, n_views=12, n_points=8, n_bases=4, density=0.4,
+                                        reach_density=0.6)  # fmt: skip
+        pairs = list(zip(*np.nonzero(reach)))
+        bad = {pairs[k] for k in rng.choice(len(pairs), size=len(pairs) // 3, replace=False)}
+        checker = ScriptedChecker(bad)
+        problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
+
+        def greedy(p, warm):  # a deliberately weak solver, so there is something to polish
+            return solve_joint(p, "greedy")
+
+        first = LazyVerification(problem, checker, greedy, max_rounds=100).run()
+        solve, _ = _solver()
+        best = polish(first, checker, solve, max_rounds=100)
+        cost = problem.objective(best.views, best.bases)
+        assert cost <= problem.objective(first.views, first.bases) + 1e-9
+        assert all((v, b) not in bad for v, b in best.assignment.items())
+        seen_before = matrix[first.views].any(axis=0) if len(first.views) else np.zeros(8, bool)
+        seen_after = matrix[best.views].any(axis=0) if len(best.views) else np.zeros(8, bool)
+        assert (seen_after >= seen_before).all()
+
+
+def test_polish_drops_a_base_that_is_not_needed():
+    from optcover.joint.polish import polish
+
+    # two points; views 0 and 1 from bases 0 and 1; view 2 sees both from base 1: the greedy answer
+    # (view 0 at base 0, view 1 at base 1) costs two stops; polishing leaves base 0 out
+    matrix = np.array([[1, 0], [0, 1], [1, 1]], dtype=bool)
+    reach = np.array([[1, 0], [0, 1], [0, 1]], dtype=bool)
+    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
+    checker = ScriptedChecker(bad=set())
+    from optcover.joint.lazy import VerifiedPlan
+
+    start = VerifiedPlan(
+        solution=solve_joint(problem, "ilp"), problem=problem, assignment={0: 0, 1: 1},
+        checks={0: Answer(True), 1: Answer(True)}, rounds=1, n_forbidden=0, n_checks=2,
+    )  # fmt: skip
+    solve, _ = _solver()
+    best = polish(start, checker, solve, max_rounds=10)
+    assert best.assignment == {2: 1}

@@ -185,7 +185,7 @@ def _route(problem, result: VerifiedPlan, yaws) -> dict:
 
 
 def _assemble(problem, result: VerifiedPlan, yaws, route, timings, verifier, before) -> Plan:
-    from ..assembly import coverage_record, mesh_record
+    from ..assembly import coverage_record, mesh_record, points_record
     from ..bases import route as routing
     from ..bases.route import route_in_order
 
@@ -298,12 +298,7 @@ def _assemble(problem, result: VerifiedPlan, yaws, route, timings, verifier, bef
             "n_candidates_allowed": int(len(result.problem.usable)),
             **scope,
         },
-        points={
-            "positions": surface.points,
-            "normals": surface.normals,
-            "face": surface.source_face,
-            "area": surface.areas,
-        },
+        points=points_record(surface),
         viewpoints=tuple(viewpoints),
         bases=tuple(bases),
         coverage=coverage,

@@ -32,6 +32,10 @@ log = logging.getLogger(__name__)
 #: Base-view pairs up to which the exact joint MIP is solved.
 EXACT_PAIRS = 200_000
 
+#: Nonzeros of the view cover up to which its LP relaxation gives the views' bound (beyond, the
+#: bound of points no two views share: weaker, but it costs a pass over the matrix).
+LP_BOUND_NNZ = 3_000_000
+
 
 class JointSolver:
     """``solver(problem, warm) -> JointSolution`` (see the module docstring).
@@ -100,6 +104,10 @@ class JointSolver:
             self._bound = self._whole_bound(problem)
         sub = self._restricted(problem, warm)
         left = None if limit is None else max(1e-3, limit - (time.perf_counter() - start))
+        if warm is None or not _feasible(sub, warm):
+            # a quick two-stage greedy answer: HiGHS then always has an incumbent to improve
+            greedy = solve_joint(sub, "greedy", left, self.seed)
+            warm = (greedy.views, greedy.bases)
         solution = solve_joint(sub, "ilp", left, self.seed, warm, self.gap)
         problem.verify(solution.views, solution.bases)
         bound = min(self._bound, solution.objective)
@@ -184,7 +192,7 @@ class JointSolver:
     def _whole_bound(self, problem: JointProblem) -> float:
         """``base_cost * (fewest bases) + view_cost * (fewest views)``, both proven bounds."""
         from .. import cover
-        from ..cover.bounds import dual_bound
+        from ..cover.bounds import disjoint_bound, dual_bound
         from ..cover.highs import solve_lp
         from ..cover.problem import make_problem
 
@@ -194,13 +202,24 @@ class JointSolver:
         bases = cover.solve(pb[useful], strategy="ilp", time_limit=limit, seed=self.seed)
         self._first_cover = useful[bases.chosen]
         views = make_problem(problem.matrix.tocsr()[problem.usable])
-        lp = solve_lp(views, time_limit=limit)
-        view_bound = 0.0
-        if lp.duals is not None:
-            view_bound = views.round_bound(dual_bound(views, lp.duals))
+        if views.csr.nnz <= LP_BOUND_NNZ:
+            lp = solve_lp(views, time_limit=limit)
+            view_bound = 0.0 if lp.duals is None else dual_bound(views, lp.duals)
+        else:  # the LP of a huge pool overruns its time limit (HiGHS IPM): a cheap bound instead
+            view_bound = disjoint_bound(views)
+        view_bound = views.round_bound(view_bound)
         bound = problem.base_cost * bases.lower_bound + problem.view_cost * view_bound
         log.info(
             "joint bound: at least %g bases and %g views, %.6g in all",
             bases.lower_bound, view_bound, bound,
         )  # fmt: skip
         return float(bound) if math.isfinite(bound) else 0.0
+
+
+def _feasible(problem: JointProblem, warm) -> bool:
+    """Whether ``warm`` = (views, bases) is an answer of ``problem``."""
+    try:
+        problem.verify(np.asarray(warm[0], dtype=int), np.asarray(warm[1], dtype=int))
+    except InternalError:
+        return False
+    return True
