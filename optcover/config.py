@@ -405,14 +405,20 @@ class JointOptions:
         On a model too large for the exact MIP, the MIP is restricted to base poses within this
         distance of a minimum base cover's bases (:mod:`optcover.joint.solver`).
     repair_checks : int
-        Pair checks a lazy-verification round may spend replacing views that failed by views the
-        chosen bases verifiably serve, before solving again (0: always solve again).
+        Pair checks a lazy-verification round may spend, per view that failed, replacing the
+        failed views by views the chosen bases verifiably serve, before solving again (0: always
+        solve again).
     resolve_time_limit : float or None, seconds
         Time limit of each solve again in the lazy verification (warm started from the previous
         answer), when below ``time_limit``; None: ``time_limit``.
     polish : bool
         With ``ilp``: fix the verified bases (and each one left out in turn) and choose the fewest
         views again, exactly, keeping what lowers the objective (:mod:`optcover.joint.polish`).
+    exact_pairs : int
+        Base-view pairs up to which the whole joint MIP is solved (beyond: restricted).
+    restricted_pairs : int
+        Pairs a restricted model may hold before its neighbourhood is halved (HiGHS closes models
+        of about this size in seconds; the bundled tank's holds 72k at 0.35 m).
     polish_rounds : int
         Most solves of each polish attempt's lazy verification (an attempt that needs more is
         dropped).
@@ -423,9 +429,11 @@ class JointOptions:
     max_rounds: int = option(100, Integer(1, 100_000))
     mip_rel_gap: float = option(1e-4, Number(0, 1, high_open=True))
     neighborhood: float = option(0.35, Number(low=0, low_open=True))
-    repair_checks: int = option(200, Integer(0, 1_000_000))
+    repair_checks: int = option(20, Integer(0, 1_000_000))
     polish: bool = option(True, Boolean())
     polish_rounds: int = option(8, Integer(1, 100_000))
+    exact_pairs: int = option(200_000, Integer(0, 1_000_000_000))
+    restricted_pairs: int = option(150_000, Integer(1, 1_000_000_000))
     resolve_time_limit: float | None = option(3.0, Number(low=0, low_open=True, optional=True))
 
 

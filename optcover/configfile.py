@@ -57,8 +57,10 @@ HELP = {
     "mip_rel_gap": "relative gap at which HiGHS stops the joint ILP",
     "resolve_time_limit": "time limit of each warm-started solve again in the lazy verification (s)",
     "polish_rounds": "most solves of each polish attempt's lazy verification",
+    "exact_pairs": "base-view pairs up to which the whole joint MIP is solved",
+    "restricted_pairs": "pairs a restricted joint MIP may hold before its neighbourhood is halved",
     "polish": "with ilp: re-choose the views of the verified bases exactly (and try one base fewer)",
-    "repair_checks": "pair checks a lazy round may spend replacing failed views before solving again",
+    "repair_checks": "pair checks per failed view a lazy round may spend replacing it before solving again",
     "neighborhood": "large models: restrict the MIP to base poses this near a minimum base cover (m)",
 }
 

@@ -41,6 +41,10 @@ REASON_AFTER = {-1: "height", 0: "inside", 1: "occluded", 2: "reach", 3: "inside
 #: Cone samples drawn per candidate wanted (most fail a filter near the structure's top or floor).
 OVERSAMPLE = 4
 
+#: Word operations the dominance test may spend in all (fixed, so the same pool gives the same
+#: answer on any machine): on huge pools fewer supersets are tried per candidate.
+DOMINANCE_WORK = 400_000_000
+
 #: Reach-matrix pairs evaluated at once (bounds memory).
 PAIR_BLOCK = 2_000_000
 
@@ -470,6 +474,8 @@ def undominated(matrix, reach, max_checks: int = 256) -> np.ndarray:
     combined.sort_indices()
     width = combined.shape[1]
     words = (width + 63) // 64
+    # at most DOMINANCE_WORK word operations in all: fewer supersets tried on huge pools
+    max_checks = int(np.clip(DOMINANCE_WORK // max(1, m * words), 8, max_checks))
     if m * words * 8 > 2_000_000_000:  # bitsets too large to hold: keep every candidate
         log.info("dominance test skipped: %d candidates x %d columns", m, width)
         return np.ones(m, dtype=bool)

@@ -88,9 +88,10 @@ class LazyVerification:
     order : callable, optional
         ``order(view, bases) -> bases`` in the order to try them (default: as given).
     repair_checks : int
-        New pair checks a round may spend covering what its unserved views left uncovered with
-        other views the chosen bases verifiably serve (0: always solve again instead). A repaired
-        answer keeps the solve's bases; its objective is recomputed from what it uses.
+        New pair checks a round may spend, per view left without a verified base, covering what
+        those views left uncovered with other views the chosen bases verifiably serve (0: always
+        solve again instead). A repaired answer keeps the solve's bases; its objective is
+        recomputed from what it uses.
     """
 
     def __init__(
@@ -100,7 +101,7 @@ class LazyVerification:
         solve: Callable,
         max_rounds: int = 100,
         order: Callable | None = None,
-        repair_checks: int = 200,
+        repair_checks: int = 20,
     ):
         self._problem = problem
         self._check = check
@@ -164,7 +165,8 @@ class LazyVerification:
             if failed:
                 self._forbid(failed)
             if unserved and self.repair_checks > 0:
-                repaired = self._repair(self._current(), solution.bases, assignment, checks)
+                budget = self.repair_checks * len(unserved)
+                repaired = self._repair(self._current(), solution.bases, assignment, checks, budget)
                 if repaired:
                     log.info(
                         "lazy verification round %d: %d views without a verified base replaced by "
@@ -187,9 +189,9 @@ class LazyVerification:
                 return self._answer(solution, self._current(), assignment, checks, stopped=True)
             warm = (np.array(sorted(assignment), dtype=int), solution.bases)
 
-    def _repair(self, problem: JointProblem, bases, assignment, checks) -> bool:
+    def _repair(self, problem: JointProblem, bases, assignment, checks, budget: int) -> bool:
         """Cover what the unserved views left uncovered with other views that the chosen bases
-        verifiably serve, most new points first, within ``repair_checks`` new checks. On success the
+        verifiably serve, most new points first, within ``budget`` new checks. On success the
         views join ``assignment`` and ``checks`` (which are changed only then) and it returns True."""
         matrix = problem.matrix.tocsr()
         covered = np.zeros(problem.n_points, dtype=bool)
@@ -201,7 +203,6 @@ class LazyVerification:
         reach = problem.reach.tocsr()[:, np.asarray(bases, dtype=int)]
         served = np.flatnonzero(np.diff(reach.indptr) > 0)
         added, extra_checks = {}, {}
-        budget = self.repair_checks
         while missing.any() and budget > 0:
             gain = matrix[served] @ missing.astype(np.int32)
             order = np.argsort(-gain, kind="stable")

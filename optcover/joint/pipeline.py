@@ -129,7 +129,7 @@ def solve_joint_plan(problem) -> Plan:
 
     solve = JointSolver(
         options.strategy, options.objective, grid.xy, options.time_limit, options.seed,
-        options.joint.mip_rel_gap, options.joint.neighborhood, options.joint.resolve_time_limit,
+        options.joint,
     )  # fmt: skip
 
     verifier = problem.verifier if options.verify else None

@@ -5,7 +5,8 @@
 - ``time`` and ``bases`` with ``ilp``: the exact joint MIP when the model is small; on a large model
   (a dense pool on a fine base grid has millions of base-view pairs, more than HiGHS closes in a
   minute) a MIP *restricted* to the base poses near a minimum base cover (every pose within
-  ``neighborhood`` of one of its bases). The restriction is chosen once and chosen again only when
+  ``neighborhood`` of one of its bases; half that, or the cover's bases alone, when the
+  restricted model would still hold more than ``restricted_pairs`` pairs). The restriction is chosen once and chosen again only when
   forbidden pairs leave it unable to cover a coverable point.
 
 The lower bound always holds for the whole model: ``base_cost * (fewest bases) + view_cost * (fewest
@@ -29,9 +30,6 @@ from .problem import JointProblem, JointSolution, solve_joint
 
 log = logging.getLogger(__name__)
 
-#: Base-view pairs up to which the exact joint MIP is solved.
-EXACT_PAIRS = 200_000
-
 #: Nonzeros of the view cover up to which its LP relaxation gives the views' bound (beyond, the
 #: bound of points no two views share: weaker, but it costs a pass over the matrix).
 LP_BOUND_NNZ = 3_000_000
@@ -50,29 +48,23 @@ class JointSolver:
     time_limit : float or None, seconds
         Budget of each call.
     seed : int
-    mip_rel_gap : float
-    neighborhood : float, metres
-        Radius of the restriction around each base of the base cover.
-    resolve_time_limit : float or None, seconds
-        Budget of a solve again from a previous answer (warm started), if lower.
+    options : optcover.config.JointOptions
+        ``mip_rel_gap``, ``neighborhood``, ``resolve_time_limit``, ``exact_pairs`` and
+        ``restricted_pairs``.
     """
 
     def __init__(
-        self,
-        strategy: str,
-        objective: str,
-        base_xy,
-        time_limit=None,
-        seed: int = 0,
-        mip_rel_gap: float = 1e-4,
-        neighborhood: float = 0.35,
-        resolve_time_limit: float | None = None,
+        self, strategy: str, objective: str, base_xy, time_limit=None, seed: int = 0, options=None
     ):
+        from ..config import JointOptions
+
+        options = options or JointOptions()
         self.strategy, self.objective = strategy, objective
         self.base_xy = np.asarray(base_xy, dtype=float).reshape(-1, 2)
-        self.time_limit, self.seed, self.gap = time_limit, int(seed), float(mip_rel_gap)
-        self.neighborhood = float(neighborhood)
-        self.resolve_time_limit = resolve_time_limit
+        self.time_limit, self.seed, self.gap = time_limit, int(seed), float(options.mip_rel_gap)
+        self.neighborhood = float(options.neighborhood)
+        self.resolve_time_limit = options.resolve_time_limit
+        self.exact_pairs, self.restricted_pairs = options.exact_pairs, options.restricted_pairs
         self._allowed = None  # (b,) bool: the restriction
         self._bound = None
         self._first_cover = None
@@ -97,7 +89,7 @@ class JointSolver:
         limit = self._limit(warm)
         if self.objective == "views" or self.strategy != "ilp":
             return solve_joint(problem, self.strategy, limit, self.seed, warm, self.gap)
-        if self._allowed is None and problem.reach.nnz <= EXACT_PAIRS:
+        if self._allowed is None and problem.reach.nnz <= self.exact_pairs:
             return solve_joint(problem, "ilp", limit, self.seed, warm, self.gap)
         start = time.perf_counter()
         if self._bound is None:
@@ -179,13 +171,21 @@ class JointSolver:
         n_cover = len(centres)
         if warm is not None:
             centres = np.union1d(centres, np.asarray(warm[1], dtype=int))
-        allowed = np.zeros(problem.n_bases, dtype=bool)
         tree = cKDTree(self.base_xy)
-        for near in tree.query_ball_point(self.base_xy[centres], self.neighborhood + 1e-9):
-            allowed[near] = True
+        per_base = np.diff(problem.reach.tocsc().indptr)  # pairs each base pose brings
+        # the neighbourhood, halved while the restricted model stays too large, down to the
+        # cover's own bases
+        for radius in (self.neighborhood, self.neighborhood / 2, 0.0):
+            allowed = np.zeros(problem.n_bases, dtype=bool)
+            allowed[centres] = True
+            if radius > 0:
+                for near in tree.query_ball_point(self.base_xy[centres], radius + 1e-9):
+                    allowed[near] = True
+            if per_base[allowed].sum() <= self.restricted_pairs:
+                break
         log.info(
             "joint model restricted to %d of %d base poses within %.2f m of a %d-base cover",
-            int(allowed.sum()), problem.n_bases, self.neighborhood, n_cover,
+            int(allowed.sum()), problem.n_bases, radius, n_cover,
         )  # fmt: skip
         return allowed
 
