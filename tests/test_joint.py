@@ -158,7 +158,7 @@ def test_lazy_verification_forbids_failures_and_re_solves():
     problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
     checker = ScriptedChecker(bad={(v, 0) for v in range(4)})
     solve, rounds = _solver()
-    plan = LazyVerification(problem, checker, solve, max_rounds=10).run()
+    plan = LazyVerification(problem, checker, solve, max_rounds=10, repair_checks=0).run()
     assert plan.rounds == 2  # base 0 alone first, then bases 1 and 2
     assert rounds[1] is not None  # the second solve was warm-started
     assert sorted(plan.bases.tolist()) == [1, 2]
@@ -203,7 +203,7 @@ def test_lazy_verification_stops_at_max_rounds_with_only_verified_pairs():
     checker = ScriptedChecker(bad={(v, b) for v in range(3) for b in range(3)})
     problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 1.0, 1.0)
     solve, _ = _solver()
-    plan = LazyVerification(problem, checker, solve, max_rounds=2).run()
+    plan = LazyVerification(problem, checker, solve, max_rounds=2, repair_checks=0).run()
     assert plan.stopped
     assert plan.rounds == 2
     assert plan.assignment == {}
@@ -253,3 +253,16 @@ def test_polish_drops_a_base_that_is_not_needed():
     solve, _ = _solver()
     best = polish(start, checker, solve, max_rounds=10)
     assert best.assignment == {2: 1}
+
+
+def test_repair_replaces_failed_views_from_other_bases_without_solving_again():
+    matrix = np.eye(4, dtype=bool)
+    reach = np.array([[1, 1, 0], [1, 1, 0], [1, 0, 1], [1, 0, 1]], dtype=bool)
+    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
+    checker = ScriptedChecker(bad={(v, 0) for v in range(4)})
+    solve, rounds = _solver()
+    plan = LazyVerification(problem, checker, solve, max_rounds=10, repair_checks=5).run()
+    assert plan.rounds == 1 and len(rounds) == 1  # repaired, not solved again
+    assert sorted(plan.bases.tolist()) == [1, 2]
+    assert all((v, b) not in checker.bad for v, b in plan.assignment.items())
+    assert sorted(plan.assignment) == [0, 1, 2, 3]

@@ -190,9 +190,10 @@ class LazyVerification:
             warm = (np.array(sorted(assignment), dtype=int), solution.bases)
 
     def _repair(self, problem: JointProblem, bases, assignment, checks, budget: int) -> bool:
-        """Cover what the unserved views left uncovered with other views that the chosen bases
-        verifiably serve, most new points first, within ``budget`` new checks. On success the
-        views join ``assignment`` and ``checks`` (which are changed only then) and it returns True."""
+        """Cover what the unserved views left uncovered with other verified views, most new points
+        first, within ``budget`` new checks: first only from the chosen bases, then from any base
+        (a base that verifies joins the chosen ones). On success the views join ``assignment`` and
+        ``checks`` (which are changed only then) and it returns True."""
         matrix = problem.matrix.tocsr()
         covered = np.zeros(problem.n_points, dtype=bool)
         for view in assignment:
@@ -200,42 +201,64 @@ class LazyVerification:
         missing = np.zeros(problem.n_points, dtype=bool)
         missing[problem.coverable] = True
         missing &= ~covered
-        reach = problem.reach.tocsr()[:, np.asarray(bases, dtype=int)]
-        served = np.flatnonzero(np.diff(reach.indptr) > 0)
+        chosen = {int(b) for b in bases}
         added, extra_checks = {}, {}
-        while missing.any() and budget > 0:
+        left = [int(budget)]
+        for anywhere in (False, True):
+            if not missing.any() or left[0] <= 0:
+                break
+            self._cover_missing(problem, matrix, chosen, missing, added, extra_checks, left,
+                                anywhere)  # fmt: skip
+        if missing.any():
+            return False
+        assignment.update(added)
+        checks.update(extra_checks)
+        return True
+
+    def _cover_missing(self, problem, matrix, chosen, missing, added, extra, left, anywhere):
+        """The greedy loop of :meth:`_repair` over views served by the ``chosen`` bases (or by any
+        base when ``anywhere``); changes ``chosen``, ``missing``, ``added``, ``extra``, ``left``."""
+        reach = problem.reach.tocsr()
+        if anywhere:
+            served = problem.usable
+        else:
+            sub = reach[:, np.array(sorted(chosen), dtype=int)]
+            served = np.flatnonzero(np.diff(sub.indptr) > 0)
+        while missing.any() and left[0] > 0:
             gain = matrix[served] @ missing.astype(np.int32)
             order = np.argsort(-gain, kind="stable")
             order = order[gain[order] > 0]
-            if len(order) == 0:
-                return False
             found = False
             for k in order:
                 view = int(served[k])
-                if view in added or view in assignment:
+                if view in added:
                     continue
-                for base in problem.serving(view, bases):
-                    base = int(base)
+                row = reach.indices[reach.indptr[view] : reach.indptr[view + 1]]
+                mine = [b for b in row.tolist() if b in chosen]
+                others = [b for b in row.tolist() if b not in chosen] if anywhere else []
+                if self._order is not None and len(others) > 1:
+                    others = [int(b) for b in self._order(view, np.array(others))]
+                for base in mine + others:
+                    if (view, base) in self.forbidden:
+                        continue
                     if (view, base) not in self.results:
-                        budget -= 1
+                        left[0] -= 1
                     result = self._result(view, base)
                     if result.ok:
-                        added[view], extra_checks[view] = base, result
+                        added[view], extra[view] = base, result
+                        chosen.add(base)
                         missing[matrix.indices[matrix.indptr[view] : matrix.indptr[view + 1]]] = (
                             False
                         )
                         found = True
                         break
                     self._forbid([(view, base)])
-                if found or budget <= 0:
+                    if left[0] <= 0:
+                        break
+                if found or left[0] <= 0:
                     break
             if not found:
-                return False
-        if missing.any():
-            return False
-        assignment.update(added)
-        checks.update(extra_checks)
-        return True
+                return
 
     def _answer(self, solution, problem, assignment, checks, stopped) -> VerifiedPlan:
         from collections import Counter

@@ -202,11 +202,11 @@ class JointSolver:
         bases = cover.solve(pb[useful], strategy="ilp", time_limit=limit, seed=self.seed)
         self._first_cover = useful[bases.chosen]
         views = make_problem(problem.matrix.tocsr()[problem.usable])
-        if views.csr.nnz <= LP_BOUND_NNZ:
+        view_bound = disjoint_bound(views)  # cheap; the LP's, when it answers in time, is better
+        if views.csr.nnz <= LP_BOUND_NNZ:  # a huge pool's LP overruns its time limit (HiGHS IPM)
             lp = solve_lp(views, time_limit=limit)
-            view_bound = 0.0 if lp.duals is None else dual_bound(views, lp.duals)
-        else:  # the LP of a huge pool overruns its time limit (HiGHS IPM): a cheap bound instead
-            view_bound = disjoint_bound(views)
+            if lp.duals is not None:
+                view_bound = max(view_bound, dual_bound(views, lp.duals))
         view_bound = views.round_bound(view_bound)
         bound = problem.base_cost * bases.lower_bound + problem.view_cost * view_bound
         log.info(
