@@ -32,8 +32,21 @@ says radians):
   kinematics), ``collision_free``.
 - ``bases``, in route order: ``position`` [x, y], ``yaw`` (radians about z; the robot's root frame
   stands at (x, y, 0) turned by yaw), ``viewpoints`` (indices), ``margin`` (smallest ``arm_reach -
-  distance`` from the shoulder to its viewpoints, m), ``status`` (how it was placed: a cvxpy status,
-  ``ROADMAP_NODE`` or ``VERIFIED_POSE``), ``clearance_m`` (distance to the footprint).
+  distance`` from the shoulder to its viewpoints, m; NaN in the joint pipeline, whose reach model is
+  the capability map), ``status`` (how it was placed: a cvxpy status, ``ROADMAP_NODE`` or
+  ``VERIFIED_POSE`` in the sequential pipeline; ``GRID_CELL`` in the joint one, with ``pose`` its
+  index in the base grid), ``clearance_m`` (distance to the footprint).
+- ``objective`` (joint pipeline): ``name`` (``time``, ``views`` or ``bases``), ``time_model``
+  (``stop_s``, ``view_s``, ``drive_speed``), ``route`` (how the route enters: a second pass, not in
+  the model's objective), ``model_view_cost`` and ``model_base_cost`` (the joint model's costs),
+  ``value`` (the model's objective of the plan's views and bases, recomputed), ``solve_objective``
+  (the last solve's, before repair and polish), ``lower_bound`` (proven), ``gap``, ``status``
+  (``OPTIMAL``, ``FEASIBLE``, ``TIME_LIMIT``), and the bound's scope: ``scope`` ("candidate pool"),
+  ``n_candidates``, ``n_candidates_sampled``, ``candidates_per_patch``, ``n_patches``,
+  ``n_base_poses``, ``base_step_m``, ``pairs_forbidden``, ``holds_for`` (in words: the joint model over
+  this pool and base grid, on the capability map, less the pairs that failed verification).
+- ``mission`` (joint pipeline): ``time_s = stops_s + views_s + drive_s``: ``stop_s`` per base,
+  ``view_s`` per viewpoint, the route's ``length_m / drive_speed``.
 - ``route``: ``order`` (base indices), ``path`` (floor polyline through the bases), ``length_m``,
   ``legs`` (``from``, ``to``, ``length_m``, ``path`` between consecutive bases), ``complete``.
 - ``coverage``: ``n_points``, ``covered`` (points seen by at least one viewpoint), ``uncoverable``
@@ -41,7 +54,10 @@ says radians):
   uncoverable point, as ``{"values": [distinct strings], "codes": packed int32 array}``: point
   ``uncoverable[i]``'s reason is ``values[codes[i]]``), ``area_fraction`` (covered area / total area).
 - ``verification``: ``ik`` and ``collision`` (whether viewpoints were verified by the robot model),
-  ``verified``, ``rounds``, ``dropped_candidates``, ``dropped_reasons``, ``ik_checks``.
+  ``verified``, ``rounds``, ``ik_checks``; the sequential pipeline's ``dropped_candidates``,
+  ``dropped_reasons``; the joint pipeline's ``pairs_checked``, ``pairs_forbidden`` (failed pairs
+  the model may no longer use), ``failure_reasons`` (counts), ``stopped_after_rounds`` (null unless
+  the lazy verification hit ``joint.max_rounds``), ``before_polish`` (views and bases before it).
 - ``timings_s``: seconds per stage; ``options``: the full effective configuration; ``stats``: pool
   and base counts; ``linkage``: the complete-linkage matrix (scipy) of the last clustering.
 
