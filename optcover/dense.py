@@ -193,17 +193,28 @@ def reach_matrix(grid, capmap, positions, directions, limit=None) -> sparse.csr_
     m, b = len(positions), len(grid)
     if m == 0 or b == 0:
         return sparse.csr_matrix((m, b), dtype=bool)
-    tree = cKDTree(grid.xy)
+    # poses of a cell differ only in yaw: pair cameras with cells, then try each yaw
+    layout = grid.cell_yaws()
+    xy, yaws = (grid.xy, None) if layout is None else layout
+    k = 1 if yaws is None else len(yaws)
+    tree = cKDTree(xy)
     rows_out, cols_out = [], []
     radius = float(capmap.max_radius)
-    step = max(1, PAIR_BLOCK // max(1, _expected_pairs(tree, radius, len(grid))))
+    step = max(1, PAIR_BLOCK // max(1, k * _expected_pairs(tree, radius, len(xy))))
     for start in range(0, m, step):
         pos = positions[start : start + step]
         pairs = cKDTree(pos[:, :2]).sparse_distance_matrix(tree, radius, output_type="ndarray")
         if len(pairs) == 0:
             continue
         rows, cols = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
-        ok = capmap.reaches(grid.xy[cols], grid.yaw[cols], pos[rows], directions[start + rows])
+        dirs = directions[start + rows]
+        if yaws is None:
+            ok = capmap.reaches(xy[cols], grid.yaw[cols], pos[rows], dirs)
+        else:
+            table = capmap.reaches_yaws(xy[cols], yaws, pos[rows], dirs)
+            pair, t = np.nonzero(table)
+            rows, cols = rows[pair], cols[pair] * k + t
+            ok = np.ones(len(rows), dtype=bool)
         if limit is not None:
             ok &= limit(grid.xy[cols], pos[rows])
         rows_out.append(rows[ok] + start)
@@ -466,15 +477,21 @@ def undominated(matrix, reach, max_checks: int = 256) -> np.ndarray:
     m = matrix.shape[0]
     if m == 0:
         return np.zeros(0, dtype=bool)
-    combined = sparse.hstack([matrix, reach], format="csr").astype(bool)
-    combined.sort_indices()
-    width = combined.shape[1]
-    words = (width + 63) // 64
-    if m * words * 8 > 2_000_000_000:  # bitsets too large to hold: keep every candidate
-        log.info("dominance test skipped: %d candidates x %d columns", m, width)
+    matrix = matrix.tocsr().astype(bool)
+    matrix.sort_indices()
+    reach = reach.tocsr().astype(bool)
+    reach.sort_indices()
+    words_p, words_r = (matrix.shape[1] + 63) // 64, (reach.shape[1] + 63) // 64
+    if m * (words_p + words_r) * 8 > 2_000_000_000:  # bitsets too large to hold: keep them all
+        log.info(
+            "dominance test skipped: %d candidates x %d columns",
+            m,
+            matrix.shape[1] + reach.shape[1],
+        )
         return np.ones(m, dtype=bool)
-    bits = _bitsets(combined, words)
-    size = np.diff(combined.indptr)
+    # points first (few words), then the bases of the candidates left (often many more words)
+    points, bases = _bitsets(matrix, words_p), _bitsets(reach, words_r)
+    size = np.diff(matrix.indptr) + np.diff(reach.indptr)
     csc = matrix.tocsc()
     col_count = np.diff(csc.indptr)
     keep = np.ones(m, dtype=bool)
@@ -491,8 +508,8 @@ def undominated(matrix, reach, max_checks: int = 256) -> np.ndarray:
             continue
         if len(others) > max_checks:
             others = others[np.argsort(-size[others], kind="stable")[:max_checks]]
-        missing = bits[j][None, :] & ~bits[others]
-        if (~missing.any(axis=1)).any():
+        others = others[~(points[j][None, :] & ~points[others]).any(axis=1)]
+        if len(others) and (~(bases[j][None, :] & ~bases[others]).any(axis=1)).any():
             keep[j] = False
     return keep
 

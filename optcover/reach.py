@@ -194,6 +194,9 @@ class CapabilityMap:
         self.options = options
         self._build_key = build_key
         self._boxes = np.asarray(boxes, dtype=float).reshape(-1, 2, 3)
+        # no point this far (horizontally) from the base centre lies in a box, at any yaw
+        corner = np.abs(self._boxes[:, :, :2]).max(axis=1)
+        self._box_reach = float(np.hypot(corner[:, 0], corner[:, 1]).max(initial=0.0))
         self.samples_kept = int(samples_kept)
         self.yaw_invariant = grid.n_phi == 0
         self.occupancy = erode_rz(closed, grid, options.erode)
@@ -252,11 +255,40 @@ class CapabilityMap:
         (n,) bool
             False also for a camera inside the base body.
         """
-        xy = _array("base_xy", base_xy, 2)
+        xy, p, d = self._pairs(base_xy, positions, directions)
         n = len(xy)
         yaw = np.asarray(base_yaw, dtype=float).reshape(-1)
         if yaw.shape != (n,) or not np.all(np.isfinite(yaw)):
             raise ConfigError(f"base_yaw must be {n} finite numbers, got shape {yaw.shape}")
+        return self._reach_table(xy, yaw[:, None], p, d)[:, 0]
+
+    def reaches_yaws(self, base_xy, yaws, positions, directions) -> np.ndarray:
+        """Whether each camera pose is in the map from its base position at each of ``yaws``.
+
+        The same answers as :meth:`reaches` for every (pair, yaw), computed once per pair for
+        everything but the bearing (a base grid with several yaws per cell).
+
+        Parameters
+        ----------
+        base_xy : (n, 2) float, metres
+        yaws : (k,) float, radians
+        positions : (n, 3) float, metres, world
+        directions : (n, 3) float, world; normalised here, must be non-zero
+
+        Returns
+        -------
+        (n, k) bool
+        """
+        xy, p, d = self._pairs(base_xy, positions, directions)
+        yaws = np.asarray(yaws, dtype=float).reshape(-1)
+        if not np.all(np.isfinite(yaws)):
+            raise ConfigError("yaws must be finite numbers")
+        return self._reach_table(xy, np.broadcast_to(yaws, (len(xy), len(yaws))), p, d)
+
+    def _pairs(self, base_xy, positions, directions):
+        """Validated ``(base_xy, positions, unit directions)`` of equal lengths."""
+        xy = _array("base_xy", base_xy, 2)
+        n = len(xy)
         p = _array("positions", positions, 3)
         d = _array("directions", directions, 3)
         if len(p) != n or len(d) != n:
@@ -267,17 +299,32 @@ class CapabilityMap:
         norm = np.linalg.norm(d, axis=1)
         if np.any(norm < 1e-12):
             raise ConfigError("directions must be non-zero")
-        c, s = np.cos(yaw), np.sin(yaw)
+        return xy, p, d / norm[:, None]
+
+    def _reach_table(self, xy, yaws, p, d) -> np.ndarray:
+        """``(n, k)`` bool: pair i reached from yaw ``yaws[i, t]``. The horizontal distance, height
+        and optical axis in the bearing frame do not depend on the yaw: only the bearing's bin and
+        the base body's test are computed per yaw."""
+        n, k = yaws.shape
         rel = p[:, :2] - xy
-        p_b = np.column_stack(
-            [c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1], p[:, 2]]
-        )
-        d = d / norm[:, None]
-        d_b = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], d[:, 2]])
-        inside, index = self._grid.cells(p_b, d_b)
-        out = np.zeros(n, dtype=bool)
-        out[inside] = self.occupancy[index]
-        return out & ~_in_boxes(p_b, self._boxes)
+        r = np.hypot(rel[:, 0], rel[:, 1])
+        phi = np.arctan2(rel[:, 1], rel[:, 0])  # bearing in the world
+        inside, index = self._grid.frame_cells(r, p[:, 2], phi, d)
+        out = np.zeros((n, k), dtype=bool)
+        if self.yaw_invariant:
+            out[inside] = self.occupancy[index][:, None]
+        else:
+            i_phi = self._grid.bearing_bins(phi[inside][:, None] - yaws[inside])
+            out[inside] = self.occupancy[(i_phi,) + tuple(ix[:, None] for ix in index)]
+        # the base body: only for poses reached and near enough to lie in one of its boxes
+        near = np.flatnonzero(out.any(axis=1) & (r < self._box_reach))
+        if len(near):
+            c, s = np.cos(yaws[near]), np.sin(yaws[near])
+            rx, ry = rel[near, 0, None], rel[near, 1, None]
+            z = np.broadcast_to(p[near, 2, None], c.shape)
+            p_b = np.stack([c * rx + s * ry, -s * rx + c * ry, z], axis=-1)
+            out[near] &= ~_in_boxes(p_b, self._boxes)
+        return out
 
     def sample_poses(
         self, rng: np.random.Generator, n: int, within: np.ndarray | None = None

@@ -42,8 +42,20 @@ class Grid:
         positions (n, 3) metres, directions (n, 3) unit -> (inside (n,) bool, index tuple of
         arrays of the poses inside the grid)."""
         x, y, z = positions.T
-        r = np.hypot(x, y)
         phi = np.arctan2(y, x)
+        inside, index = self.frame_cells(np.hypot(x, y), z, phi, directions)
+        if self.n_phi:
+            index = (self.bearing_bins(phi[inside]),) + index
+        return inside, index
+
+    def frame_cells(self, r, z, phi, directions):
+        """The cell indices but the bearing's: ``(inside (n,) bool, (i_r, i_z, i_el, i_az))`` of
+        the poses inside the grid.
+
+        ``r`` (n,) and ``z`` (n,) metres, ``phi`` (n,) radians: the camera's horizontal distance,
+        height and bearing; ``directions`` (n, 3) unit. ``phi`` and ``directions`` may both be in
+        the base frame or both in any frame turned about z from it (the world): the optical axis in
+        the bearing frame is the same."""
         c, s = np.cos(phi), np.sin(phi)
         dx = c * directions[:, 0] + s * directions[:, 1]
         dy = -s * directions[:, 0] + c * directions[:, 1]
@@ -55,11 +67,12 @@ class Grid:
         i_el = np.floor((el + math.pi / 2) / (math.pi / self.n_el)).astype(np.int64)
         i_el = np.minimum(i_el, self.n_el - 1)
         i_az = np.floor((az + math.pi) / (2 * math.pi / self.n_az)).astype(np.int64) % self.n_az
-        index = (i_r[inside], i_z[inside], i_el[inside], i_az[inside])
-        if self.n_phi:
-            i_phi = np.floor((phi + math.pi) / (2 * math.pi / self.n_phi)).astype(np.int64)
-            index = (i_phi[inside] % self.n_phi,) + index
-        return inside, index
+        return inside, (i_r[inside], i_z[inside], i_el[inside], i_az[inside])
+
+    def bearing_bins(self, phi) -> np.ndarray:
+        """Bearing bin of angles ``phi`` (radians, any turn: wrapped here) in the base frame."""
+        w = 2 * math.pi / self.n_phi
+        return np.floor((np.asarray(phi) + math.pi) / w).astype(np.int64) % self.n_phi
 
 
 def angle_bins(span_deg: float, step_deg: float) -> int:

@@ -82,6 +82,37 @@ def test_two_stage_strategies_give_valid_answers(strategy):
     assert (matrix[solution.views].any(axis=0) >= coverable).all()
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_greedy_completion_keeps_the_feasible_part_and_completes_it(seed):
+    from optcover.joint.problem import greedy_completion
+
+    rng = np.random.default_rng(seed)
+    matrix, reach = random_instance(rng, n_views=40, n_points=30, n_bases=8, density=0.1)
+    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
+    coverable = matrix[reach.any(axis=1)].any(axis=0)
+    views, bases = greedy_completion(problem)
+    problem.verify(views, bases)  # a cover, each view served by a chosen base
+    # an optimal answer is kept as it is; with one of its bases gone, it is completed again
+    exact = solve_joint(problem, "ilp", mip_rel_gap=0.0)
+    views, bases = greedy_completion(problem, exact.views, exact.bases)
+    assert views.tolist() == exact.views.tolist() and bases.tolist() == exact.bases.tolist()
+    views, bases = greedy_completion(problem, exact.views, exact.bases[1:])
+    problem.verify(views, bases)
+    assert (matrix[views].any(axis=0) >= coverable).all()
+
+
+def test_ilp_at_a_tiny_time_limit_still_answers_with_a_cover():
+    # too large to solve in a millisecond: the greedy start is what HiGHS returns
+    rng = np.random.default_rng(3)
+    matrix, reach = random_instance(rng, n_views=3000, n_points=400, n_bases=300, density=0.01,
+                                    reach_density=0.02)  # fmt: skip
+    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
+    solution = solve_joint(problem, "ilp", time_limit=1e-3)
+    problem.verify(solution.views, solution.bases)
+    assert solution.status in ("TIME_LIMIT", "FEASIBLE")
+    assert solution.lower_bound <= solution.objective
+
+
 def test_base_stops_traded_against_views():
     # two points; views 0 and 1 each see one point from base 0 and base 1 respectively; view 2
     # sees both but only from base 1: a stop costs more than a view, so base 1 with view 2 alone

@@ -378,3 +378,50 @@ def test_reach_bound_contains_every_sample(robot):
     assert kin.reach_bound() == pytest.approx(
         0.5 + 0.425 + math.hypot(0.3922, 0.1333) + 0.0997 + 0.0996 + 0.035, abs=1e-6
     )
+
+
+def test_reach_matrix_of_a_multi_yaw_grid_agrees_with_reaches_pair_by_pair(tmp_path):
+    from optcover.bases.grid import BaseGrid
+    from optcover.dense import reach_matrix
+
+    pan = 'lower="-6.283185307179586" upper="6.283185307179586" effort="150.0"'
+    robot = _robot_variant(tmp_path, pan, 'lower="0" upper="2.75" effort="150.0"')
+    options = dataclasses.replace(SMALL, samples=50_000)
+    cmap = capability_map(robot, options, cache_dir=tmp_path / "cache")
+    assert not cmap.yaw_invariant
+    rng = np.random.default_rng(11)
+    cells, k = rng.uniform(-1, 1, (30, 2)), 6
+    yaws = 2 * np.pi * np.arange(k) / k
+    grid = BaseGrid(
+        xy=np.repeat(cells, k, axis=0), yaw=np.tile(yaws, 30), cell=np.repeat(np.arange(30), k),
+        clearance=np.ones(30 * k), step=0.1, yaw_dependent=True,
+    )  # fmt: skip
+    # camera poses the arm reaches from cells at random yaws, and random ones
+    p, d = cmap.sample_poses(rng, 200)
+    base = rng.integers(30, size=200)
+    turn = rng.uniform(-np.pi, np.pi, 200)
+    c, s = np.cos(turn), np.sin(turn)
+    pw = np.column_stack([c * p[:, 0] - s * p[:, 1], s * p[:, 0] + c * p[:, 1], p[:, 2]])
+    pw[:, :2] += cells[base]
+    dw = np.column_stack([c * d[:, 0] - s * d[:, 1], s * d[:, 0] + c * d[:, 1], d[:, 2]])
+    pw = np.vstack([pw, rng.uniform([-1.5, -1.5, 0], [1.5, 1.5, 1.5], (200, 3))])
+    dw = np.vstack([dw, rng.normal(size=(200, 3))])
+    got = reach_matrix(grid, cmap, pw, dw).toarray()
+    rows, cols = np.divmod(np.arange(len(pw) * len(grid)), len(grid))
+    # each pair in its base's frame (turned here), from a base at the origin with yaw 0
+    c, s = np.cos(grid.yaw[cols]), np.sin(grid.yaw[cols])
+    rel = pw[rows, :2] - grid.xy[cols]
+    p_b = np.column_stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]])
+    d = dw[rows]
+    d_b = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], d[:, 2]])
+    p_b = np.column_stack([p_b, pw[rows, 2]])
+    want = cmap.reaches(np.zeros((len(rows), 2)), np.zeros(len(rows)), p_b, d_b)
+    np.testing.assert_array_equal(got, want.reshape(len(pw), len(grid)))
+    assert 0 < got.sum() < got.size  # some pairs reached, not all
+    # the same answers from a grid whose layout is not cell-major
+    order = rng.permutation(len(grid))
+    shuffled = BaseGrid(
+        grid.xy[order], grid.yaw[order], grid.cell[order], grid.clearance[order], 0.1, True
+    )
+    assert shuffled.cell_yaws() is None
+    np.testing.assert_array_equal(reach_matrix(shuffled, cmap, pw, dw).toarray(), got[:, order])

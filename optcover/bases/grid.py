@@ -53,6 +53,23 @@ class BaseGrid:
     def n_cells(self) -> int:
         return int(len(np.unique(self.cell))) if len(self.cell) else 0
 
+    def cell_yaws(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(cell_xy (c, 2), yaws (k,))`` when pose ``k * i + t`` is cell ``i`` at yaw ``yaws[t]``
+        for every cell (the layout :func:`base_grid` builds), else None."""
+        if len(self) == 0:
+            return None
+        k = int(np.count_nonzero(self.cell == self.cell[0]))
+        c = len(self) // k
+        if c * k != len(self) or not np.array_equal(self.cell, np.repeat(self.cell[::k], k)):
+            return None
+        yaws = self.yaw[:k]
+        if not np.array_equal(self.yaw, np.tile(yaws, c)):
+            return None
+        xy = self.xy[::k]
+        if not np.array_equal(self.xy, np.repeat(xy, k, axis=0)):
+            return None
+        return xy, yaws
+
 
 def base_grid(
     footprint,

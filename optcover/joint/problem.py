@@ -279,6 +279,49 @@ def _prune(problem: JointProblem, views, bases):
     return views, bases[need]
 
 
+def greedy_completion(problem: JointProblem, views=(), bases=()) -> tuple[np.ndarray, np.ndarray]:
+    """A feasible answer that keeps what is still feasible of ``(views, bases)``.
+
+    The given bases stay, and the given views some of them serve; then, while a coverable point is
+    uncovered, the served view seeing the most uncovered points is added, or, when no served view
+    sees one, the base whose views see the most.
+
+    Returns
+    -------
+    views, bases : sorted int arrays
+    """
+    matrix, reach = problem.matrix.tocsr(), problem.reach.tocsr()
+    chosen = np.zeros(problem.n_bases, dtype=bool)
+    bases = np.asarray(bases, dtype=int)
+    chosen[bases[(bases >= 0) & (bases < problem.n_bases)]] = True
+    served = (reach @ chosen.astype(np.float64)) > 0
+    views = np.asarray(views, dtype=int)
+    views = np.unique(views[(views >= 0) & (views < problem.n_views)])
+    views = list(views[served[views]])
+    uncovered = np.zeros(problem.n_points, dtype=bool)
+    uncovered[problem.coverable] = True
+    if views:
+        uncovered[matrix[views].indices] = False
+    point_bases = by_base = None
+    while uncovered.any():
+        gain = np.where(served, matrix @ uncovered.astype(np.float64), 0.0)
+        best = int(np.argmax(gain))
+        if gain[best] > 0:
+            views.append(best)
+            uncovered[matrix.indices[matrix.indptr[best] : matrix.indptr[best + 1]]] = False
+            continue
+        if point_bases is None:  # (bases, points): some view of the base sees the point
+            point_bases = (reach.T.astype(np.float64) @ matrix.astype(np.float64)).tocsr()
+            by_base = reach.tocsc()
+        gain = point_bases @ uncovered.astype(np.float64)
+        best = int(np.argmax(gain))
+        if gain[best] <= 0:
+            raise InternalError("a coverable point has no view any base serves")
+        chosen[best] = True
+        served[by_base.indices[by_base.indptr[best] : by_base.indptr[best + 1]]] = True
+    return _prune(problem, np.unique(np.asarray(views, dtype=int)), np.flatnonzero(chosen))
+
+
 def _solve_two_stage(problem: JointProblem, strategy, time_limit, seed):
     """The fewest views by ``strategy``, then the fewest bases serving them by ``strategy``."""
     from .. import cover
@@ -347,14 +390,16 @@ def _solve_mip(problem: JointProblem, time_limit, warm, gap, start):
     lp.integrality_ = [highspy.HighsVarType.kInteger] * (u + q)
     if h.passModel(lp) != highspy.HighsStatus.kOk:
         raise SolverError(f"HiGHS rejected the joint model ({u + q} columns, {m.shape[0]} rows)")
-    if warm is not None:
-        values = np.zeros(u + q)
-        values[np.searchsorted(usable, np.intersect1d(warm[0], usable))] = 1.0
-        values[u + np.searchsorted(used, np.intersect1d(warm[1], used))] = 1.0
-        solution = highspy.HighsSolution()
-        solution.col_value = values
-        if h.setSolution(solution) == highspy.HighsStatus.kError:
-            log.info("HiGHS rejected the warm start")
+    # a feasible start, so HiGHS has an answer to return at its time limit: the previous answer's
+    # part that is still feasible, completed greedily (from nothing on a first solve)
+    start_views, start_bases = greedy_completion(problem, *(warm if warm is not None else ((), ())))
+    values = np.zeros(u + q)
+    values[np.searchsorted(usable, start_views)] = 1.0
+    values[u + np.searchsorted(used, start_bases)] = 1.0
+    solution = highspy.HighsSolution()
+    solution.col_value = values
+    if h.setSolution(solution) == highspy.HighsStatus.kError:
+        log.info("HiGHS rejected the warm start")
     name = _highs.run(h)
     status = h.getModelStatus()
     info = h.getInfo()
