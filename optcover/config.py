@@ -412,8 +412,9 @@ class JointOptions:
         Time limit of each solve again in the lazy verification (warm started from the previous
         answer), when below ``time_limit``; None: ``time_limit``.
     polish : bool
-        With ``ilp``: fix the verified bases (and each one left out in turn) and choose the fewest
-        views again, exactly, keeping what lowers the objective (:mod:`optcover.joint.polish`).
+        With ``ilp`` and the ``time`` or ``bases`` objective: fix the verified bases (and each one
+        left out in turn) and choose the fewest views again, exactly, keeping what lowers the
+        objective (:mod:`optcover.joint.polish`).
     exact_pairs : int
         Base-view pairs up to which the whole joint MIP is solved (beyond: restricted).
     restricted_pairs : int

@@ -156,7 +156,15 @@ def solve_joint_plan(problem) -> Plan:
     result = lazy.run()
     timings["solve_verify"] = time.perf_counter() - t0
     before = (len(result.views), len(result.bases))
-    if options.strategy == "ilp" and options.joint.polish and len(result.bases):
+    # polish re-solves min-cost covers with the bases fixed: quick where stops dominate the cost
+    # (time, bases); for the views order it is the hard set cover itself (measured: 410 s on the
+    # bundled tank), so it is not run there
+    if (
+        options.strategy == "ilp"
+        and options.objective != "views"
+        and options.joint.polish
+        and len(result.bases)
+    ):
         t0 = time.perf_counter()
 
         def exact(p, warm):
