@@ -22,6 +22,7 @@ floor collision; no structure). Columns:
 * ``s_per_ik``: mean time per IK call.
 
 Prints a table, writes ``experiments/out/bench_capmap.csv``.
+The map's options are the robot's: the defaults with its config's ``[reach]`` table.
 Run: ``python experiments/bench_capmap.py [--robot path.toml] [--n 300] [--samples 1500000]``.
 """
 
@@ -35,7 +36,8 @@ import time
 import numpy as np
 from common import OUT, write_csv
 
-from optcover.reach import CapabilityMapOptions, capability_map
+from optcover.config import PlannerOptions
+from optcover.reach import capability_map
 from optcover.robot import IKOptions, RobotModel, in_collision, load_robot_spec, solve_ik
 
 
@@ -77,23 +79,27 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--robot", help="robot TOML (default: the bundled robot)")
     ap.add_argument("--n", type=int, default=300, help="poses per erosion level")
-    ap.add_argument("--samples", type=int, nargs="+", default=[CapabilityMapOptions().samples])
+    ap.add_argument(
+        "--samples", type=int, nargs="+", help="default: the robot's (its [reach] or the default)"
+    )
     ap.add_argument("--erode", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
 
-    model = RobotModel.from_spec(load_robot_spec(args.robot))
+    spec = load_robot_spec(args.robot)
+    model = RobotModel.from_spec(spec)
+    robot_map = spec.planner_options(PlannerOptions()).reach  # the defaults with its [reach]
+    counts = args.samples or [robot_map.samples]
     rows = []
     header = (
         f"{'samples':>9} {'build s':>8} {'erode':>5} {'poses':>5} {'cells':>8} {'occ %':>6} {'kept':>6} "
         f"{'ik':>6} {'ik_free':>7} {'mm_p95':>7} {'s/ik':>6}"
     )
     print(f"robot: {model.spec.urdf.name}, {args.n} map-positive poses per level")
+    print(f"map options: {robot_map} (erode and seed as given here)")
     print(header)
-    for samples in args.samples:
-        options = dataclasses.replace(
-            CapabilityMapOptions(), samples=samples, erode=0, seed=args.seed
-        )
+    for samples in counts:
+        options = dataclasses.replace(robot_map, samples=samples, erode=0, seed=args.seed)
         with tempfile.TemporaryDirectory() as cache:
             t0 = time.perf_counter()
             base = capability_map(model, options, cache_dir=cache)

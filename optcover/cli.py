@@ -85,13 +85,7 @@ def _options(args) -> tuple[cfg.PlannerOptions, str | None, float]:
     if args.robot:  # the robot's geometry from its config; its reach is its capability map
         from .robot import load_robot_spec
 
-        spec = load_robot_spec(args.robot)
-        robot = cfg.replace(
-            options.robot, radius=spec.radius, body_height=spec.body_height, arm_reach=None,
-            camera_frame=spec.camera_frame, optical_axis=spec.optical_axis, urdf=None,
-            spec=str(spec.source),
-        )  # fmt: skip
-        options = cfg.replace(options, robot=robot)
+        options = load_robot_spec(args.robot).planner_options(options)
     if args.no_verify:
         options = cfg.replace(options, verify=False)
     if args.keep_ground:

@@ -174,6 +174,13 @@ def _bad_config(tmp_path: Path, case: str) -> tuple[Path, str]:
             "neither arm joints nor locked: head_1_joint, head_2_joint, wheel_left_joint, "
             "wheel_right_joint",
         )
+    if case == "reach key":
+        return (
+            edited(TIAGO, toml, (r"^samples = .*$", "samples = 4_000_000\nerosion = 2")),
+            "unknown key 'erosion' in [reach]; valid: samples, ",
+        )
+    if case == "reach value":
+        return edited(TIAGO, toml, (r"^samples = .*$", "samples = 0")), "reach.samples must "
     raise AssertionError(case)
 
 
@@ -185,6 +192,8 @@ BAD_CASES = [
     "mesh package",
     "home in collision",
     "unlocked joint",
+    "reach key",
+    "reach value",
 ]
 
 
@@ -460,3 +469,43 @@ def test_check_plan_recheck_of_recorded_configurations(tmp_path, pr2):
     assert result.n_failed == 2, result
     assert result.examples[0].startswith("viewpoint 1: ")
     assert "viewpoint 2: locked joint 'l_elbow_flex_joint'" in result.examples[1]
+
+
+# ---------------------------------------------------------------------------- planning
+
+
+@pytest.mark.parametrize("toml", [TIAGO, PR2], ids=["tiago", "pr2"])
+def test_plans_a_small_structure_every_viewpoint_verified_and_checked(tmp_path, toml):
+    """The joint pipeline end to end with the robot's config, as ``optcover plan --robot``
+    builds its options (a coarse, small map and a small pool keep it short)."""
+    from optcover.check import check_plan
+    from optcover.config import PlannerOptions, replace
+    from optcover.planner import plan
+
+    box = trimesh.creation.box(extents=(0.6, 0.6, 0.5))
+    box.apply_translation([0.0, 0.0, 0.9])  # a block 0.65 .. 1.15 m above the floor
+    mesh = tmp_path / "box.stl"
+    box.export(mesh)
+    spec = load_robot_spec(toml)
+    options = spec.planner_options(PlannerOptions(roadmap_samples=300, time_limit=5.0))
+    assert options.robot.spec == str(toml.resolve()) and options.robot.arm_reach is None
+    assert options.reach == replace(options.reach, **dict(spec.reach))
+    options = replace(
+        options,
+        reach=replace(options.reach, samples=200_000, angle_step_deg=20.0, yaw_step_deg=30.0,
+                      r_step=0.06, z_step=0.06),
+        pool=replace(options.pool, candidates_per_patch=8),
+    )  # fmt: skip
+    result = plan(mesh, options)
+    assert result.extra["stats"]["capability_map"]["yaw_invariant"] is False  # arm off centre
+    # the four sides (8 faces) are seen; top and bottom need a camera above 1.75 m or below the
+    # height band
+    assert result.coverage["covered"] == 8
+    assert result.extra["verification"]["verified"] == len(result.viewpoints) > 0
+    for v in result.viewpoints:
+        ik = v.extra["ik"]
+        assert ik["ok"] and ik["collision_free"] and ik["position_error_m"] <= 1e-3
+    report = check_plan(result.save(tmp_path / "plan.json"))
+    assert report.ok, report.format_report()
+    for name in ("ik_claims", "ik_fk", "collision"):
+        assert not report[name].skipped and report[name].n_checked >= len(result.viewpoints)

@@ -93,6 +93,10 @@ class RobotSpec:
         Those pairs (sorted names), restricted to links of the URDF.
     ignore_collision_pairs : tuple of (str, str)
         Link pairs from the TOML whose collisions are not checked (sorted names).
+    reach : tuple of (str, value)
+        The ``[reach]`` table: options of the robot's capability map
+        (:class:`optcover.config.CapabilityMapOptions` fields) that differ from the defaults,
+        chosen for this robot (see :meth:`planner_options`).
     source : pathlib.Path or None
         The TOML file this spec was read from.
     """
@@ -113,12 +117,28 @@ class RobotSpec:
     srdf: Path | None = None
     srdf_pairs: tuple[tuple[str, str], ...] = ()
     ignore_collision_pairs: tuple[tuple[str, str], ...] = ()
+    reach: tuple[tuple[str, object], ...] = ()
     source: Path | None = None
 
     @property
     def locked(self) -> dict[str, float]:
         """``locked_joints`` as a dict (joint name -> value)."""
         return dict(self.locked_joints)
+
+    def planner_options(self, options):
+        """``options`` (:class:`optcover.config.PlannerOptions`) planning with this robot: its
+        radius, body height, camera frame and optical axis, its map options (``[reach]``) over
+        ``options.reach``, the config as ``robot.spec`` and no ``arm_reach`` limit (the capability
+        map is the reach model)."""
+        from .. import config as cfg
+
+        robot = cfg.replace(
+            options.robot, radius=self.radius, body_height=self.body_height, arm_reach=None,
+            camera_frame=self.camera_frame, optical_axis=self.optical_axis, urdf=None,
+            spec=None if self.source is None else str(self.source),
+        )  # fmt: skip
+        reach = cfg.replace(options.reach, **dict(self.reach))
+        return cfg.replace(options, robot=robot, reach=reach)
 
     @property
     def ignored_pairs(self) -> frozenset[tuple[str, str]]:
@@ -166,6 +186,7 @@ _OPTIONAL_KEYS = (
     "package_dirs",
     "srdf",
     "ignore_collision_pairs",
+    "reach",
     "name",
     "description",
 )
@@ -326,6 +347,25 @@ def _pairs(where: str, raw: dict) -> tuple[tuple[str, str], ...]:
     return tuple(dict.fromkeys(tuple(sorted(p)) for p in given))
 
 
+def _reach(where: str, raw: dict) -> tuple[tuple[str, object], ...]:
+    """The ``[reach]`` table, each value checked as its CapabilityMapOptions field."""
+    from ..config import CapabilityMapOptions, validate
+    from ..errors import ConfigError
+
+    given = raw.get("reach", {})
+    if not isinstance(given, dict):
+        raise RobotError(f"{where}: reach must be a table of capability map options, got {given!r}")
+    fields = [f.name for f in dataclasses.fields(CapabilityMapOptions)]
+    for key in given:
+        if key not in fields:
+            raise RobotError(f"{where}: unknown key {key!r} in [reach]; valid: {', '.join(fields)}")
+    try:
+        validate(CapabilityMapOptions(**given), prefix="reach.")
+    except ConfigError as exc:
+        raise RobotError(f"{where}: {exc}") from None
+    return tuple(sorted(given.items()))
+
+
 def load_robot_spec(path: str | Path | None = None) -> RobotSpec:
     """Read a robot's TOML config and check it against its URDF.
 
@@ -412,6 +452,7 @@ def load_robot_spec(path: str | Path | None = None) -> RobotSpec:
         package_dirs=package_dirs,
         srdf=srdf,
         ignore_collision_pairs=_pairs(where, raw),
+        reach=_reach(where, raw),
         source=path.resolve(),
     )
     return _check_against_urdf(spec, where)
