@@ -174,7 +174,9 @@ class LazyVerification:
                     )  # fmt: skip
                     unserved = []
             if not unserved:
-                return self._answer(solution, problem, assignment, checks, stopped=False)
+                # the model as it now stands (less this round's failed pairs): what it cannot
+                # cover any more is what the robot failed on
+                return self._answer(solution, self._current(), assignment, checks, stopped=False)
             log.info(
                 "lazy verification round %d: %d of %d views have no verified base; %d pairs "
                 "forbidden in all, solving again",
