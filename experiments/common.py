@@ -77,3 +77,20 @@ def write_csv(rows: list[dict], path) -> Path:
         writer.writeheader()
         writer.writerows(rows)
     return path
+
+
+def print_table(table: list[dict]) -> None:
+    """Print rows (dicts with the same keys) as a text table: first column left, others right."""
+    heads = list(table[0])
+    widths = [max(len(h), *(len(str(t[h])) for t in table)) for h in heads]
+    print(
+        " | ".join(h.rjust(w) if i else h.ljust(w) for i, (h, w) in enumerate(zip(heads, widths)))
+    )
+    print("-+-".join("-" * w for w in widths))
+    for t in table:
+        cells = [str(t[h]) for h in heads]
+        print(
+            " | ".join(
+                c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(cells, widths))
+            )
+        )

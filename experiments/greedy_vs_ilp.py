@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
-from common import MESHES, OUT, PLACEMENT, REPORT, benchmark_mesh
+from common import MESHES, OUT, PLACEMENT, REPORT, benchmark_mesh, print_table
 
 from optcover import config, cover, planner
 
@@ -181,22 +181,6 @@ def summary(rows: list[dict], strategies) -> list[dict]:
             line["ilp s max"] = f"{col('ilp', 'time_s').max():.2f}"
         table.append(line)
     return table
-
-
-def print_table(table: list[dict]) -> None:
-    heads = list(table[0])
-    widths = [max(len(h), *(len(str(t[h])) for t in table)) for h in heads]
-    print(
-        " | ".join(h.rjust(w) if i else h.ljust(w) for i, (h, w) in enumerate(zip(heads, widths)))
-    )
-    print("-+-".join("-" * w for w in widths))
-    for t in table:
-        cells = [str(t[h]) for h in heads]
-        print(
-            " | ".join(
-                c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(cells, widths))
-            )
-        )
 
 
 def plot(rows: list[dict], strategies, seeds, out: Path) -> None:
