@@ -34,6 +34,7 @@ import argparse
 import logging
 import resource
 import time
+import traceback
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,16 +61,17 @@ class Case:
 
 
 #: The bundled tank with the defaults; ElevatedTank with the report's parameters; the bunny scaled to
-#: 2 m with the defaults. Reference pools: 400 candidates per patch, patches of about one face (976
-#: and 276 faces); the bunny's 16,301 faces get 0.15 m patches (1,946, against 1,106 at the default
-#: 0.25 m), else its visibility matrix would not fit in memory.
+#: 2 m with the defaults. Reference pools: 400 candidates per patch (96 by default), patches of about
+#: one face (976 and 276 faces; 0.25 m by default: 524 and 236 patches). The bunny's reference only
+#: doubles the default (192 per 0.25 m patch): its default pool already holds 28 M visibility pairs
+#: (2.5 GB).
 CASES = {
     "tank": Case(None, PlannerOptions(), PoolOptions(candidates_per_patch=400, patch_size=0.02)),
     "ElevatedTank": Case(
         "ElevatedTank.stl", REPORT, PoolOptions(candidates_per_patch=400, patch_size=0.02)
     ),
     "bunny": Case(
-        "bunny.ply", PlannerOptions(), PoolOptions(candidates_per_patch=200, patch_size=0.15)
+        "bunny.ply", PlannerOptions(), PoolOptions(candidates_per_patch=192, patch_size=0.25)
     ),
 }
 
@@ -90,6 +92,11 @@ def mission(n_bases: int, n_views: int, route_m: float, model: TimeModel) -> dic
     }
     out["mission_s"] = out["stops_s"] + out["views_s"] + out["drive_s"]
     return out
+
+
+def relative_gap(value: float, bound: float) -> float:
+    """``(value - bound) / value`` (0 for a zero value)."""
+    return max(0.0, (value - bound) / value) if value > 0 else 0.0
 
 
 def peak_rss_mb() -> float:
@@ -114,6 +121,7 @@ def run_plan(name: str, source, options: PlannerOptions) -> dict:
     if recorded is not None and not np.isclose(recorded["time_s"], times["mission_s"]):
         raise SystemExit(f"{name}: plan says mission {recorded['time_s']} s, recomputed {times}")
     objective = plan.extra.get("objective", {})
+    value, bound = objective.get("value"), objective.get("lower_bound")
     return {
         "method": name,
         "views": plan.n_viewpoints,
@@ -123,9 +131,10 @@ def run_plan(name: str, source, options: PlannerOptions) -> dict:
         "covered": int(plan.coverage["covered"]),
         "coverable": coverable(problem),
         "verified": plan.extra["verification"].get("verified", 0),
-        "objective": objective.get("value"),
-        "lower_bound": objective.get("lower_bound"),
-        "gap": objective.get("gap"),
+        "objective": value,
+        "lower_bound": bound,
+        "gap": None if value is None else relative_gap(value, bound),
+        "plan_gap": objective.get("gap"),  # the plan's: of the last solve, before repair and polish
         "status": objective.get("status", plan.cover["status"]),
         "candidates": int(plan.cover["n_candidates"]),
         **{f"t_{k}": v for k, v in plan.timings_s.items()},
@@ -176,7 +185,7 @@ def run_reference(source, options: PlannerOptions, time_limit: float, exact_limi
         "verified": 0,
         "objective": objective,
         "lower_bound": bound,
-        "gap": max(0.0, (objective - bound) / objective) if objective > 0 else 0.0,
+        "gap": relative_gap(objective, bound),
         "status": f"{solution.status} ({method})",
         "candidates": int(pool.n_candidates),
         "base_poses": int(len(grid)),
@@ -186,32 +195,56 @@ def run_reference(source, options: PlannerOptions, time_limit: float, exact_limi
     }
 
 
+def attempt(method: str, run, *args) -> dict:
+    """``run(*args)``'s row, or, if it raises, a row naming the error (its traceback on stderr)."""
+    t0 = time.perf_counter()
+    try:
+        return run(*args)
+    except Exception as error:  # a crash is a result here: record it and go on with the rest
+        traceback.print_exc()
+        return {
+            "method": method,
+            "error": f"{type(error).__name__}: {error}",
+            "wall_s": time.perf_counter() - t0,
+            "peak_rss_mb": peak_rss_mb(),
+        }
+
+
 def run_case(name: str, case: Case, seed: int, args) -> list[dict]:
     """The three plans and the reference of one mesh and seed, ratios to the reference added."""
     source = None if case.mesh is None else benchmark_mesh(case.mesh)
     options = replace(case.options, seed=seed)
+    if args.time_limit is not None:
+        options = replace(options, time_limit=args.time_limit)
     rows = []
     for method, changes in METHODS.items():
-        rows.append(run_plan(method, source, replace(options, **changes)))
+        rows.append(attempt(method, run_plan, method, source, replace(options, **changes)))
         report(name, seed, rows[-1])
     pool = case.reference_pool
     if args.quick:
         pool = replace(pool, candidates_per_patch=max(1, pool.candidates_per_patch // 4))
     ref_options = replace(options, pipeline="joint", objective="time", verify=False, pool=pool)
-    ref = run_reference(source, ref_options, args.ref_time_limit, args.exact_limit)
+    ref = attempt(
+        "reference", run_reference, source, ref_options, args.ref_time_limit, args.exact_limit
+    )
     report(name, seed, ref)
     rows.append(ref)
     for row in rows:
-        row["x_ref"] = row["mission_s"] / ref["mission_s"]
-        row["x_bound"] = (row["stops_s"] + row["views_s"]) / ref["lower_bound"]
+        if "error" not in row and "error" not in ref:
+            row["x_ref"] = row["mission_s"] / ref["mission_s"]
+            row["x_bound"] = (row["stops_s"] + row["views_s"]) / ref["lower_bound"]
     return [{"mesh": name, "seed": seed, **row} for row in rows]
 
 
 def report(mesh: str, seed: int, row: dict) -> None:
+    where = f"  {mesh} seed {seed} {row['method']}:"
+    if "error" in row:
+        print(f"{where} FAILED after {row['wall_s']:.1f} s: {row['error']}", flush=True)
+        return
     print(
-        f"  {mesh} seed {seed} {row['method']}: {row['views']} views, {row['bases']} bases, "
-        f"mission {row['mission_s']:.0f} s, covered {row['covered']}/{row['coverable']}, "
-        f"{row['wall_s']:.1f} s, peak {row['peak_rss_mb']:.0f} MB",
+        f"{where} {row['views']} views, {row['bases']} bases, mission {row['mission_s']:.0f} s, "
+        f"covered {row['covered']}/{row['coverable']}, {row['wall_s']:.1f} s, "
+        f"peak {row['peak_rss_mb']:.0f} MB",
         flush=True,
     )
 
@@ -230,29 +263,41 @@ def stages(row: dict) -> str:
     return " ".join(parts)
 
 
+#: Columns of the printed table.
+HEADS = ("mesh", "seed", "method", "views", "bases", "route m", "mission s", "x ref", "covered",
+         "objective", "bound", "gap", "stages s", "total s")  # fmt: skip
+
+
 def table(rows: list[dict]) -> list[dict]:
-    def num(value, fmt):
+    """The printed table: one line per row; a failed run shows its error in place of numbers."""
+
+    def num(row, key, fmt):
+        value = row.get(key)
         return "" if value is None else format(value, fmt)
 
-    return [
-        {
-            "mesh": r["mesh"],
-            "seed": r["seed"],
-            "method": r["method"],
-            "views": r["views"],
-            "bases": r["bases"],
-            "route m": f"{r['route_m']:.1f}",
-            "mission s": f"{r['mission_s']:.0f}",
-            "x ref": f"{r['x_ref']:.2f}",
-            "covered": f"{r['covered']}/{r['coverable']}",
-            "objective": num(r["objective"], ".6g"),
-            "bound": num(r["lower_bound"], ".6g"),
-            "gap": num(r["gap"], ".1%"),
-            "stages s": stages(r),
-            "total s": f"{r['wall_s']:.1f}",
-        }
-        for r in rows
-    ]
+    out = []
+    for r in rows:
+        line = dict.fromkeys(HEADS, "") | {"mesh": r["mesh"], "seed": r["seed"]}
+        line |= {"method": r["method"], "total s": f"{r['wall_s']:.1f}"}
+        if "error" in r:
+            out.append(line | {"views": "FAILED", "stages s": r["error"][:100]})
+            continue
+        out.append(
+            line
+            | {
+                "views": r["views"],
+                "bases": r["bases"],
+                "route m": f"{r['route_m']:.1f}",
+                "mission s": f"{r['mission_s']:.0f}",
+                "x ref": num(r, "x_ref", ".2f"),
+                "covered": f"{r['covered']}/{r['coverable']}",
+                "objective": num(r, "objective", ".6g"),
+                "bound": num(r, "lower_bound", ".6g"),
+                "gap": num(r, "gap", ".1%"),
+                "stages s": stages(r),
+            }
+        )
+    return out
 
 
 def main() -> None:
@@ -270,6 +315,10 @@ def main() -> None:
     parser.add_argument(
         "--exact-limit", type=float, default=0.0,
         help="seconds of the unrestricted joint MIP from the reference's answer (default 0: skip)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--time-limit", type=float, default=None,
+        help="the plans' time_limit (default: the case's options, 10 s)",
     )  # fmt: skip
     parser.add_argument("--out", default=str(OUT / "joint_vs_sequential.csv"))
     parser.add_argument("-v", "--verbose", action="store_true", help="the planner's log on stderr")
