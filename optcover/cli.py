@@ -47,7 +47,15 @@ FLAGS = [
     ("--samples", "samples", int, "mu: samples per view cone"),
     ("--strategy", "strategy", str, "set-cover strategy: greedy_random, greedy, ilp, lp"),
     ("--seed", "seed", int, "random seed"),
-    ("--time-limit", "time_limit", float, "set-cover time limit (s)"),
+    ("--time-limit", "time_limit", float, "time limit of each solve (s)"),
+    ("--pipeline", "pipeline", str, "joint (default) or sequential (the report's path)"),
+    ("--objective", "objective", str, "time (default), views (fewest, then bases) or bases"),
+    ("--candidates-per-patch", "pool.candidates_per_patch", int, "dense pool: poses per patch"),
+    ("--patch-size", "pool.patch_size", float, "dense pool: side of a surface patch (m)"),
+    ("--base-step", "joint.base_step", float, "spacing of the candidate base grid (m)"),
+    ("--stop-s", "time_model.stop_s", float, "time model: seconds per base stop"),
+    ("--view-s", "time_model.view_s", float, "time model: seconds per view"),
+    ("--drive-speed", "time_model.drive_speed", float, "time model: base speed (m/s)"),
     ("--keep-per-seed", "keep_per_seed", int, "candidates kept per seed point"),
     ("--max-candidates", "max_candidates", int, "cap on the candidate pool"),
     ("--roadmap-samples", "roadmap_samples", int, "free-floor samples of the roadmap"),
@@ -92,25 +100,20 @@ def _options(args) -> tuple[cfg.PlannerOptions, str | None, float]:
         options = cfg.replace(options, ground=False)
     mesh = args.mesh if args.mesh is not None else run.get("mesh")
     scale = run.get("scale", 1.0)
-    top, sensor, robot = {}, {}, {}
+    top, tables = {}, {}
     for _, key, _, _ in FLAGS:
         value = getattr(args, key.replace(".", "__"))
         if value is None:
             continue
         if key == "scale":
             scale = value
-        elif key.startswith("sensor."):
-            sensor[key[7:]] = value
-        elif key.startswith("robot."):
-            robot[key[6:]] = value
+        elif "." in key:  # a field of an option table: sensor.d_min, pool.patch_size, ...
+            table, name = key.split(".", 1)
+            tables.setdefault(table, {})[name] = value
         else:
             top[key] = value
-    options = cfg.replace(
-        options,
-        sensor=cfg.replace(options.sensor, **sensor),
-        robot=cfg.replace(options.robot, **robot),
-        **top,
-    )
+    nested = {t: cfg.replace(getattr(options, t), **fields) for t, fields in tables.items()}
+    options = cfg.replace(options, **nested, **top)
     return options, mesh, scale
 
 

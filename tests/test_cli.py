@@ -188,3 +188,27 @@ def test_other_libraries_messages_stay_off_the_terminal(verbose):
         ]
         assert lines[0].startswith("optcover: INFO: [py.warnings] RuntimeWarning: divide by zero "
                                    "encountered (")  # fmt: skip
+
+
+def test_joint_planner_flags_reach_the_options_and_bad_pairs_are_one_line(tmp_path, capsys):
+    from optcover.cli import _options, build_parser
+
+    args = build_parser().parse_args(
+        ["plan", "--objective", "views", "--candidates-per-patch", "12", "--stop-s", "30",
+         "--base-step", "0.3", "--pipeline", "joint"]
+    )  # fmt: skip
+    options, _, _ = _options(args)
+    assert options.objective == "views"
+    assert options.pool.candidates_per_patch == 12
+    assert options.time_model.stop_s == 30.0
+    assert options.joint.base_step == 0.3
+    assert options.sensor.d_min == 0.6  # untouched tables keep their values
+    # a greedy strategy solves the views order only: --objective time with it is refused
+    code = main(["plan", "--strategy", "greedy", "--objective", "time", "--no-progress",
+                 "--out", str(tmp_path / "o")])  # fmt: skip
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and "needs --strategy ilp" in err, err
+    assert not (tmp_path / "o").exists()
+    code = main(["plan", "--objective", "speed", "--no-progress", "--out", str(tmp_path / "p")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "objective" in err and len(err.splitlines()) == 1, err
