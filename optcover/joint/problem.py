@@ -408,12 +408,9 @@ def _solve_mip(problem: JointProblem, time_limit, warm, gap, start):
         values = np.asarray(sol.col_value, dtype=float)
         views = usable[np.flatnonzero(values[:u] > 0.5)]
         bases = used[np.flatnonzero(values[u:] > 0.5)]
-    elif warm is not None:  # no incumbent of its own in time: the warm start stands
-        log.info("HiGHS found no joint solution in time (%s); keeping the warm start", name)
-        views = np.intersect1d(np.asarray(warm[0], dtype=int), usable)
-        bases = np.intersect1d(np.asarray(warm[1], dtype=int), used)
-    else:
-        raise SolverError(f"HiGHS found no joint solution (status {name!r})")
+    else:  # no incumbent of its own in time: the feasible start stands (re-checked by the caller)
+        log.info("HiGHS found no joint solution in time (%s); keeping the feasible start", name)
+        views, bases = np.asarray(start_views, dtype=int), np.asarray(start_bases, dtype=int)
     bound = float(info.mip_dual_bound)
     bound = bound if math.isfinite(bound) else 0.0
     details = {
