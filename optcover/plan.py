@@ -40,8 +40,10 @@ says radians):
   (``stop_s``, ``view_s``, ``drive_speed``), ``route`` (how the route enters: a second pass, not in
   the model's objective), ``model_view_cost`` and ``model_base_cost`` (the joint model's costs),
   ``value`` (the model's objective of the plan's views and bases, recomputed), ``solve_objective``
-  (the last solve's, before repair and polish), ``lower_bound`` (proven), ``gap``, ``status``
-  (``OPTIMAL``, ``FEASIBLE``, ``TIME_LIMIT``), and the bound's scope: ``scope`` ("candidate pool"),
+  (the last solve's, before repair and polish), ``lower_bound`` (proven), ``gap`` (``(value -
+  lower_bound) / value``: of the plan's own value), ``status`` (``OPTIMAL`` when ``value`` meets
+  the bound, else ``FEASIBLE``, or ``TIME_LIMIT`` when the last solve stopped on its time limit;
+  ``cover`` repeats ``value`` as its ``objective`` with the same status, bound and gap), and the bound's scope: ``scope`` ("candidate pool"),
   ``n_candidates``, ``n_candidates_sampled``, ``candidates_per_patch``, ``n_patches``,
   ``n_base_poses``, ``base_step_m``, ``pairs_forbidden``, ``holds_for`` (in words: the joint model over
   this pool and base grid, on the capability map, less the pairs that failed verification).

@@ -26,7 +26,19 @@ def test_plan_on_bundled_tank_writes_plan_and_pictures(tmp_path, capsys):
     assert mission["stops_s"] == pytest.approx(20.0 * len(plan["bases"]))
     assert mission["views_s"] == pytest.approx(4.0 * len(plan["viewpoints"]))
     assert plan["objective"]["scope"] == "candidate pool"
-    assert plan["objective"]["lower_bound"] <= plan["objective"]["value"] + 1e-9
+    objective = plan["objective"]
+    assert objective["lower_bound"] <= objective["value"] + 1e-9
+    # value, gap and status describe the plan returned, not a solve before verification changed it
+    assert objective["value"] == pytest.approx(
+        objective["model_view_cost"] * len(plan["viewpoints"])
+        + objective["model_base_cost"] * len(plan["bases"])
+    )
+    assert objective["gap"] == pytest.approx(
+        (objective["value"] - objective["lower_bound"]) / objective["value"]
+    )
+    assert (objective["status"] == "OPTIMAL") == (objective["gap"] <= 1e-6)
+    assert plan["cover"]["objective"] == objective["value"]
+    assert plan["cover"]["gap"] == objective["gap"]
     assert all(v["ik"]["ok"] for v in plan["viewpoints"])
     assert plan["mesh"]["path"].endswith("tank.stl")
     assert plan["coverage"]["covered"] > 0

@@ -22,6 +22,7 @@ import numpy as np
 
 from .. import config as cfg
 from ..bases.grid import BaseGrid, base_grid
+from ..errors import InternalError
 from ..plan import Base, Plan, Viewpoint
 from .lazy import LazyVerification, VerifiedPlan
 from .polish import polish
@@ -245,6 +246,8 @@ def _assemble(problem, result: VerifiedPlan, yaws, route, timings, verifier, bef
     }
     mission["time_s"] = mission["stops_s"] + mission["views_s"] + mission["drive_s"]
     sol = result.solution
+    value = float(result.problem.objective(result.views, result.bases))
+    claim = _claim(value, float(sol.lower_bound), sol.status)
     robot = cfg.to_dict(options.robot)
     verification = {"ik": False, "collision": False}
     if verifier is not None:
@@ -282,11 +285,9 @@ def _assemble(problem, result: VerifiedPlan, yaws, route, timings, verifier, bef
         "model's objective",
         "model_view_cost": float(result.problem.view_cost),
         "model_base_cost": float(result.problem.base_cost),
-        "value": float(result.problem.objective(result.views, result.bases)),
+        "value": value,
         "solve_objective": float(sol.objective),
-        "lower_bound": float(sol.lower_bound),
-        "gap": float(sol.gap),
-        "status": sol.status,
+        **claim,
         **scope,
     }
     return Plan(
@@ -296,10 +297,8 @@ def _assemble(problem, result: VerifiedPlan, yaws, route, timings, verifier, bef
         strategy=options.strategy,
         seed=options.seed,
         cover={
-            "status": sol.status,
-            "objective": float(sol.objective),
-            "lower_bound": float(sol.lower_bound),
-            "gap": float(sol.gap),
+            "objective": value,
+            **claim,
             "solver": sol.solver,
             "time_s": float(sol.time_s),
             "n_candidates": int(pool.n_candidates),
@@ -332,6 +331,21 @@ def _assemble(problem, result: VerifiedPlan, yaws, route, timings, verifier, bef
             },
         },
     )
+
+
+def _claim(value: float, bound: float, solve_status: str) -> dict:
+    """Status, bound and gap of the plan's own objective ``value`` (not of a solve before lazy
+    verification, repair or polish changed the answer): ``OPTIMAL`` only when it meets the bound."""
+    from ..cover.problem import FEASIBLE, OPTIMAL, TIME_LIMIT
+
+    if bound > value * (1 + 1e-9) + 1e-9:
+        raise InternalError(f"joint bound {bound} exceeds the plan's objective {value}")
+    gap = 0.0 if value <= 0 else max(0.0, (value - bound) / value)
+    if gap <= 1e-6:
+        status = OPTIMAL
+    else:
+        status = TIME_LIMIT if solve_status == TIME_LIMIT else FEASIBLE
+    return {"status": status, "lower_bound": bound, "gap": gap}
 
 
 def _capmap_summary(capmap) -> dict:
