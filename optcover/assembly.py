@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .reasons import text
+
 
 def mesh_record(surface) -> dict:
     """``plan.mesh``: where the structure came from and how it was read."""
@@ -36,7 +38,8 @@ def coverage_record(surface, viewpoints, reason_of) -> dict:
     surface : optcover.surface.Surface
     viewpoints : sequence of optcover.plan.Viewpoint
     reason_of : callable
-        ``reason_of(point) -> str``: why a point no viewpoint sees is uncovered.
+        ``reason_of(point)``: why a point no viewpoint sees is uncovered (an
+        :class:`optcover.reasons.Uncoverable` or :class:`~optcover.reasons.Reason`).
     """
     seen = np.zeros(surface.n_points, dtype=bool)
     for v in viewpoints:
@@ -48,6 +51,6 @@ def coverage_record(surface, viewpoints, reason_of) -> dict:
         "n_points": int(surface.n_points),
         "covered": int(seen.sum()),
         "uncoverable": uncoverable,
-        "uncoverable_reason": [reason_of(int(i)) for i in uncoverable],
+        "uncoverable_reason": [text(reason_of(int(i))) for i in uncoverable],
         "area_fraction": float(areas[seen].sum() / total) if total > 0 else 1.0,
     }

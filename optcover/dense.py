@@ -27,7 +27,8 @@ from scipy import sparse
 from scipy.spatial import cKDTree
 
 from .config import PlannerOptions
-from .sampling import REASONS, cone_z_range, surface_distance_at_least
+from .reasons import Uncoverable
+from .sampling import cone_z_range, surface_distance_at_least
 from .surface import inside_closed_bodies
 from .visibility import to_csr, visible_pairs
 
@@ -36,7 +37,14 @@ log = logging.getLogger(__name__)
 #: Why a point is uncoverable, by the furthest filter any sample of its seed passed (-1: none): the
 #: filters in the order a sample meets them are the height band, inside a closed body, seeing its
 #: seed, reached by a base on the map, clear of the surface.
-REASON_AFTER = {-1: "height", 0: "inside", 1: "occluded", 2: "reach", 3: "inside", 4: "occluded"}
+REASON_AFTER = {
+    -1: Uncoverable.HEIGHT,
+    0: Uncoverable.INSIDE,
+    1: Uncoverable.OCCLUDED,
+    2: Uncoverable.REACH,
+    3: Uncoverable.INSIDE,
+    4: Uncoverable.OCCLUDED,
+}
 
 #: Cone samples drawn per candidate wanted (most fail a filter near the structure's top or floor).
 OVERSAMPLE = 4
@@ -66,7 +74,7 @@ class DensePool:
         ``reach[j, b]`` iff base pose b reaches candidate j on the capability map.
     uncoverable : (u,) int
         Points no candidate sees.
-    reasons : tuple of str
+    reasons : tuple of optcover.reasons.Uncoverable
         Why, for each of ``uncoverable``.
     n_patches : int
     n_sampled : int
@@ -307,7 +315,7 @@ def build_dense_pool(
     covered = np.zeros(n, dtype=bool)
     covered[matrix.indices] = True
     uncoverable = np.flatnonzero(~covered)
-    reasons = tuple(REASONS[REASON_AFTER[int(stage[i])]] for i in uncoverable)
+    reasons = tuple(REASON_AFTER[int(stage[i])] for i in uncoverable)
     log.info(
         "dense pool: %d patches, %d candidates (%d from a second round for %d points), %d after "
         "removing dominated ones; %d of %d points uncoverable",

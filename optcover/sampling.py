@@ -25,19 +25,11 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .config import PlannerOptions, SensorModel
+from .reasons import SAMPLE_STAGES, Uncoverable
 from .surface import inside_closed_bodies
 from .visibility import RayCaster, geometric_pairs, to_csr, visible_pairs
 
 log = logging.getLogger(__name__)
-
-#: Why a point is uncoverable, keyed by the filter that removed its last sampled candidate.
-REASONS = {
-    "height": "no camera position in its view cone lies in the allowed height band",
-    "reach": "no camera position in its view cone is within arm reach of free floor",
-    "inside": "every camera position sampled in its view cone is inside or too close to the structure",
-    "occluded": "occluded from every camera position sampled in its view cone",
-    "robot": "the robot reaches no camera position sampled in its view cone without collision",
-}
 
 #: Candidates ray cast at once while ranking a seed's samples.
 BATCH = 16
@@ -102,7 +94,7 @@ class CandidatePool:
         Visibility: ``matrix[j, i]`` iff candidate j sees point i.
     uncoverable : (u,) int
         Points no candidate sees.
-    reasons : tuple of str
+    reasons : tuple of optcover.reasons.Uncoverable
         Why, for each of ``uncoverable``.
     n_seeds : int
         Points that seeded candidates.
@@ -138,22 +130,22 @@ class _Feasibility:
         self.bodies = surface.closed_bodies
         self.mesh = surface.mesh
 
-    def __call__(self, positions) -> tuple[np.ndarray, str | None]:
+    def __call__(self, positions) -> tuple[np.ndarray, Uncoverable | None]:
         """Keep the feasible positions; also return the filter that removed the last ones."""
         o = self.options
         z = positions[:, 2]
         positions = positions[(z >= o.min_height) & (z <= o.max_height)]
         if len(positions) == 0:
-            return positions, "height"
+            return positions, Uncoverable.HEIGHT
         if self.floor.n == 0:
-            return positions[:0], "reach"
+            return positions[:0], Uncoverable.REACH
         d, _ = self.floor.query(positions, distance_upper_bound=self.reach * (1 + 1e-12))
         positions = positions[d <= self.reach]
         if len(positions) == 0:
-            return positions, "reach"
+            return positions, Uncoverable.REACH
         positions = positions[~inside_closed_bodies(self.bodies, positions)]
         if len(positions) == 0:
-            return positions, "inside"
+            return positions, Uncoverable.INSIDE
         return positions, None
 
     def clear(self, positions) -> np.ndarray:
@@ -308,7 +300,7 @@ class PoolBuilder:
         if len(cands):
             # each candidate looks at its seed point and must see it
             cands = cands[caster.unoccluded(cands, np.repeat(points[s][None], len(cands), 0))]
-            why = why if len(cands) else "occluded"
+            why = why if len(cands) else Uncoverable.OCCLUDED
         if len(cands) == 0:
             self.failure[s] = why
             self.failed[s] = True
@@ -333,7 +325,7 @@ class PoolBuilder:
                     accepted.append(j)
             ranked = accepted
         if not ranked:
-            self.failure.setdefault(s, "inside" if accept is None else "robot")
+            self.failure.setdefault(s, Uncoverable.INSIDE if accept is None else Uncoverable.ROBOT)
             return []
         # full visibility rows of the kept candidates, in float64: every point each one sees
         kept = np.array(ranked)
@@ -371,7 +363,7 @@ class PoolBuilder:
             (m, n),
         )
         uncoverable = np.flatnonzero(~self.covered)
-        reasons = tuple(REASONS[self.failure.get(int(i), "occluded")] for i in uncoverable)
+        reasons = tuple(self.failure.get(int(i), Uncoverable.OCCLUDED) for i in uncoverable)
         log.info(
             "candidate pool: %d candidates from %d seeds (%d cone samples, %d ray-cast in full); "
             "%d of %d points uncoverable",
@@ -411,10 +403,6 @@ def build_pool(surface, roadmap, options: PlannerOptions, rng, caster=None, prog
     return PoolBuilder(surface, roadmap, options, rng, caster).run(progress)
 
 
-#: Filters in the order a sample meets them: the reason kept is the furthest any sample got.
-_STAGES = ("height", "reach", "inside")
-
-
 def _draw(point, normal, sensor, options, feasible, rng, max_rounds: int = 4):
     """Up to ``options.samples`` feasible cone samples (at most ``max_rounds`` draws of that many).
 
@@ -422,16 +410,16 @@ def _draw(point, normal, sensor, options, feasible, rng, max_rounds: int = 4):
     draws), and the number drawn.
     """
     mu = options.samples
-    kept, why, drawn = [], "height", 0
+    kept, why, drawn = [], Uncoverable.HEIGHT, 0
     for _ in range(max_rounds):
         got, reason = feasible(sample_cone(point, normal, mu, sensor, rng))
         drawn += mu
         if len(got):
             kept.append(got)
-        elif _STAGES.index(reason) > _STAGES.index(why):
+        elif SAMPLE_STAGES.index(reason) > SAMPLE_STAGES.index(why):
             why = reason
         if sum(len(k) for k in kept) >= mu or (
-            not kept and why == "height" and _out_of_band(point, normal, sensor, options)
+            not kept and why == Uncoverable.HEIGHT and _out_of_band(point, normal, sensor, options)
         ):
             break
     if not kept:
@@ -466,7 +454,7 @@ def _out_of_band(point, normal, sensor, options) -> bool:
     return bool(high[0] < options.min_height or low[0] > options.max_height)
 
 
-def analytic_failures(points, normals, options: PlannerOptions) -> dict[int, str]:
+def analytic_failures(points, normals, options: PlannerOptions) -> dict[int, Uncoverable]:
     """Points whose whole view cone lies outside the height band, or out of the arm's vertical reach."""
     low, high = cone_z_range(points, normals, options.sensor)
     robot = options.robot
@@ -475,8 +463,8 @@ def analytic_failures(points, normals, options: PlannerOptions) -> dict[int, str
         (high < robot.arm_base_height - robot.arm_reach)
         | (low > robot.arm_base_height + robot.arm_reach)
     )
-    out = {int(i): "height" for i in np.flatnonzero(band)}
-    out.update({int(i): "reach" for i in np.flatnonzero(reach)})
+    out = {int(i): Uncoverable.HEIGHT for i in np.flatnonzero(band)}
+    out.update({int(i): Uncoverable.REACH for i in np.flatnonzero(reach)})
     return out
 
 

@@ -18,6 +18,7 @@ from . import config as cfg
 from .assembly import coverage_record, mesh_record, points_record
 from .bases import clustering
 from .plan import Base, Plan, Viewpoint
+from .reasons import PairFailure, Reason, Uncoverable, counts
 
 log = logging.getLogger(__name__)
 
@@ -47,7 +48,7 @@ def solve_sequential(problem, strategy: str | None = None, *, time_limit=None) -
     reseeded = np.zeros(pool.matrix.shape[1], dtype=bool)
     budget = [_RESEED_CHECKS]  # robot checks left for sampling again, over all rounds
     allowed = np.ones(pool.matrix.shape[0], dtype=bool)
-    dropped: dict[int, str] = {}
+    dropped: dict[int, Reason] = {}
     rounds = 0
     capped = False
     while True:
@@ -214,7 +215,7 @@ def _place_bases(problem, options, chosen) -> _Layout:
     obstacles = placement.as_footprint(problem.footprint)
     result = placement.place_bases(positions, labels, robot, obstacles, popts)
     unreachable = [
-        (int(u.index), f"no base position reaches it ({u.reason})") for u in result.unreachable
+        (int(u.index), Reason(PairFailure.NO_BASE, u.reason)) for u in result.unreachable
     ]
     return _Layout(
         positions=[np.asarray(b.position, float) for b in result.bases],
@@ -262,7 +263,7 @@ def _verify(verifier, pool, chosen, layout, homes=None):
     which becomes a base of its own.
 
     Returns the passing checks, ``{index into chosen: (base, ViewpointCheck)}``, and the reason of each
-    viewpoint that no base serves, ``{index into chosen: reason}``.
+    viewpoint that no base serves, ``{index into chosen: Reason}``.
     """
     reach, height = verifier.params.arm_reach, verifier.params.arm_base_height
     checks: dict[int, tuple[int, object]] = {}
@@ -278,7 +279,7 @@ def _verify(verifier, pool, chosen, layout, homes=None):
             if c.ok:
                 checks[int(i)] = (k, c)
             else:
-                failed[int(i)] = c.reason
+                failed[int(i)] = c.failure
     for i in list(failed):
         j = int(chosen[i])
         v, u = pool.positions[j], pool.directions[j]
@@ -533,7 +534,7 @@ def _assemble(
         seen[list(v.sees)] = True
     lost = _lost_reasons(pool, dropped, np.flatnonzero(~seen), pool_reason)
     coverage = coverage_record(
-        surface, viewpoints, lambda i: pool_reason.get(i, lost.get(i, "not covered"))
+        surface, viewpoints, lambda i: pool_reason.get(i, lost.get(i, Uncoverable.NOT_COVERED))
     )
     robot = cfg.to_dict(options.robot)
     verification = {"ik": False, "collision": False}
@@ -545,12 +546,12 @@ def _assemble(
             "verified": len(checks),
             "rounds": rounds,
             "dropped_candidates": len(dropped),
-            "dropped_reasons": _count(dropped.values()),
+            "dropped_reasons": counts(dropped.values()),
             "ik_checks": verifier.n_checks,
         }
     elif dropped:
         verification["dropped_candidates"] = len(dropped)
-        verification["dropped_reasons"] = _count(dropped.values())
+        verification["dropped_reasons"] = counts(dropped.values())
     route_json = route_in_order(route)
     return Plan(
         mesh=mesh_record(surface),
@@ -606,16 +607,6 @@ def _report_method_bases(problem, options, chosen, layout) -> int:
     return len(clustering.choose_bases(positions, labels, problem.roadmap, options.robot, regions))
 
 
-def _count(values) -> dict:
-    from collections import Counter
-
-    return dict(Counter(_short(v) for v in values).most_common())
-
-
-def _short(reason: str) -> str:
-    return reason.split(" (")[0]
-
-
 def _lost_reasons(pool, dropped, uncoverable, pool_reason) -> dict:
     """Why points that the pool covered end up uncovered: every candidate seeing them was dropped."""
     out = {}
@@ -630,11 +621,11 @@ def _lost_reasons(pool, dropped, uncoverable, pool_reason) -> dict:
         why = [dropped[int(j)] for j in rows if int(j) in dropped]
         if why and len(why) == len(rows):
             kind = (
-                "was unreachable"
-                if why[0].startswith("no base position")
-                else "failed robot checks"
+                Uncoverable.ALL_UNREACHABLE
+                if why[0].kind is PairFailure.NO_BASE
+                else Uncoverable.ALL_FAILED
             )
-            out[i] = f"every camera position that sees it {kind}: " + _short(why[0])
+            out[i] = Reason(kind, why[0].kind.value)
         elif why:
-            out[i] = "the repair loop stopped before covering it again"
+            out[i] = Uncoverable.REPAIR_STOPPED
     return out

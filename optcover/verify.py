@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .reasons import PairFailure, Reason
+
 log = logging.getLogger(__name__)
 
 
@@ -47,8 +49,8 @@ class ViewpointCheck:
     position_error_m, angle_error_deg : float
         Forward-kinematics errors of ``q``.
     collision_free : bool
-    reason : str
-        Why it failed ("" when ok).
+    failure : optcover.reasons.Reason or None
+        Why it failed (None when ok): a :class:`~optcover.reasons.PairFailure` with details.
     contacts : tuple
         ``(link, what)`` pairs in contact, when it collides.
     q_full : (nq_full,) float or None
@@ -62,9 +64,14 @@ class ViewpointCheck:
     position_error_m: float
     angle_error_deg: float
     collision_free: bool
-    reason: str = ""
+    failure: Reason | None = None
     contacts: tuple = field(default_factory=tuple)
     q_full: np.ndarray | None = None
+
+    @property
+    def reason(self) -> str:
+        """Why it failed, in words ("" when ok)."""
+        return "" if self.failure is None else str(self.failure)
 
     def to_json(self) -> dict:
         q = self.q if self.q_full is None else self.q_full
@@ -170,27 +177,24 @@ class Verifier:
             and ik.angle_error_deg <= self.ik_options.angle_tolerance_deg
         )
         if not reached:
-            reason = (
-                f"no IK solution (best {1000 * ik.position_error_m:.1f} mm, "
-                f"{ik.angle_error_deg:.1f} deg off)"
+            failure = Reason(
+                PairFailure.NO_IK,
+                f"best {1000 * ik.position_error_m:.1f} mm, {ik.angle_error_deg:.1f} deg off",
             )
         elif report.collides:
-            reason = (
-                "every IK solution found collides ("
-                + ", ".join(sorted({f"{a} with {b}" for a, b in report.contacts})[:3])
-                + ")"
-            )
+            contacts = sorted({f"{a} with {b}" for a, b in report.contacts})[:3]
+            failure = Reason(PairFailure.COLLISION, ", ".join(contacts))
         elif not ik.ok:
-            reason = "no IK solution within the joint limits"
+            failure = Reason(PairFailure.JOINT_LIMITS)
         else:
-            reason = ""
+            failure = None
         result = ViewpointCheck(
             ok=bool(ik.ok and reached and not report.collides),
             q=np.array(ik.q, dtype=float),
             position_error_m=float(ik.position_error_m),
             angle_error_deg=float(ik.angle_error_deg),
             collision_free=not report.collides,
-            reason=reason,
+            failure=failure,
             contacts=tuple(report.contacts),
             q_full=self.model.full_configuration(ik.q),
         )

@@ -11,6 +11,7 @@ from scipy import sparse
 
 from optcover.errors import ConfigError, InternalError
 from optcover.joint import JointProblem, LazyVerification, costs_for, solve_joint
+from optcover.reasons import PairFailure, Reason
 
 
 def brute_force(matrix: np.ndarray, reach: np.ndarray, view_cost: float, base_cost: float):
@@ -157,7 +158,7 @@ def test_bad_costs_and_shapes_are_config_errors():
 @dataclass(frozen=True)
 class Answer:
     ok: bool
-    reason: str = ""
+    failure: Reason | None = None
 
 
 class ScriptedChecker:
@@ -169,7 +170,8 @@ class ScriptedChecker:
 
     def __call__(self, view, base):
         self.calls.append((view, base))
-        return Answer(ok=(view, base) not in self.bad, reason="scripted failure")
+        ok = (view, base) not in self.bad
+        return Answer(ok=ok, failure=None if ok else Reason(PairFailure.COLLISION, f"{view, base}"))
 
 
 def _solver(strategy="ilp"):
@@ -196,6 +198,8 @@ def test_lazy_verification_forbids_failures_and_re_solves():
     assert all((v, b) not in checker.bad for v, b in plan.assignment.items())
     assert all(plan.checks[v].ok for v in plan.assignment)
     assert plan.n_forbidden == 4
+    # failures are counted by kind, whatever their details
+    assert plan.failures == {PairFailure.COLLISION: 4}
     assert len(set(checker.calls)) == len(checker.calls)  # each pair checked once
     assert not plan.stopped
 

@@ -10,6 +10,7 @@ from conftest import reach_all_options
 from optcover import planner
 from optcover.check import check_plan
 from optcover.config import PlannerOptions, replace
+from optcover.reasons import PairFailure, Reason
 from optcover.verify import ViewpointCheck
 
 
@@ -29,9 +30,8 @@ class FakeVerifier:
     def check(self, key, base_xy, yaw, position, direction, q_init=None, quick=False):
         self.n_checks += 1
         ok = int(key) not in self.bad
-        return ViewpointCheck(
-            ok, np.zeros(6), 0.0 if ok else 1.0, 0.0, True, "" if ok else "no IK solution"
-        )
+        failure = None if ok else Reason(PairFailure.NO_IK, "scripted")
+        return ViewpointCheck(ok, np.zeros(6), 0.0 if ok else 1.0, 0.0, True, failure)
 
     def find_base(self, roadmap, position, direction, tries=2):
         return None

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from optcover.reasons import PairFailure
 from optcover.robot import camera_pose, in_collision
 from optcover.verify import Verifier
 
@@ -41,7 +42,7 @@ def reachable(far):
 def test_a_pose_reached_by_forward_kinematics_is_verified(far, reachable):
     for k, (position, direction) in enumerate(reachable):
         check = far.check(k, BASE, YAW, position, direction)
-        assert check.ok and check.collision_free and check.reason == "", check.reason
+        assert check.ok and check.collision_free and check.failure is None, check.reason
         # and the answer holds by forward kinematics, not by the verifier's word
         p, d = camera_pose(far.model, check.q, BASE, YAW)
         assert np.linalg.norm(p - position) <= 1e-3
@@ -51,7 +52,8 @@ def test_a_pose_reached_by_forward_kinematics_is_verified(far, reachable):
 def test_a_pose_out_of_reach_is_refused(far):
     position = np.array([0.2, 0.0, 3.5])  # 3 m above the shoulder
     check = far.check(10, BASE, YAW, position, np.array([1.0, 0.0, 0.0]))
-    assert not check.ok and check.reason.startswith("no IK solution")
+    assert not check.ok and check.failure.kind is PairFailure.NO_IK
+    assert check.reason.startswith("no IK solution (best ")  # the words carry the numbers
 
 
 def test_a_pose_inside_a_solid_is_refused(reachable):
@@ -59,4 +61,5 @@ def test_a_pose_inside_a_solid_is_refused(reachable):
     walled = Verifier(None, _box([0.3, 0.3, 0.3], position), seed=0)  # the camera inside a block
     check = walled.check(0, BASE, YAW, position, direction)
     assert not check.ok and not check.collision_free
+    assert check.failure.kind is PairFailure.COLLISION
     assert "collides" in check.reason

@@ -48,7 +48,9 @@ class VerifiedPlan:
     n_checks : int
         Pairs checked (each at most once).
     failures : dict
-        ``reason -> count`` over the failed checks (reasons as ``check`` gave them).
+        ``kind -> count`` over the failed checks (the kinds of the checks' ``failure``: an
+        :class:`optcover.reasons.PairFailure`, or whatever kind a ``check`` gave; None if it gave
+        none).
     stopped : bool
         ``max_rounds`` was reached; views without a verified base were left out.
     """
@@ -79,7 +81,9 @@ class LazyVerification:
     ----------
     problem : JointProblem
     check : callable
-        ``check(view, base) -> result`` with ``result.ok`` (bool) and ``result.reason`` (str).
+        ``check(view, base) -> result`` with ``result.ok`` (bool) and ``result.failure`` (an
+        :class:`optcover.reasons.Reason` or a failure kind; what :attr:`VerifiedPlan.failures`
+        counts).
     solve : callable
         ``solve(problem, warm) -> JointSolution``; ``warm`` is ``(views, bases)`` of the previous
         answer or None.
@@ -265,9 +269,13 @@ class LazyVerification:
     def _answer(self, solution, problem, assignment, checks, stopped) -> VerifiedPlan:
         from collections import Counter
 
-        failures = Counter(
-            getattr(r, "reason", "") or "failed" for r in self.results.values() if not r.ok
-        )
+        from ..reasons import Reason
+
+        def kind(result):
+            failure = getattr(result, "failure", None)
+            return failure.kind if isinstance(failure, Reason) else failure
+
+        failures = Counter(kind(r) for r in self.results.values() if not r.ok)
         for view, base in assignment.items():  # the invariant the planner relies on
             if not self.results[(view, base)].ok:
                 raise InternalError(f"lazy verification would return the failed pair {view, base}")

@@ -104,7 +104,7 @@ class _Unverified:
     """The answer for a pair when the robot model is not used (``verify = False``)."""
 
     ok: bool = True
-    reason: str = ""
+    failure: None = None
 
 
 def solve_joint_plan(problem) -> Plan:
@@ -259,7 +259,9 @@ def _assemble(problem, result: VerifiedPlan, yaws, route, timings, verifier, bef
             "rounds": result.rounds,
             "pairs_checked": result.n_checks,
             "pairs_forbidden": result.n_forbidden,
-            "failure_reasons": _short_counts(result.failures),
+            "failure_reasons": {
+                getattr(kind, "value", str(kind)): n for kind, n in result.failures.items()
+            },
             "stopped_after_rounds": result.rounds if result.stopped else None,
             "before_polish": {"views": before[0], "bases": before[1]},
             "ik_checks": verifier.n_checks,
@@ -361,24 +363,16 @@ def _capmap_summary(capmap) -> dict:
 
 def _reasons(pool, result: VerifiedPlan):
     """Why each point the plan leaves unseen is uncovered."""
-    from ..sampling import REASONS
+    from ..reasons import Uncoverable
 
     pool_reason = dict(zip(pool.uncoverable.tolist(), pool.reasons))
     coverable = set(result.problem.coverable.tolist())
 
-    def reason(i: int) -> str:
+    def reason(i: int) -> Uncoverable:
         if i in pool_reason:
             return pool_reason[i]
         if i not in coverable:
-            return REASONS["robot"]
-        return "the lazy verification stopped before covering it again"
+            return Uncoverable.ROBOT
+        return Uncoverable.LAZY_STOPPED
 
     return reason
-
-
-def _short_counts(counts: dict) -> dict:
-    out: dict = {}
-    for reason, n in counts.items():
-        key = reason.split(" (")[0]
-        out[key] = out.get(key, 0) + n
-    return out

@@ -1,0 +1,82 @@
+"""Why something fails: one vocabulary for the whole package.
+
+Two enums, each member's value the words ``plan.json`` writes:
+
+- :class:`PairFailure`: why the robot does not serve a camera pose from a base pose (IK,
+  collision, or no base within reach at all).
+- :class:`Uncoverable`: why an inspection point is left unseen (the filter that removed the last
+  camera position of its view cone, or what the robot checks did to the views that saw it).
+
+A :class:`Reason` is a member with optional details (numbers, the links in contact). Counting and
+grouping use the member, never the text: ``str(reason)`` is only for people and ``plan.json``.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+
+class PairFailure(enum.Enum):
+    """Why the robot does not serve a camera pose from a base pose."""
+
+    NO_IK = "no IK solution"
+    JOINT_LIMITS = "no IK solution within the joint limits"
+    COLLISION = "every IK solution found collides"
+    NO_BASE = "no base position reaches it"
+
+
+class Uncoverable(enum.Enum):
+    """Why an inspection point is left unseen.
+
+    The first four are the filters a sampled camera position meets, in that order
+    (:data:`SAMPLE_STAGES`); a point keeps the furthest filter any of its samples got past.
+    """
+
+    HEIGHT = "no camera position in its view cone lies in the allowed height band"
+    REACH = "no camera position in its view cone is within arm reach of free floor"
+    INSIDE = (
+        "every camera position sampled in its view cone is inside or too close to the structure"
+    )
+    OCCLUDED = "occluded from every camera position sampled in its view cone"
+    ROBOT = "the robot reaches no camera position sampled in its view cone without collision"
+    ALL_UNREACHABLE = "every camera position that sees it was unreachable"
+    ALL_FAILED = "every camera position that sees it failed robot checks"
+    REPAIR_STOPPED = "the repair loop stopped before covering it again"
+    LAZY_STOPPED = "the lazy verification stopped before covering it again"
+    NOT_COVERED = "not covered"
+
+
+#: Filters in the order a sample meets them (the sampling stages of :class:`Uncoverable`).
+SAMPLE_STAGES = (Uncoverable.HEIGHT, Uncoverable.REACH, Uncoverable.INSIDE)
+
+
+@dataclass(frozen=True)
+class Reason:
+    """A failure with its details.
+
+    Attributes
+    ----------
+    kind : PairFailure or Uncoverable
+    detail : str
+        Numbers or names for people ("best 3.2 mm, 4.0 deg off"); never parsed.
+    """
+
+    kind: PairFailure | Uncoverable
+    detail: str = ""
+
+    def __str__(self) -> str:
+        return f"{self.kind.value} ({self.detail})" if self.detail else self.kind.value
+
+
+def text(reason) -> str:
+    """The words of a failure kind or :class:`Reason` (what ``plan.json`` writes)."""
+    return reason.value if isinstance(reason, enum.Enum) else str(reason)
+
+
+def counts(kinds) -> dict:
+    """``{kind.value: count}`` over failure kinds (members or Reasons), most frequent first."""
+    from collections import Counter
+
+    tally = Counter(k.kind if isinstance(k, Reason) else k for k in kinds)
+    return {kind.value: n for kind, n in tally.most_common()}
