@@ -408,9 +408,17 @@ class JointOptions:
         Pair checks a lazy-verification round may spend, per view that failed, replacing the
         failed views by views the chosen bases verifiably serve, before solving again (0: always
         solve again).
-    resolve_time_limit : float or None, seconds
-        Time limit of each solve again in the lazy verification (warm started from the previous
-        answer), when below ``time_limit``; None: ``time_limit``.
+    mip_max_nodes : int
+        Branch-and-bound nodes each joint MIP (and each set-cover ILP of the joint planner) may
+        explore: a work limit, so the same options give the same plan on any machine. A solve
+        that reaches it keeps its incumbent with its proven bound (status ``FEASIBLE``).
+        ``time_limit`` stays a wall-clock safety net above it.
+    lp_bound_nnz : int
+        Nonzeros of the view cover up to which its LP relaxation gives the whole model's bound on
+        views (beyond: the bound of points no two views share, weaker but one pass).
+    point_base_nnz : int
+        Nonzeros up to which the joint MIP gets its point-base rows (point i is covered by a
+        chosen base that serves some view seeing it: valid, and they tighten the relaxation).
     polish : bool
         With ``ilp`` and the ``time`` or ``bases`` objective: fix the verified bases (and each one
         left out in turn) and choose the fewest views again, exactly, keeping what lowers the
@@ -435,7 +443,9 @@ class JointOptions:
     polish_rounds: int = option(8, Integer(1, 100_000))
     exact_pairs: int = option(200_000, Integer(0, 1_000_000_000))
     restricted_pairs: int = option(150_000, Integer(1, 1_000_000_000))
-    resolve_time_limit: float | None = option(3.0, Number(low=0, low_open=True, optional=True))
+    mip_max_nodes: int = option(10_000, Integer(0, 1_000_000_000))
+    lp_bound_nnz: int = option(3_000_000, Integer(0, 1_000_000_000))
+    point_base_nnz: int = option(3_000_000, Integer(0, 1_000_000_000))
 
 
 @dataclass(frozen=True)
@@ -499,9 +509,11 @@ class PlannerOptions:
     max_candidates : int or None
         Cap on the candidate pool (None: no cap); reaching it is logged.
     time_limit : float or None, seconds
-        Time limit of each solve: the set cover (strategies that honour one), or the joint model
-        in each round of the lazy verification; on the limit the ILP returns its incumbent with
-        its proven bound.
+        Wall-clock safety net of each solve: the set cover (strategies that honour one), or the
+        joint model in each round of the lazy verification; on the limit the ILP returns its
+        incumbent with its proven bound (status ``TIME_LIMIT``). A plan whose solve stopped on it
+        depends on the machine's speed and load (a warning says so); the joint planner's own work
+        limit is ``joint.mip_max_nodes``.
     verify : bool
         Verify every viewpoint with the robot model (Pinocchio IK, fcl collision) and repair the
         plan until all are verified. Off: the plan says its viewpoints are not verified.
@@ -535,7 +547,7 @@ class PlannerOptions:
     roadmap_neighbors: int = option(10, Integer(1, 1_000))
     keep_per_seed: int = option(8, Integer(1, MAX_COUNT))
     max_candidates: int | None = option(None, Integer(1, optional=True))
-    time_limit: float | None = option(10.0, Number(low=0, low_open=True, optional=True))
+    time_limit: float | None = option(60.0, Number(low=0, low_open=True, optional=True))
     verify: bool = option(True, Boolean())
     ground: bool = option(True, Boolean())
     pipeline: str = option("joint", Choice(("joint", "sequential")))

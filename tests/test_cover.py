@@ -126,6 +126,22 @@ def test_ilp_matches_brute_force_on_fixed_instances():
         assert result.solver.startswith("highs-")
 
 
+def test_ilp_node_limit_stops_with_a_verified_cover_and_its_bound():
+    # a random instance HiGHS needs thousands of nodes to close: one node leaves a gap
+    rng = np.random.default_rng(1)
+    matrix = rng.random((400, 120)) < 0.04
+    exact = solve(matrix, "ilp")
+    limited = solve(matrix, "ilp", mip_max_nodes=1)
+    assert exact.status == "OPTIMAL" and exact.info["highs_nodes"] > 1
+    assert limited.info["highs_nodes"] <= 1
+    # a work limit is not a time limit: the same answer on any machine, honestly not optimal
+    assert limited.status == "FEASIBLE"
+    assert limited.lower_bound <= exact.objective <= limited.objective
+    again = solve(matrix, "ilp", mip_max_nodes=1)
+    assert np.array_equal(again.chosen, limited.chosen)
+    assert again.lower_bound == limited.lower_bound
+
+
 def test_ilp_survives_highs_warm_start_misreport():
     # HiGHS 1.16 with this warm start (greedy: candidates 0 and 3) reports objective 1 and stops
     # as "Optimal"; the true optimum is 2 (point 4 needs a second candidate). Column 8: nobody.
@@ -294,6 +310,9 @@ def test_unknown_option_lists_valid_options():
         {"strategy": "greedy", "bound": "magic"},
         {"strategy": "ilp", "mip_rel_gap": -1},
         {"strategy": "ilp", "mip_lp_solver": "barrier"},
+        {"strategy": "ilp", "mip_max_nodes": -1},
+        {"strategy": "ilp", "mip_max_nodes": 2.5},
+        {"strategy": "ilp", "mip_max_nodes": True},
         {"strategy": "lp", "rounding": "dice"},
         {"strategy": "lp", "rounds": 0},
         {"strategy": "ilp", "time_limit": 0},

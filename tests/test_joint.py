@@ -9,9 +9,12 @@ import numpy as np
 import pytest
 from scipy import sparse
 
+from optcover.config import JointOptions
 from optcover.errors import ConfigError, InternalError
 from optcover.joint import JointProblem, LazyVerification, costs_for, solve_joint
 from optcover.reasons import PairFailure, Reason
+
+EXACT = JointOptions(mip_rel_gap=0.0)  # HiGHS closes the gap completely
 
 
 def brute_force(matrix: np.ndarray, reach: np.ndarray, view_cost: float, base_cost: float):
@@ -58,7 +61,7 @@ def test_ilp_matches_brute_force(objective, seed):
     problem = JointProblem(
         sparse.csr_matrix(matrix), sparse.csr_matrix(reach), view_cost, base_cost
     )
-    solution = solve_joint(problem, "ilp", mip_rel_gap=0.0)
+    solution = solve_joint(problem, "ilp", options=EXACT)
     expected = brute_force(matrix, reach, view_cost, base_cost)
     assert solution.objective == pytest.approx(expected)
     assert solution.status == "OPTIMAL"
@@ -70,13 +73,31 @@ def test_ilp_matches_brute_force(objective, seed):
         assert reach[v, solution.bases].any()
 
 
+@pytest.mark.parametrize("seed", range(12))
+def test_two_stage_ilp_finds_the_fewest_views(seed):
+    # the views objective's first stage is exact: the fewest views brute force finds, each
+    # served by a chosen base; its bound holds
+    rng = np.random.default_rng(seed)
+    matrix, reach = random_instance(rng)
+    view_cost, base_cost = costs_for("views", None, matrix.shape[1])
+    problem = JointProblem(
+        sparse.csr_matrix(matrix), sparse.csr_matrix(reach), view_cost, base_cost
+    )
+    solution = solve_joint(problem, "ilp", options=EXACT, two_stage=True)
+    fewest = brute_force(matrix, reach, 1.0, 0.0)
+    assert len(solution.views) == fewest
+    lexicographic = brute_force(matrix, reach, view_cost, base_cost)
+    assert solution.lower_bound <= lexicographic + 1e-9 <= solution.objective + 2e-9
+    problem.verify(solution.views, solution.bases)
+
+
 @pytest.mark.parametrize("strategy", ["greedy", "greedy_random", "lp"])
 def test_two_stage_strategies_give_valid_answers(strategy):
     rng = np.random.default_rng(5)
     matrix, reach = random_instance(rng, n_views=12, n_points=10, n_bases=5)
     problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 1.0, 0.01)
     solution = solve_joint(problem, strategy)
-    exact = solve_joint(problem, "ilp", mip_rel_gap=0.0)
+    exact = solve_joint(problem, "ilp", options=EXACT)
     assert solution.objective >= exact.objective - 1e-9
     assert solution.lower_bound <= exact.objective + 1e-9
     coverable = matrix[reach.any(axis=1)].any(axis=0)
@@ -94,7 +115,7 @@ def test_greedy_completion_keeps_the_feasible_part_and_completes_it(seed):
     views, bases = greedy_completion(problem)
     problem.verify(views, bases)  # a cover, each view served by a chosen base
     # an optimal answer is kept as it is; with one of its bases gone, it is completed again
-    exact = solve_joint(problem, "ilp", mip_rel_gap=0.0)
+    exact = solve_joint(problem, "ilp", options=EXACT)
     views, bases = greedy_completion(problem, exact.views, exact.bases)
     assert views.tolist() == exact.views.tolist() and bases.tolist() == exact.bases.tolist()
     views, bases = greedy_completion(problem, exact.views, exact.bases[1:])
@@ -179,7 +200,7 @@ def _solver(strategy="ilp"):
 
     def solve(problem, warm):
         rounds.append(warm)
-        return solve_joint(problem, strategy, mip_rel_gap=0.0)
+        return solve_joint(problem, strategy, options=EXACT)
 
     return solve, rounds
 

@@ -40,11 +40,16 @@ class IlpOptions:
         Hand the greedy cover to HiGHS as its first incumbent (OR-Library total: 95-109 s with,
         115 s without). HiGHS 1.16 with a warm start sometimes misreports the objective and
         stops early; that is detected and the model solved again cold.
+    mip_max_nodes : int or None
+        Branch-and-bound nodes HiGHS may explore (a work limit: unlike ``time_limit``, the same
+        on any machine); on it the incumbent is returned with its bound (``FEASIBLE``). None: no
+        limit.
     """
 
     mip_rel_gap: float = 1e-6
     mip_lp_solver: str = "choose"
     warm_start: bool = True
+    mip_max_nodes: int | None = None
 
     def validate(self) -> None:
         gap = self.mip_rel_gap
@@ -52,6 +57,13 @@ class IlpOptions:
             raise ConfigError(f"mip_rel_gap must lie in [0, 1), got {gap!r}")
         if not isinstance(self.warm_start, (bool, np.bool_)):
             raise ConfigError(f"warm_start must be True or False, got {self.warm_start!r}")
+        nodes = self.mip_max_nodes
+        if nodes is not None and (
+            isinstance(nodes, (bool, np.bool_))
+            or not isinstance(nodes, (int, np.integer))
+            or nodes < 0
+        ):
+            raise ConfigError(f"mip_max_nodes must be None or an integer >= 0, got {nodes!r}")
         if self.mip_lp_solver not in _highs.LP_SOLVERS:
             raise ConfigError(
                 f"unknown mip_lp_solver {self.mip_lp_solver!r}; valid: {', '.join(_highs.LP_SOLVERS)}"
@@ -85,6 +97,8 @@ def _run_mip(problem: CoverProblem, options: IlpOptions, warm, time_left) -> _Mi
         "mip_rel_gap": float(options.mip_rel_gap),
         "mip_lp_solver": options.mip_lp_solver,
     }
+    if options.mip_max_nodes is not None:
+        highs_options["mip_max_nodes"] = int(options.mip_max_nodes)
     if time_left is not None:
         highs_options["time_limit"] = float(max(1e-3, time_left))
     highs = _highs.new_highs(**highs_options)
@@ -179,11 +193,10 @@ def solve_ilp(problem: CoverProblem, options: IlpOptions, time_limit, rng, deadl
         "source": source,
     }
     if not problem.is_proven(objective, bound):
-        # Stopped early (perhaps before the root LP): a cheap bound of our own may be stronger.
-        left = time_left()
-        budget = 1.0 if left is None else min(1.0, max(0.05 * time_limit, left))
+        # Stopped early (perhaps before the root LP): a cheap bound of our own may be stronger
+        # (its fixed iteration count, not a time budget, so the same on any machine).
         own = problem.round_bound(
-            max(disjoint_bound(problem), lagrangian_bound(problem, objective, time_budget=budget))
+            max(disjoint_bound(problem), lagrangian_bound(problem, objective))
         )
         details["own_bound"] = own
         bound = max(bound, clamp_bound(own, objective, "combinatorial/Lagrangian"))

@@ -169,9 +169,7 @@ def solve_joint_plan(problem) -> Plan:
         t0 = time.perf_counter()
 
         def exact(p, warm):
-            return solve_joint(
-                p, "ilp", options.time_limit, options.seed, warm, options.joint.mip_rel_gap
-            )
+            return solve_joint(p, "ilp", options.time_limit, options.seed, warm, options.joint)
 
         polished = polish(result, check, exact, options.joint.polish_rounds, order=nearest)
         # the main solve's bound and record stay; the plan uses the polished assignment

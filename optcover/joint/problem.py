@@ -19,7 +19,10 @@ and its drive time added to the mission (a second pass).
 
 ``ilp`` solves the model exactly with HiGHS (branch and cut). The set-cover strategies (``greedy``,
 ``greedy_random``, ``lp``) solve it in two stages, the report's order: the fewest views by the
-strategy, then the fewest bases serving them by the same strategy. Every answer is re-checked here
+strategy, then the fewest bases serving them by the same strategy; ``two_stage`` asks the same of
+``ilp`` (two exact set covers: on a dense pool the fewest views alone is a hard set cover, and the
+whole lexicographic MIP is far harder; measured on the bundled tank: the views cover is proven
+in 21 s, the whole MIP has no bound after 60 s). Every answer is re-checked here
 (:meth:`JointProblem.verify`) and its objective recomputed from its columns.
 """
 
@@ -41,9 +44,6 @@ from ..errors import ConfigError, InternalError, SolverError
 log = logging.getLogger(__name__)
 
 OBJECTIVES = ("time", "views", "bases")
-
-#: The point-base rows are added only while they stay this sparse (they are implied constraints).
-POINT_BASE_NNZ = 3_000_000
 
 
 def costs_for(objective: str, time_model, n_points: int) -> tuple[float, float]:
@@ -193,7 +193,8 @@ def solve_joint(
     time_limit: float | None = None,
     seed: int = 0,
     warm: tuple | None = None,
-    mip_rel_gap: float = 1e-4,
+    options=None,
+    two_stage: bool = False,
 ) -> JointSolution:
     """Choose views and bases (see the module docstring).
 
@@ -203,28 +204,36 @@ def solve_joint(
     strategy : str
         ``ilp`` (exact, HiGHS), or a set-cover strategy of :mod:`optcover.cover` for two stages.
     time_limit : float, optional, seconds
+        Wall-clock safety net (status ``TIME_LIMIT`` when it stops the solve).
     seed : int
         Randomness of the randomised set-cover strategies.
     warm : (views, bases), optional
         A previous answer: its still-feasible part seeds HiGHS.
-    mip_rel_gap : float
-        HiGHS's relative gap tolerance (``ilp``).
+    options : optcover.config.JointOptions, optional
+        ``mip_rel_gap``, ``mip_max_nodes`` (the work limit of HiGHS, here and in the set-cover
+        ILPs of two stages) and ``point_base_nnz``; defaults when None.
+    two_stage : bool
+        ``ilp`` in two stages (the fewest views, then the fewest bases serving them); the other
+        strategies always are.
 
     Returns
     -------
     JointSolution, re-checked.
     """
+    from ..config import JointOptions
+
+    options = JointOptions() if options is None else options
     start = time.perf_counter()
     if len(problem.coverable) == 0:
         views = bases = np.zeros(0, dtype=int)
         bound, status, solver, info = 0.0, OPTIMAL, "trivial", {}
-    elif strategy == "ilp":
+    elif strategy == "ilp" and not two_stage:
         views, bases, bound, status, solver, info = _solve_mip(
-            problem, time_limit, warm, mip_rel_gap, start
+            problem, time_limit, warm, options, start
         )
     else:
         views, bases, bound, status, solver, info = _solve_two_stage(
-            problem, strategy, time_limit, seed
+            problem, strategy, time_limit, seed, options
         )
     views, bases = _prune(problem, np.unique(views), np.unique(bases))
     problem.verify(views, bases)
@@ -322,18 +331,19 @@ def greedy_completion(problem: JointProblem, views=(), bases=()) -> tuple[np.nda
     return _prune(problem, np.unique(np.asarray(views, dtype=int)), np.flatnonzero(chosen))
 
 
-def _solve_two_stage(problem: JointProblem, strategy, time_limit, seed):
+def _solve_two_stage(problem: JointProblem, strategy, time_limit, seed, options):
     """The fewest views by ``strategy``, then the fewest bases serving them by ``strategy``."""
     from .. import cover
 
+    extra = {"mip_max_nodes": options.mip_max_nodes} if strategy == "ilp" else {}
     usable = problem.usable
     matrix = problem.matrix.tocsr()[usable]
-    first = cover.solve(matrix, strategy=strategy, time_limit=time_limit, seed=seed)
+    first = cover.solve(matrix, strategy=strategy, time_limit=time_limit, seed=seed, **extra)
     views = usable[first.chosen]
     serve = problem.reach.tocsr()[views]
     used = np.flatnonzero(np.diff(serve.tocsc().indptr) > 0)
     second = cover.solve(
-        serve[:, used].T.tocsr(), strategy=strategy, time_limit=time_limit, seed=seed
+        serve[:, used].T.tocsr(), strategy=strategy, time_limit=time_limit, seed=seed, **extra
     )
     bases = used[second.chosen]
     # any answer needs at least the first stage's bound in views and one base
@@ -343,7 +353,7 @@ def _solve_two_stage(problem: JointProblem, strategy, time_limit, seed):
     return views, bases, bound, status, f"{first.solver}; then {second.solver}", info
 
 
-def _solve_mip(problem: JointProblem, time_limit, warm, gap, start):
+def _solve_mip(problem: JointProblem, time_limit, warm, joint_options, start):
     import highspy
 
     usable, coverable = problem.usable, problem.coverable
@@ -356,7 +366,8 @@ def _solve_mip(problem: JointProblem, time_limit, warm, gap, start):
     lower = [np.ones(c), np.full(u, -np.inf)]
     upper = [np.full(c, np.inf), np.zeros(u)]
     point_base = (a.T @ r).tocsr()
-    if point_base.nnz <= POINT_BASE_NNZ:
+    point_rows = point_base.nnz <= joint_options.point_base_nnz
+    if point_rows:
         point_base.data[:] = 1.0
         blocks.append([None, point_base])
         lower.append(np.ones(c))
@@ -364,7 +375,10 @@ def _solve_mip(problem: JointProblem, time_limit, warm, gap, start):
     m = sparse.bmat(blocks, format="csc")
     m.sort_indices()
     costs = np.r_[np.full(u, problem.view_cost), np.full(q, problem.base_cost)]
-    options = {"mip_rel_gap": float(gap)}
+    options = {
+        "mip_rel_gap": float(joint_options.mip_rel_gap),
+        "mip_max_nodes": int(joint_options.mip_max_nodes),
+    }
     if time_limit is not None:
         left = time_limit - (time.perf_counter() - start)
         options["time_limit"] = float(max(1e-3, left))
@@ -421,7 +435,7 @@ def _solve_mip(problem: JointProblem, time_limit, warm, gap, start):
         "n_columns": u + q,
         "n_rows": int(m.shape[0]),
         "n_nonzeros": int(m.nnz),
-        "point_base_rows": point_base.nnz <= POINT_BASE_NNZ,
+        "point_base_rows": point_rows,
     }
     if status == highspy.HighsModelStatus.kTimeLimit:
         label = TIME_LIMIT

@@ -1,7 +1,7 @@
 """The solver the lazy verification loop calls: which method fits the model, and a bound over all of it.
 
 - ``views`` objective (any strategy), or a set-cover strategy: two stages, the report's order (the
-  fewest views, then the fewest bases serving them).
+  fewest views, then the fewest bases serving them; with ``ilp`` both exact set covers).
 - ``time`` and ``bases`` with ``ilp``: the exact joint MIP when the model is small; on a large model
   (a dense pool on a fine base grid has millions of base-view pairs, more than HiGHS closes in a
   minute) a MIP *restricted* to the base poses near a minimum base cover (every pose within
@@ -25,14 +25,11 @@ import numpy as np
 from scipy import sparse
 from scipy.spatial import cKDTree
 
+from ..cover.problem import TIME_LIMIT
 from ..errors import InternalError
 from .problem import JointProblem, JointSolution, solve_joint
 
 log = logging.getLogger(__name__)
-
-#: Nonzeros of the view cover up to which its LP relaxation gives the views' bound (beyond, the
-#: bound of points no two views share: weaker, but it costs a pass over the matrix).
-LP_BOUND_NNZ = 3_000_000
 
 
 class JointSolver:
@@ -46,11 +43,12 @@ class JointSolver:
     base_xy : (b, 2) float, metres
         Position of every base pose (the restriction's neighbourhoods).
     time_limit : float or None, seconds
-        Budget of each call.
+        Wall-clock safety net of each solve (counted in ``time_limited``, with a warning: a plan
+        it stopped depends on the machine).
     seed : int
     options : optcover.config.JointOptions
-        ``mip_rel_gap``, ``neighborhood``, ``resolve_time_limit``, ``exact_pairs`` and
-        ``restricted_pairs``.
+        ``mip_rel_gap``, ``mip_max_nodes``, ``neighborhood``, ``exact_pairs``,
+        ``restricted_pairs``, ``lp_bound_nnz`` and ``point_base_nnz``.
     """
 
     def __init__(
@@ -61,14 +59,14 @@ class JointSolver:
         options = options or JointOptions()
         self.strategy, self.objective = strategy, objective
         self.base_xy = np.asarray(base_xy, dtype=float).reshape(-1, 2)
-        self.time_limit, self.seed, self.gap = time_limit, int(seed), float(options.mip_rel_gap)
+        self.time_limit, self.seed, self.options = time_limit, int(seed), options
         self.neighborhood = float(options.neighborhood)
-        self.resolve_time_limit = options.resolve_time_limit
         self.exact_pairs, self.restricted_pairs = options.exact_pairs, options.restricted_pairs
         self._allowed = None  # (b,) bool: the restriction
         self._bound = None
         self._first_cover = None
         self.restrictions = 0
+        self.time_limited = 0  # solves stopped by the wall-clock safety net
 
     @property
     def method(self) -> str:
@@ -76,31 +74,33 @@ class JointSolver:
             return "two_stage"
         return "restricted" if self._allowed is not None else "exact"
 
-    def _limit(self, warm) -> float | None:
-        """The time limit of a solve: ``time_limit``, or ``resolve_time_limit`` (if lower) for a
-        solve again from a previous answer."""
-        if warm is None or self.resolve_time_limit is None:
-            return self.time_limit
-        if self.time_limit is None:
-            return self.resolve_time_limit
-        return min(self.time_limit, self.resolve_time_limit)
+    def _solve(self, problem, strategy: str, warm=None, two_stage=False) -> JointSolution:
+        solution = solve_joint(
+            problem, strategy, self.time_limit, self.seed, warm, self.options, two_stage
+        )
+        if solution.status == TIME_LIMIT:
+            self.time_limited += 1
+            log.warning(
+                "a joint solve stopped on its wall-clock time limit (%g s): the plan depends on "
+                "this machine's speed and load; raise time_limit for a plan the options alone "
+                "decide (joint.mip_max_nodes is the work limit)", self.time_limit,
+            )  # fmt: skip
+        return solution
 
     def __call__(self, problem: JointProblem, warm=None) -> JointSolution:
-        limit = self._limit(warm)
         if self.objective == "views" or self.strategy != "ilp":
-            return solve_joint(problem, self.strategy, limit, self.seed, warm, self.gap)
+            return self._solve(problem, self.strategy, warm, two_stage=True)
         if self._allowed is None and problem.reach.nnz <= self.exact_pairs:
-            return solve_joint(problem, "ilp", limit, self.seed, warm, self.gap)
+            return self._solve(problem, "ilp", warm)
         start = time.perf_counter()
         if self._bound is None:
             self._bound = self._whole_bound(problem)
         sub = self._restricted(problem, warm)
-        left = None if limit is None else max(1e-3, limit - (time.perf_counter() - start))
         if warm is None or not _feasible(sub, warm):
             # a quick two-stage greedy answer: HiGHS then always has an incumbent to improve
-            greedy = solve_joint(sub, "greedy", left, self.seed)
+            greedy = solve_joint(sub, "greedy", self.time_limit, self.seed)
             warm = (greedy.views, greedy.bases)
-        solution = solve_joint(sub, "ilp", left, self.seed, warm, self.gap)
+        solution = self._solve(sub, "ilp", warm)
         problem.verify(solution.views, solution.bases)
         bound = min(self._bound, solution.objective)
         if bound > solution.objective + 1e-9:
@@ -158,15 +158,13 @@ class JointSolver:
         return pb.astype(bool)
 
     def _restriction(self, problem: JointProblem, warm) -> np.ndarray:
-        from .. import cover
 
         if self._first_cover is not None:  # the whole bound's base cover, on the same model
             centres, self._first_cover = self._first_cover, None
         else:
             pb = self._point_bases(problem)
             useful = np.flatnonzero(np.diff(pb.indptr) > 0)
-            limit = None if self.time_limit is None else 0.25 * self.time_limit
-            result = cover.solve(pb[useful], strategy="ilp", time_limit=limit, seed=self.seed)
+            result = self._base_cover(pb[useful])
             centres = useful[result.chosen]
         n_cover = len(centres)
         if warm is not None:
@@ -189,22 +187,32 @@ class JointSolver:
         )  # fmt: skip
         return allowed
 
+    def _base_cover(self, point_bases):
+        """The fewest bases whose views could see every coverable point (a set cover, ILP)."""
+        from .. import cover
+
+        result = cover.solve(
+            point_bases, strategy="ilp", time_limit=self.time_limit, seed=self.seed,
+            mip_max_nodes=self.options.mip_max_nodes,
+        )  # fmt: skip
+        if result.status == TIME_LIMIT:
+            self.time_limited += 1
+        return result
+
     def _whole_bound(self, problem: JointProblem) -> float:
         """``base_cost * (fewest bases) + view_cost * (fewest views)``, both proven bounds."""
-        from .. import cover
         from ..cover.bounds import disjoint_bound, dual_bound
         from ..cover.highs import solve_lp
         from ..cover.problem import make_problem
 
         pb = self._point_bases(problem)
         useful = np.flatnonzero(np.diff(pb.indptr) > 0)
-        limit = None if self.time_limit is None else 0.25 * self.time_limit
-        bases = cover.solve(pb[useful], strategy="ilp", time_limit=limit, seed=self.seed)
+        bases = self._base_cover(pb[useful])
         self._first_cover = useful[bases.chosen]
         views = make_problem(problem.matrix.tocsr()[problem.usable])
-        view_bound = disjoint_bound(views)  # cheap; the LP's, when it answers in time, is better
-        if views.csr.nnz <= LP_BOUND_NNZ:  # a huge pool's LP overruns its time limit (HiGHS IPM)
-            lp = solve_lp(views, time_limit=limit)
+        view_bound = disjoint_bound(views)  # cheap; the LP's is better where it is affordable
+        if views.csr.nnz <= self.options.lp_bound_nnz:  # a huge pool's LP takes minutes (IPM)
+            lp = solve_lp(views, time_limit=self.time_limit)
             if lp.duals is not None:
                 view_bound = max(view_bound, dual_bound(views, lp.duals))
         view_bound = views.round_bound(view_bound)
