@@ -2,8 +2,8 @@
 
 Per mesh and seed, three plans, each timed from the mesh file to the finished plan:
 
-- ``joint time``: the default pipeline and objective (mission time of the time model);
-- ``joint views``: the joint pipeline with ``objective = "views"`` (fewest views, then fewest bases);
+- ``joint-time``: the default pipeline and objective (mission time of the time model);
+- ``joint-views``: the joint pipeline with ``objective = "views"`` (fewest views, then fewest bases);
 - ``sequential``: the report's path (``pipeline = "sequential"``: set cover, clustering, placement,
   repair loop); its mission time is computed here with the same time model.
 
@@ -77,8 +77,8 @@ CASES = {
 
 #: The plans compared: name -> changes to the case's options.
 METHODS = {
-    "joint time": {"pipeline": "joint", "objective": "time"},
-    "joint views": {"pipeline": "joint", "objective": "views"},
+    "joint-time": {"pipeline": "joint", "objective": "time"},
+    "joint-views": {"pipeline": "joint", "objective": "views"},
     "sequential": {"pipeline": "sequential"},
 }
 
@@ -218,21 +218,23 @@ def run_case(name: str, case: Case, seed: int, args) -> list[dict]:
         options = replace(options, time_limit=args.time_limit)
     rows = []
     for method, changes in METHODS.items():
-        rows.append(attempt(method, run_plan, method, source, replace(options, **changes)))
-        report(name, seed, rows[-1])
-    pool = case.reference_pool
-    if args.quick:
-        pool = replace(pool, candidates_per_patch=max(1, pool.candidates_per_patch // 4))
-    ref_options = replace(options, pipeline="joint", objective="time", verify=False, pool=pool)
-    ref = attempt(
-        "reference", run_reference, source, ref_options, args.ref_time_limit, args.exact_limit
-    )
-    report(name, seed, ref)
-    rows.append(ref)
-    for row in rows:
-        if "error" not in row and "error" not in ref:
-            row["x_ref"] = row["mission_s"] / ref["mission_s"]
-            row["x_bound"] = (row["stops_s"] + row["views_s"]) / ref["lower_bound"]
+        if method in args.methods:
+            rows.append(attempt(method, run_plan, method, source, replace(options, **changes)))
+            report(name, seed, rows[-1])
+    if "reference" in args.methods:
+        pool = case.reference_pool
+        if args.quick:
+            pool = replace(pool, candidates_per_patch=max(1, pool.candidates_per_patch // 4))
+        ref_options = replace(options, pipeline="joint", objective="time", verify=False, pool=pool)
+        ref = attempt(
+            "reference", run_reference, source, ref_options, args.ref_time_limit, args.exact_limit
+        )
+        report(name, seed, ref)
+        rows.append(ref)
+        for row in rows:
+            if "error" not in row and "error" not in ref:
+                row["x_ref"] = row["mission_s"] / ref["mission_s"]
+                row["x_bound"] = (row["stops_s"] + row["views_s"]) / ref["lower_bound"]
     return [{"mesh": name, "seed": seed, **row} for row in rows]
 
 
@@ -304,6 +306,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--meshes", nargs="+", default=list(CASES), choices=list(CASES))
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
+    methods = [*METHODS, "reference"]
+    parser.add_argument("--methods", nargs="+", default=methods, choices=methods)
     parser.add_argument(
         "--quick", action="store_true",
         help="a reference of a quarter of the candidates per patch (with --ref-time-limit 60)",
