@@ -58,20 +58,21 @@ class Case:
     mesh: str | None
     options: PlannerOptions
     reference_pool: PoolOptions
+    reference_time_limit: float = 300.0
 
 
 #: The bundled tank with the defaults; ElevatedTank with the report's parameters; the bunny scaled to
 #: 2 m with the defaults. Reference pools: 400 candidates per patch (96 by default), patches of about
 #: one face (976 and 276 faces; 0.25 m by default: 524 and 236 patches). The bunny's reference only
 #: doubles the default (192 per 0.25 m patch): its default pool already holds 28 M visibility pairs
-#: (2.5 GB).
+#: (2.5 GB); its restricted MIP found no solution in 300 s, so it gets 900 s.
 CASES = {
     "tank": Case(None, PlannerOptions(), PoolOptions(candidates_per_patch=400, patch_size=0.02)),
     "ElevatedTank": Case(
         "ElevatedTank.stl", REPORT, PoolOptions(candidates_per_patch=400, patch_size=0.02)
     ),
     "bunny": Case(
-        "bunny.ply", PlannerOptions(), PoolOptions(candidates_per_patch=192, patch_size=0.25)
+        "bunny.ply", PlannerOptions(), PoolOptions(candidates_per_patch=192, patch_size=0.25), 900.0
     ),
 }
 
@@ -222,13 +223,12 @@ def run_case(name: str, case: Case, seed: int, args) -> list[dict]:
             rows.append(attempt(method, run_plan, method, source, replace(options, **changes)))
             report(name, seed, rows[-1])
     if "reference" in args.methods:
-        pool = case.reference_pool
+        pool, limit = case.reference_pool, args.ref_time_limit or case.reference_time_limit
         if args.quick:
             pool = replace(pool, candidates_per_patch=max(1, pool.candidates_per_patch // 4))
+            limit = min(limit, 60.0)
         ref_options = replace(options, pipeline="joint", objective="time", verify=False, pool=pool)
-        ref = attempt(
-            "reference", run_reference, source, ref_options, args.ref_time_limit, args.exact_limit
-        )
+        ref = attempt("reference", run_reference, source, ref_options, limit, args.exact_limit)
         report(name, seed, ref)
         rows.append(ref)
         for row in rows:
@@ -310,11 +310,12 @@ def main() -> None:
     parser.add_argument("--methods", nargs="+", default=methods, choices=methods)
     parser.add_argument(
         "--quick", action="store_true",
-        help="a reference of a quarter of the candidates per patch (with --ref-time-limit 60)",
+        help="a reference of a quarter of the candidates per patch, its ILP 60 s at most",
     )  # fmt: skip
     parser.add_argument(
         "--ref-time-limit", type=float, default=None,
-        help="seconds of the reference's joint ILP (default 300; 60 with --quick)",
+        help="seconds of the reference's joint ILP (default: the case's, 300 or 900; 60 at most "
+        "with --quick)",
     )  # fmt: skip
     parser.add_argument(
         "--exact-limit", type=float, default=0.0,
@@ -331,8 +332,6 @@ def main() -> None:
         logging.basicConfig(
             level=logging.INFO, format="%(relativeCreated)8.0f %(name)s %(message)s"
         )
-    if args.ref_time_limit is None:
-        args.ref_time_limit = 60.0 if args.quick else 300.0
 
     rows: list[dict] = []
     t0 = time.perf_counter()
