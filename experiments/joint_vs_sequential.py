@@ -2,8 +2,8 @@
 
 Per mesh and seed, three plans, each timed from the mesh file to the finished plan:
 
-- ``joint time``: the default pipeline and objective (mission time of the time model);
-- ``joint views``: the joint pipeline with ``objective = "views"`` (fewest views, then fewest bases);
+- ``joint-time``: the default pipeline and objective (mission time of the time model);
+- ``joint-views``: the joint pipeline with ``objective = "views"`` (fewest views, then fewest bases);
 - ``sequential``: the report's path (``pipeline = "sequential"``: set cover, clustering, placement,
   repair loop); its mission time is computed here with the same time model.
 
@@ -58,27 +58,28 @@ class Case:
     mesh: str | None
     options: PlannerOptions
     reference_pool: PoolOptions
+    reference_time_limit: float = 300.0
 
 
 #: The bundled tank with the defaults; ElevatedTank with the report's parameters; the bunny scaled to
 #: 2 m with the defaults. Reference pools: 400 candidates per patch (96 by default), patches of about
 #: one face (976 and 276 faces; 0.25 m by default: 524 and 236 patches). The bunny's reference only
 #: doubles the default (192 per 0.25 m patch): its default pool already holds 28 M visibility pairs
-#: (2.5 GB).
+#: (2.5 GB); its restricted MIP found no solution in 300 s, so it gets 900 s.
 CASES = {
     "tank": Case(None, PlannerOptions(), PoolOptions(candidates_per_patch=400, patch_size=0.02)),
     "ElevatedTank": Case(
         "ElevatedTank.stl", REPORT, PoolOptions(candidates_per_patch=400, patch_size=0.02)
     ),
     "bunny": Case(
-        "bunny.ply", PlannerOptions(), PoolOptions(candidates_per_patch=192, patch_size=0.25)
+        "bunny.ply", PlannerOptions(), PoolOptions(candidates_per_patch=192, patch_size=0.25), 900.0
     ),
 }
 
 #: The plans compared: name -> changes to the case's options.
 METHODS = {
-    "joint time": {"pipeline": "joint", "objective": "time"},
-    "joint views": {"pipeline": "joint", "objective": "views"},
+    "joint-time": {"pipeline": "joint", "objective": "time"},
+    "joint-views": {"pipeline": "joint", "objective": "views"},
     "sequential": {"pipeline": "sequential"},
 }
 
@@ -218,21 +219,22 @@ def run_case(name: str, case: Case, seed: int, args) -> list[dict]:
         options = replace(options, time_limit=args.time_limit)
     rows = []
     for method, changes in METHODS.items():
-        rows.append(attempt(method, run_plan, method, source, replace(options, **changes)))
-        report(name, seed, rows[-1])
-    pool = case.reference_pool
-    if args.quick:
-        pool = replace(pool, candidates_per_patch=max(1, pool.candidates_per_patch // 4))
-    ref_options = replace(options, pipeline="joint", objective="time", verify=False, pool=pool)
-    ref = attempt(
-        "reference", run_reference, source, ref_options, args.ref_time_limit, args.exact_limit
-    )
-    report(name, seed, ref)
-    rows.append(ref)
-    for row in rows:
-        if "error" not in row and "error" not in ref:
-            row["x_ref"] = row["mission_s"] / ref["mission_s"]
-            row["x_bound"] = (row["stops_s"] + row["views_s"]) / ref["lower_bound"]
+        if method in args.methods:
+            rows.append(attempt(method, run_plan, method, source, replace(options, **changes)))
+            report(name, seed, rows[-1])
+    if "reference" in args.methods:
+        pool, limit = case.reference_pool, args.ref_time_limit or case.reference_time_limit
+        if args.quick:
+            pool = replace(pool, candidates_per_patch=max(1, pool.candidates_per_patch // 4))
+            limit = min(limit, 60.0)
+        ref_options = replace(options, pipeline="joint", objective="time", verify=False, pool=pool)
+        ref = attempt("reference", run_reference, source, ref_options, limit, args.exact_limit)
+        report(name, seed, ref)
+        rows.append(ref)
+        for row in rows:
+            if "error" not in row and "error" not in ref:
+                row["x_ref"] = row["mission_s"] / ref["mission_s"]
+                row["x_bound"] = (row["stops_s"] + row["views_s"]) / ref["lower_bound"]
     return [{"mesh": name, "seed": seed, **row} for row in rows]
 
 
@@ -304,13 +306,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--meshes", nargs="+", default=list(CASES), choices=list(CASES))
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
+    methods = [*METHODS, "reference"]
+    parser.add_argument("--methods", nargs="+", default=methods, choices=methods)
     parser.add_argument(
         "--quick", action="store_true",
-        help="a reference of a quarter of the candidates per patch (with --ref-time-limit 60)",
+        help="a reference of a quarter of the candidates per patch, its ILP 60 s at most",
     )  # fmt: skip
     parser.add_argument(
         "--ref-time-limit", type=float, default=None,
-        help="seconds of the reference's joint ILP (default 300; 60 with --quick)",
+        help="seconds of the reference's joint ILP (default: the case's, 300 or 900; 60 at most "
+        "with --quick)",
     )  # fmt: skip
     parser.add_argument(
         "--exact-limit", type=float, default=0.0,
@@ -327,8 +332,6 @@ def main() -> None:
         logging.basicConfig(
             level=logging.INFO, format="%(relativeCreated)8.0f %(name)s %(message)s"
         )
-    if args.ref_time_limit is None:
-        args.ref_time_limit = 60.0 if args.quick else 300.0
 
     rows: list[dict] = []
     t0 = time.perf_counter()
