@@ -135,7 +135,7 @@ def run_plan(name: str, source, options: PlannerOptions) -> dict:
         "objective": value,
         "lower_bound": bound,
         "gap": None if value is None else relative_gap(value, bound),
-        "plan_gap": objective.get("gap"),  # the plan's: of the last solve, before repair and polish
+        "plan_gap": objective.get("gap"),  # the plan's own (of its value), recomputed above too
         "status": objective.get("status", plan.cover["status"]),
         "candidates": int(plan.cover["n_candidates"]),
         **{f"t_{k}": v for k, v in plan.timings_s.items()},
@@ -154,16 +154,14 @@ def run_reference(source, options: PlannerOptions, time_limit: float, exact_limi
     model = JointProblem(pool.matrix, pool.reach, view_cost, base_cost)
     j = options.joint
     t1 = time.perf_counter()
-    solver = JointSolver(
-        "ilp", "time", grid.xy, time_limit, options.seed, j.mip_rel_gap, j.neighborhood, None
-    )
+    solver = JointSolver("ilp", "time", grid.xy, time_limit, options.seed, j)
     solution = solver(model)
     timings["solve"] = time.perf_counter() - t1
     bound, method = solution.lower_bound, solver.method
     if exact_limit > 0:
         t1 = time.perf_counter()
         warm = (solution.views, solution.bases)
-        exact = solve_joint(model, "ilp", exact_limit, options.seed, warm, j.mip_rel_gap)
+        exact = solve_joint(model, "ilp", exact_limit, options.seed, warm, j)
         timings["exact"] = time.perf_counter() - t1
         bound = max(bound, exact.lower_bound)
         if exact.objective < solution.objective:
