@@ -24,7 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .check import CheckResult, _configuration, _resolve, _skip, _Tally
+from .check_kinematics import _configuration
+from .check_parse import _resolve
+from .check_report import CheckResult, _skip, _Tally
 
 NAME = "collision"
 FLOOR_TOL = 1e-6  # m: a geometry may dip this far below z = 0
@@ -285,7 +287,7 @@ def check_collision(p, robot: dict | None, tri: np.ndarray | None, plan_dir) -> 
 
     Parameters
     ----------
-    p : optcover.check._Plan
+    p : optcover.check_parse._Plan
         The parsed plan.
     robot : dict or None
         ``plan["robot"]`` as read (for ``package_dirs``, ``locked_joints``, ``srdf``,

@@ -12,7 +12,8 @@ import trimesh
 from conftest import reach_all_options
 
 from optcover import planner
-from optcover.check import check_plan, floor_faces, structure_footprint
+from optcover.check import check_plan
+from optcover.check_geometry import floor_faces, structure_footprint
 from optcover.cli import main
 from optcover.errors import MeshError
 from optcover.plan import plan_view
