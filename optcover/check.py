@@ -76,7 +76,7 @@ AREA_FRACTION_EPS = 1e-6
 def _load_mesh_for_check(path: Path, scale: float):
     import trimesh
 
-    from .surface import open_mesh_file  # the file's bytes (gzip, zip) as the planner reads them
+    from .mesh_file import open_mesh_file  # the file's bytes (gzip, zip) as the planner reads them
 
     file_type, source = open_mesh_file(path)
     mesh = trimesh.load(source, file_type=file_type, force="mesh", process=True)

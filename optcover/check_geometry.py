@@ -3,7 +3,7 @@
 :class:`SegmentTester` tests segments against a triangle soup (a Morton-ordered implicit BVH and
 vectorised Möller–Trumbore), with no code in common with the planner's Embree path in
 :mod:`optcover.visibility`; :func:`floor_faces` recounts the ground the planner drops (by the
-planner's rule, :data:`optcover.surface.GROUND_TOL` and :data:`optcover.surface.GROUND_TILT_DEG`);
+planner's rule, :data:`optcover.floor.GROUND_TOL` and :data:`optcover.floor.GROUND_TILT_DEG`);
 :func:`structure_footprint` is the floor shadow of the structure that a base must keep clear of.
 Coordinates in metres, floor at z = 0.
 """
@@ -15,7 +15,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from .surface import GROUND_TILT_DEG, GROUND_TOL
+from .floor import GROUND_TILT_DEG, GROUND_TOL
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -150,7 +150,7 @@ def face_index_for(plan, kept) -> np.ndarray:
     ----------
     plan : Plan or dict
     kept : (m,) int
-        For each face of the cleaned mesh, its index in the file (``optcover.surface.load_mesh``).
+        For each face of the cleaned mesh, its index in the file (``optcover.mesh_file.load_mesh``).
 
     Returns
     -------
@@ -635,7 +635,7 @@ def _face_index(d, n_faces: int, face_index=None) -> np.ndarray:
             raise MeshError(
                 f"the plan numbers the faces of a mesh with n_faces={planned}, this one has "
                 f"{n_faces}: pass the mesh as trimesh loads the plan's file, or face_index "
-                "(face_index_for(plan, kept) for a mesh from optcover.surface.load_mesh)"
+                "(face_index_for(plan, kept) for a mesh from optcover.mesh_file.load_mesh)"
             )
         faces = np.asarray(d["points"]["face"], dtype=np.int64)
         src = "plan['points']['face']"

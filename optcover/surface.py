@@ -1,48 +1,31 @@
-"""The structure: mesh loading, validation and inspection points.
+"""The structure: a validated mesh above the floor and its inspection points.
 
 Inspection points are face centroids with unit face normals, optionally after subdividing the mesh
 until no edge is longer than ``max_edge``. Each point remembers the face of the loaded mesh it lies on
 and the area it stands for, so coverage can be reported by area.
 
-The floor (z = 0) is opaque. Faces of a scanned ground (on the floor plane within
-:data:`GROUND_TOL`, facing up within :data:`GROUND_TILT_DEG`) are recognised and dropped
-(:func:`ground_mask`); what reaches below the floor is clipped there (:func:`clip_to_floor`): every
-later stage sees only the structure above the floor.
+:func:`load_surface` reads and validates the mesh (:mod:`optcover.mesh_file`), drops its scanned
+ground and clips it at the opaque floor (:mod:`optcover.floor`): every later stage sees only the
+structure above the floor. :func:`inside_closed_bodies` is the one test of "inside the structure".
 """
 
 from __future__ import annotations
 
-import hashlib
-import io
 import logging
 import numbers
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .errors import InternalError, MeshError, one_line
+from .errors import MeshError
+from .floor import _clip_below_floor, _drop_ground, _with_cap
+from .mesh_file import file_sha256, load_mesh, validate_mesh
 
 log = logging.getLogger(__name__)
 
-#: File types we read (trimesh loaders).
-MESH_TYPES = ("stl", "obj", "ply", "glb", "gltf", "off")
-
-#: Largest vertex coordinate accepted, metres (after scaling): beyond it the geometry's float
-#: arithmetic (areas, ray distances) loses the precision the planner needs.
-MAX_COORDINATE = 1e6
-
 #: Most inspection points that subdividing to ``max_edge`` may make.
 MAX_POINTS = 2_000_000
-
-#: A vertex this little below the floor (metres) counts as on it: rounding, not a part underground.
-FLOOR_EPS = 1e-6
-
-#: Ground faces: every vertex within this height of the floor, metres ...
-GROUND_TOL = 0.02
-#: ... and the normal within this angle of straight up, degrees.
-GROUND_TILT_DEG = 10.0
 
 
 @dataclass(frozen=True)
@@ -54,7 +37,8 @@ class Surface:
     mesh : trimesh.Trimesh
         The structure in metres (after scaling and dropping degenerate faces and its ground), clipped
         at the floor; rays are cast against it. Where a closed part crossed the floor, its section
-        (:func:`floor_cap`) follows the structure's faces: an obstacle without inspection points.
+        (:func:`optcover.floor.floor_cap`) follows the structure's faces: an obstacle without
+        inspection points.
     points : (n, 3) float, metres
         Inspection points (face centroids).
     normals : (n, 3) float
@@ -112,448 +96,6 @@ class Surface:
     def size(self) -> float:
         """Diagonal of the bounding box, metres."""
         return float(np.linalg.norm(np.ptp(self.mesh.vertices, axis=0)))
-
-
-def file_sha256(path: str | Path) -> str:
-    """SHA-256 of a file's bytes, hex."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
-#: Largest size, bytes, of a mesh unpacked from a gzip file or a zip archive.
-MAX_UNPACKED = 2 << 30
-
-_GZIP_MAGIC, _ZIP_MAGIC = b"\x1f\x8b", (b"PK\x03\x04", b"PK\x05\x06")
-
-
-def open_mesh_file(path: str | Path) -> tuple[str, str | io.BytesIO]:
-    """What to hand to ``trimesh.load`` for a mesh file: ``(file_type, source)``.
-
-    ``source`` is the path itself for a plain mesh file. A gzip file (``tank.stl.gz``, or a ``.stl``
-    that is gzip inside) and a zip archive holding exactly one mesh file (``tank.zip``, or a ``.stl``
-    that is a zip) are unpacked here with the standard library into a ``BytesIO``; the type comes
-    from the name inside (or the file's own suffix).
-
-    Raises
-    ------
-    MeshError
-        Missing, unreadable or empty file, unsupported type, a broken or ambiguous archive.
-    """
-    path = Path(path)
-    if not path.exists():
-        raise MeshError(f"mesh file not found: {path}")
-    if not path.is_file():
-        raise MeshError(f"mesh path is not a file: {path}")
-    ext = path.suffix.lower().lstrip(".")
-    if ext not in (*MESH_TYPES, "gz", "zip"):
-        raise MeshError(
-            f"{path}: unsupported mesh type {path.suffix!r}; supported: {', '.join(MESH_TYPES)} "
-            "(also gzip-compressed, or alone in a zip archive)"
-        )
-    try:
-        with open(path, "rb") as f:
-            head = f.read(4)
-    except OSError as exc:
-        raise MeshError(f"cannot read mesh file {path}: {exc.strerror or exc}") from None
-    if not head:
-        raise MeshError(f"{path} is an empty file")
-    if ext == "gz" or head.startswith(_GZIP_MAGIC):
-        inner = ext if ext in MESH_TYPES else Path(path.stem).suffix.lower().lstrip(".")
-        if inner not in MESH_TYPES:
-            raise MeshError(
-                f"{path}: a gzip file must be named after the mesh inside (e.g. tank.stl.gz); "
-                f"supported: {', '.join(MESH_TYPES)}"
-            )
-        return inner, io.BytesIO(_gunzip(path))
-    if ext == "zip" or head in _ZIP_MAGIC:
-        return _unzip(path)
-    return ext, str(path)
-
-
-def _gunzip(path: Path) -> bytes:
-    import gzip
-    import zlib
-
-    try:
-        with gzip.open(path, "rb") as f:
-            data = f.read(MAX_UNPACKED + 1)
-    except (OSError, EOFError, zlib.error) as exc:
-        raise MeshError(f"{path} is not a readable gzip file ({one_line(exc, 200)})") from None
-    if len(data) > MAX_UNPACKED:
-        raise MeshError(f"{path} unpacks to more than {MAX_UNPACKED >> 30} GiB")
-    if not data:
-        raise MeshError(f"{path} unpacks to an empty file")
-    return data
-
-
-def _unzip(path: Path) -> tuple[str, io.BytesIO]:
-    import zipfile
-    import zlib
-
-    broken = (zipfile.BadZipFile, zlib.error, OSError, EOFError, RuntimeError, NotImplementedError)
-    try:
-        archive = zipfile.ZipFile(path)
-    except broken as exc:
-        raise MeshError(f"{path} is not a readable zip archive ({one_line(exc, 200)})") from None
-    with archive:
-        files = [m for m in archive.infolist() if not m.is_dir()]
-        members = [
-            m
-            for m in files
-            if not m.filename.startswith("__MACOSX/")
-            and Path(m.filename).suffix.lower().lstrip(".") in MESH_TYPES
-        ]
-        if len(members) != 1:
-            names = [m.filename for m in files[:5]] + (["..."] if len(files) > 5 else [])
-            raise MeshError(
-                f"{path}: a zip archive must hold exactly one mesh file ({', '.join(MESH_TYPES)}); "
-                f"it holds {len(members)} among {len(files)} files: {', '.join(names) or 'none'}"
-            )
-        member = members[0]
-        if member.file_size > MAX_UNPACKED:
-            raise MeshError(
-                f"{path}: {member.filename} unpacks to more than {MAX_UNPACKED >> 30} GiB"
-            )
-        try:
-            data = archive.read(member)
-        except broken as exc:
-            raise MeshError(
-                f"{path}: cannot unpack {member.filename} ({one_line(exc, 200)})"
-            ) from None
-    if not data:
-        raise MeshError(f"{path}: {member.filename} is an empty file")
-    return Path(member.filename).suffix.lower().lstrip("."), io.BytesIO(data)
-
-
-def load_mesh(path: str | Path, scale: float = 1.0):
-    """Read a triangle mesh from STL, OBJ, PLY, GLB/glTF or OFF (plain, gzip or zip: see
-    :func:`open_mesh_file`) and validate it.
-
-    Parameters
-    ----------
-    path : str or Path
-        Mesh file.
-    scale : float
-        Factor applied to the vertices (e.g. 0.001 for a file in millimetres).
-
-    Returns
-    -------
-    mesh : trimesh.Trimesh
-        Validated mesh, degenerate faces dropped.
-    kept : (m,) int
-        For each face of ``mesh``, its index in the file as trimesh loads it.
-    n_faces : int
-        Faces in the file as trimesh loads it.
-
-    Raises
-    ------
-    MeshError
-        Missing or unreadable file, not a mesh, no faces, non-finite vertices, non-triangle faces or
-        only degenerate faces.
-    InternalError
-        Reading the file needs a Python module that is not installed (an undeclared dependency).
-    """
-    import trimesh
-
-    file_type, source = open_mesh_file(path)
-    path = Path(path)
-    if file_type == "gltf":  # trimesh reads garbage glTF as a reference to a missing file: say so
-        import json
-
-        try:
-            json.loads(source.getvalue() if isinstance(source, io.BytesIO) else path.read_bytes())
-        except (ValueError, UnicodeDecodeError) as exc:
-            raise MeshError(
-                f"{path} is not a readable GLTF mesh (not JSON: {one_line(exc, 200)})"
-            ) from None
-    try:
-        # process=False first: trimesh would silently drop non-finite vertices; its face normals of
-        # NaN/inf vertices warn on stderr, which validate_mesh reports as one error instead
-        with warnings.catch_warnings(), np.errstate(all="ignore"):
-            warnings.simplefilter("ignore")
-            loaded = trimesh.load(source, file_type=file_type, force="mesh", process=False)
-    except ImportError as exc:  # not the file's fault: a dependency we failed to declare
-        raise InternalError(
-            f"reading {path} needs the Python module {exc.name!r}, which is not installed"
-        ) from exc
-    except Exception as exc:  # trimesh raises many types for garbage input
-        raise MeshError(
-            f"{path} is not a readable {file_type.upper()} mesh "
-            f"({type(exc).__name__}: {one_line(exc, 200)})"
-        ) from None
-    if not isinstance(loaded, trimesh.Trimesh):
-        raise MeshError(f"{path} holds no triangle mesh (got {type(loaded).__name__})")
-    if len(loaded.faces) == 0:
-        raise MeshError(
-            f"{path}: the mesh is empty: no triangles could be read "
-            f"(not a valid {file_type.upper()} file, or one without faces)"
-        )
-    return validate_mesh(loaded, scale=scale, name=str(path))
-
-
-def validate_mesh(mesh, scale: float = 1.0, name: str = "mesh"):
-    """Check a trimesh mesh and return a cleaned copy (see :func:`load_mesh`)."""
-    import trimesh
-
-    if isinstance(scale, (bool, str)) or not isinstance(scale, numbers.Real):
-        raise MeshError(f"scale must be a positive finite number, got {scale!r}")
-    scale = float(scale)
-    if not np.isfinite(scale) or scale <= 0:
-        raise MeshError(f"scale must be a positive finite number, got {scale}")
-    if not isinstance(mesh, trimesh.Trimesh):
-        raise MeshError(
-            f"{name} must be a trimesh.Trimesh or a mesh file, got {type(mesh).__name__}"
-        )
-    try:
-        vertices = np.asarray(mesh.vertices, dtype=float)
-        faces = np.asarray(mesh.faces)
-    except (TypeError, ValueError) as exc:
-        raise MeshError(f"{name}: vertices and faces must be numeric arrays ({exc})") from None
-    if vertices.ndim != 2 or (len(vertices) and vertices.shape[1] != 3):
-        raise MeshError(f"{name}: vertices must be 3D points, got shape {vertices.shape}")
-    if faces.ndim != 2 or (len(faces) and faces.shape[1] != 3):
-        raise MeshError(f"{name}: faces must be triangles, got shape {faces.shape}")
-    if len(faces) == 0 or len(vertices) == 0:
-        raise MeshError(f"{name}: the mesh is empty (no faces)")
-    if not np.issubdtype(faces.dtype, np.integer):
-        raise MeshError(f"{name}: faces must hold integer vertex indices, got {faces.dtype}")
-    if not np.isfinite(vertices).all():
-        bad = int((~np.isfinite(vertices)).any(axis=1).sum())
-        raise MeshError(f"{name}: {bad} vertices are NaN or infinite")
-    if faces.min() < 0 or faces.max() >= len(vertices):
-        raise MeshError(f"{name}: faces index vertices that do not exist")
-    with np.errstate(over="ignore", invalid="ignore"):
-        scaled = vertices * scale
-    if not np.isfinite(scaled).all() or np.abs(scaled).max() > MAX_COORDINATE:
-        raise MeshError(
-            f"{name}: vertex coordinates reach {np.abs(vertices).max():.3g} x scale {scale:g}, "
-            f"beyond {MAX_COORDINATE:g} m from the origin: check the mesh's units (--scale) "
-            "or move it near the origin"
-        )
-    clean = trimesh.Trimesh(scaled, faces, process=True, validate=False)
-    if len(clean.faces) != len(faces):  # pragma: no cover - process=True keeps faces
-        raise MeshError(f"{name}: faces changed while merging vertices")
-    kept = np.flatnonzero(nondegenerate(clean))
-    if len(kept) == 0:
-        raise MeshError(f"{name}: all {len(faces)} faces are degenerate (zero area or slivers)")
-    if len(kept) < len(faces):
-        log.warning(
-            "%s: dropped %d degenerate faces (zero area or slivers) of %d",
-            name, len(faces) - len(kept), len(faces),
-        )  # fmt: skip
-        clean.update_faces(kept)
-        clean.remove_unreferenced_vertices()
-    if not clean.is_watertight:
-        log.info("%s: the mesh is open (not watertight); planning its surface as it is", name)
-    return clean, kept, len(faces)
-
-
-#: A face whose height (twice its area over its longest edge) is below this fraction of its longest
-#: edge is a sliver: its normal is rounding noise, and closest-point tests on it are unstable.
-SLIVER_RATIO = 1e-5
-
-
-def nondegenerate(mesh) -> np.ndarray:
-    """Mask of the faces that are neither of zero area nor slivers (see :data:`SLIVER_RATIO`)."""
-    tris = np.asarray(mesh.triangles, dtype=float)
-    longest = np.linalg.norm(tris - np.roll(tris, 1, axis=1), axis=2).max(axis=1)
-    cross = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
-    height = np.divide(
-        np.linalg.norm(cross, axis=1), longest, out=np.zeros(len(tris)), where=longest > 0
-    )
-    floor = 1e-9 * max(float(mesh.scale), 1e-12)
-    return (height > floor) & (height > SLIVER_RATIO * longest)
-
-
-def ground_mask(mesh) -> np.ndarray:
-    """Faces lying on the floor plane and facing up: a scanned ground, not structure.
-
-    A face is ground when each of its vertices is within :data:`GROUND_TOL` of z = 0 and its unit
-    normal is within :data:`GROUND_TILT_DEG` of +z.
-
-    Parameters
-    ----------
-    mesh : trimesh.Trimesh, metres
-
-    Returns
-    -------
-    (f,) bool
-    """
-    z = np.asarray(mesh.triangles, dtype=float)[:, :, 2]
-    up = np.asarray(mesh.face_normals, dtype=float)[:, 2]
-    return (np.abs(z).max(axis=1) <= GROUND_TOL) & (up >= np.cos(np.radians(GROUND_TILT_DEG)))
-
-
-def clip_to_floor(mesh):
-    """The part of ``mesh`` above the floor (z >= 0), without a cap (the floor closes it).
-
-    Faces wholly above are kept as they are; faces wholly below are dropped; a face crossing the
-    floor is cut along z = 0 into one or two triangles with the same winding. Each cut edge is
-    computed once, from its ends in index order, so neighbouring faces share the new vertex.
-
-    Parameters
-    ----------
-    mesh : trimesh.Trimesh, metres
-
-    Returns
-    -------
-    clipped : trimesh.Trimesh or None
-        None when nothing lies above the floor.
-    parent : (m,) int
-        For each face of ``clipped``, the face of ``mesh`` it is (part of).
-    section : (k, 2, 3) float, metres
-        Where the cut faces cross the floor: one segment each (at z = 0).
-    """
-    import trimesh
-
-    vertices = np.asarray(mesh.vertices, dtype=float)
-    faces = np.asarray(mesh.faces, dtype=np.int64)
-    below = vertices[:, 2] < -FLOOR_EPS
-    n_below = below[faces].sum(axis=1)
-    whole = np.flatnonzero(n_below == 0)
-    cut = np.flatnonzero((n_below > 0) & (n_below < 3))
-    if len(whole) == 0 and len(cut) == 0:
-        return None, np.zeros(0, dtype=np.int64), np.zeros((0, 2, 3))
-    # rotate each cut face so that its odd vertex (the one alone on its side) comes first
-    tri = faces[cut]
-    odd_below = n_below[cut] == 1
-    lone = np.where(odd_below[:, None], below[tri], ~below[tri])
-    shift = np.argmax(lone, axis=1)
-    rows = np.arange(len(cut))[:, None]
-    a, b, c = (tri[rows, (shift[:, None] + k) % 3][:, 0] for k in range(3))
-    # the floor crossing of each edge a-b and a-c, from the lower vertex index to the higher
-    edges = np.concatenate([np.sort(np.column_stack([a, b]), axis=1),
-                            np.sort(np.column_stack([a, c]), axis=1)])  # fmt: skip
-    unique, inverse = np.unique(edges, axis=0, return_inverse=True)
-    p, q = vertices[unique[:, 0]], vertices[unique[:, 1]]
-    t = p[:, 2] / (p[:, 2] - q[:, 2])
-    crossing = p + t[:, None] * (q - p)
-    crossing[:, 2] = 0.0
-    new = len(vertices) + inverse.reshape(2, -1)
-    ab, ac = new[0], new[1]
-    one = np.flatnonzero(odd_below)  # a below: the quad ab, b, c, ac stays
-    two = np.flatnonzero(~odd_below)  # a above: the triangle a, ab, ac stays
-    pieces = np.concatenate(
-        [
-            np.column_stack([ab[one], b[one], c[one]]),
-            np.column_stack([ab[one], c[one], ac[one]]),
-            np.column_stack([a[two], ab[two], ac[two]]),
-        ]
-    )
-    parent = np.concatenate([whole, cut[one], cut[one], cut[two]])
-    out_faces = np.concatenate([faces[whole], pieces])
-    order = np.argsort(parent, kind="stable")  # keep the faces in the order of their parents
-    clipped = trimesh.Trimesh(
-        np.vstack([vertices, crossing]), out_faces[order], process=False, validate=False
-    )
-    section = np.stack([crossing[inverse[: len(cut)]], crossing[inverse[len(cut) :]]], axis=1)
-    clipped.remove_unreferenced_vertices()
-    return clipped, parent[order], section
-
-
-def floor_cap(section) -> np.ndarray:
-    """Triangles of the floor inside the closed loops that cut faces trace on it, facing down.
-
-    Where a solid crosses the floor its cut faces trace closed loops on z = 0; the floor inside
-    them is the solid's section, which the clipped surface lacks (no inspection point belongs
-    there: it lies on the opaque floor) but which blocks the base as any part of the structure does.
-    Nested loops are filled whole (the inside of a pipe sunk into the floor is out of reach anyway).
-
-    Parameters
-    ----------
-    section : (k, 2, 3) float, metres
-        Segments on the floor (:func:`clip_to_floor`).
-
-    Returns
-    -------
-    (m, 3, 3) float, metres
-        Triangles at z = 0 with normals pointing down (out of the solid); none for open loops.
-    """
-    import shapely
-
-    section = np.asarray(section, dtype=float)
-    if len(section) == 0:
-        return np.zeros((0, 3, 3))
-    lines = shapely.union_all(shapely.linestrings(section[:, :, :2]))  # noded where loops cross
-    area = shapely.union_all(shapely.get_parts(shapely.polygonize(shapely.get_parts(lines))))
-    if area.is_empty:
-        return np.zeros((0, 3, 3))
-    parts = shapely.get_parts(shapely.constrained_delaunay_triangles(area))
-    tri2 = shapely.get_coordinates(parts).reshape(-1, 4, 2)[:, :3]
-    e1, e2 = tri2[:, 1] - tri2[:, 0], tri2[:, 2] - tri2[:, 0]
-    up = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0] > 0
-    tri2[up] = tri2[up][:, ::-1]  # clockwise seen from above: the normal points down
-    return np.concatenate([tri2, np.zeros((len(tri2), 3, 1))], axis=2)
-
-
-def _drop_ground(mesh, kept, name):
-    """``mesh`` without its ground faces, their file indices, and the ground's report."""
-    mask = ground_mask(mesh)
-    area = float(np.asarray(mesh.area_faces)[mask].sum())
-    report = {"dropped": True, "faces": int(mask.sum()), "area_m2": area}
-    if not mask.any():
-        return mesh, kept, report
-    if mask.all():
-        raise MeshError(
-            f"{name}: all {len(mask)} faces lie on the floor (z = 0) facing up: they are taken as "
-            "ground, and no structure is left (plan with --keep-ground to inspect them)"
-        )
-    log.info(
-        "%s: %d faces (%.3g m^2) on the floor plane taken as ground and dropped", name,
-        report["faces"], area,
-    )  # fmt: skip
-    mesh = mesh.copy()
-    mesh.update_faces(~mask)
-    mesh.remove_unreferenced_vertices()
-    return mesh, kept[~mask], report
-
-
-def _clip_below_floor(mesh, kept, name):
-    """``mesh`` clipped at the floor (see :func:`clip_to_floor`), file indices, a report and the
-    floor cap (:func:`floor_cap`)."""
-    if float(mesh.bounds[0, 2]) >= -FLOOR_EPS:
-        return mesh, kept, {"faces": 0, "area_m2": 0.0, "cap_faces": 0}, np.zeros((0, 3, 3))
-    clipped, parent, section = clip_to_floor(mesh)
-    total = float(mesh.area)
-    if clipped is not None:
-        good = nondegenerate(clipped)  # cuts close to a vertex leave slivers
-        clipped.update_faces(good)
-        clipped.remove_unreferenced_vertices()
-        parent = parent[good]
-    if clipped is None or len(clipped.faces) == 0:
-        raise MeshError(
-            f"{name}: the whole mesh lies below the floor (z from {mesh.bounds[0, 2]:.3g} to "
-            f"{mesh.bounds[1, 2]:.3g} m); nothing below the floor is seen: move it up (z = 0 is "
-            "the floor) or check its up axis"
-        )
-    below = np.asarray(mesh.vertices)[:, 2] < -FLOOR_EPS
-    n_faces = int(below[np.asarray(mesh.faces)].any(axis=1).sum())
-    removed = total - float(clipped.area)
-    log.warning(
-        "%s: %d of %d faces reach below the floor (z down to %.3g m): clipped at z = 0, "
-        "%.3g of %.3g m^2 removed (nothing below the floor is seen)",
-        name, n_faces, len(mesh.faces), float(mesh.bounds[0, 2]), removed, total,
-    )  # fmt: skip
-    cap = floor_cap(section)
-    report = {"faces": n_faces, "area_m2": removed, "cap_faces": len(cap)}
-    return clipped, kept[parent], report, cap
-
-
-def _with_cap(mesh, cap):
-    """``mesh`` with the floor-cap triangles appended as faces after its own."""
-    import trimesh
-
-    if len(cap) == 0:
-        return mesh
-    n = len(mesh.vertices)
-    vertices = np.vstack([mesh.vertices, cap.reshape(-1, 3)])
-    faces = np.vstack([mesh.faces, n + np.arange(3 * len(cap)).reshape(-1, 3)])
-    out = trimesh.Trimesh(vertices, faces, process=False, validate=False)
-    out.merge_vertices()  # the cap's rim joins the cut faces: the solid is closed again
-    return out
 
 
 def closed_bodies(mesh, parts=None) -> tuple:
@@ -663,7 +205,8 @@ def load_surface(
     max_edge : float or None, metres
         Subdivide before taking inspection points.
     ground : bool
-        Drop faces lying on the floor facing up (:func:`ground_mask`); False keeps them as structure.
+        Drop faces lying on the floor facing up (:func:`optcover.floor.ground_mask`); False keeps
+        them as structure.
 
     Returns
     -------
@@ -672,7 +215,8 @@ def load_surface(
     Raises
     ------
     MeshError
-        Bad mesh (see :func:`load_mesh`), or nothing left above the floor once clipped.
+        Bad mesh (see :func:`optcover.mesh_file.load_mesh`), or nothing left above the floor once
+        clipped.
     """
     if (path is None) == (mesh is None):
         raise MeshError("give exactly one of a mesh path or a mesh")

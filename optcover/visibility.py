@@ -8,7 +8,7 @@ A point ``p`` with unit normal ``n`` is seen from a camera at ``c`` looking alon
 - the segment ``c -> p`` crosses no face before it reaches ``p``: a ray cast from ``c`` towards ``p``
   (Embree) first hits the mesh at distance ``t >= d - tol``, and
 - it does not pass below the floor: the floor (z = 0) is opaque, so both ends lie at z >= 0 (within
-  :data:`optcover.surface.FLOOR_EPS`); the segment between them then stays above it.
+  :data:`optcover.floor.FLOOR_EPS`); the segment between them then stays above it.
 
 Distances are compared, never face ids (a ray through an edge hits the neighbour face), and rays start
 at the camera, never on the surface (no self-hits). This is the hot path: the geometric tests are
@@ -25,7 +25,7 @@ from scipy import sparse
 
 from .config import SensorModel
 from .errors import ConfigError
-from .surface import FLOOR_EPS
+from .floor import FLOOR_EPS
 
 log = logging.getLogger(__name__)
 

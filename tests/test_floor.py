@@ -16,8 +16,9 @@ from optcover.check import check_plan
 from optcover.check_geometry import floor_faces, structure_footprint
 from optcover.cli import main
 from optcover.errors import MeshError
+from optcover.floor import GROUND_TOL, clip_to_floor, ground_mask
 from optcover.plan import plan_view
-from optcover.surface import GROUND_TOL, clip_to_floor, ground_mask, load_surface
+from optcover.surface import load_surface
 from optcover.visibility import RayCaster
 
 
