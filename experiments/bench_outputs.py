@@ -22,7 +22,7 @@ from pathlib import Path
 
 from common import OUT, benchmark_mesh, write_csv
 
-from optcover import planner, scene, viz
+from optcover import planner, scene_export, viz
 from optcover.config import PlannerOptions, replace
 
 CASES = ("tank", "bunny260k", "bunny1m")
@@ -81,7 +81,7 @@ def run_case(name: str) -> dict:
                 out / "dendrogram.png",
             ),  # fmt: skip
             "scene": timed(
-                scene.write_scene, plan, surface.mesh, out, face_index=surface.face_index
+                scene_export.write_scene, plan, surface.mesh, out, face_index=surface.face_index
             ),
         }
         sizes = {p.name: p.stat().st_size for p in out.iterdir() if p.is_file()}

@@ -198,7 +198,7 @@ def cmd_plan(args) -> int:
                     plan.extra["linkage"], 2 * plan.robot["arm_reach"], out / "dendrogram.png"
                 )
             )
-        from .scene import write_scene
+        from .scene_export import write_scene
 
         pictures.extend(write_scene(plan, surface.mesh, out, face_index=surface.face_index))
     cov = plan.coverage

@@ -7,6 +7,7 @@ import pytest
 import trimesh
 
 from optcover import scene as sc
+from optcover import scene_export as sx
 from optcover.errors import MeshError, OptcoverError, PlanFormatError
 from optcover.plan import FORMAT, Plan
 
@@ -88,7 +89,7 @@ def plan(box):
 
 @pytest.fixture
 def written(tmp_path, box, plan):
-    return sc.write_scene(plan, box, tmp_path / "out")
+    return sx.write_scene(plan, box, tmp_path / "out")
 
 
 def _face_colors(scene):
@@ -251,7 +252,7 @@ def test_glb_round_trips_with_every_geometry(written, box, plan):
     assert loaded.bounds[1, 1] == pytest.approx(box.bounds[1, 2], abs=1e-6)
     # colours survive (as linear vertex colours): red faces stay red
     colors = loaded.geometry["structure"].visual.vertex_attributes["color"]
-    red = sc.srgb_to_linear(RED[None])[0]
+    red = sx.srgb_to_linear(RED[None])[0]
     assert (np.all(colors == red, axis=1)).sum() == 3 * 3  # 3 unseen faces, 3 vertices each
 
 
@@ -263,29 +264,29 @@ def test_html_is_self_contained(written):
     assert not re.search(r"""<script[^>]*\bsrc\s*=""", html, re.IGNORECASE)
     assert not re.search(r"""(?:src|href)\s*=\s*["']?\s*(?:https?:)?//""", html, re.IGNORECASE)
     assert not re.search(r"""(?:fetch|import)\s*\(\s*["']https?://""", html, re.IGNORECASE)
-    assert sc.remote_references(html) == []
+    assert sx.remote_references(html) == []
     assert "renderer.outputEncoding=THREE.sRGBEncoding" in html
     assert "centerControls(scene,camera,controls)" not in html  # our camera target instead
 
 
 def test_remote_references_are_found():
     page = '<script src="https://cdn.example.org/three.js"></script><img src=//x.org/a.png>'
-    assert len(sc.remote_references(page)) == 2
+    assert len(sx.remote_references(page)) == 2
     page = "<a href='http://w3.org/'>x</a> <style>@import url(https://fonts.x/y.css)</style>"
-    assert len(sc.remote_references(page)) == 2
-    assert sc.remote_references('xmlns="http://www.w3.org/1999/xhtml" // see https://x') == []
+    assert len(sx.remote_references(page)) == 2
+    assert sx.remote_references('xmlns="http://www.w3.org/1999/xhtml" // see https://x') == []
 
 
 def test_write_scene_keeps_the_scene_it_was_given_untouched(box, plan, tmp_path):
     scene = sc.build_scene(plan, box)
-    ready = sc.gltf_ready(scene)
+    ready = sx.gltf_ready(scene)
     assert scene.geometry["structure"].visual.kind == "face"
     assert ready.geometry["structure"].visual.kind == "texture"
     assert (
         scene.metadata["optcover"]["camera_target"] != ready.metadata["optcover"]["camera_target"]
     )
     with pytest.raises(OptcoverError):
-        sc.write_scene(plan, box, tmp_path, face_index=[1])
+        sx.write_scene(plan, box, tmp_path, face_index=[1])
     assert not list(tmp_path.iterdir())
 
 
@@ -311,7 +312,7 @@ def test_a_plan_without_viewpoints_shows_a_red_structure(box, tmp_path):
     scene = sc.build_scene(plan, box)
     assert sorted(scene.geometry) == ["floor_grid", "structure"]
     assert np.all(_face_colors(scene) == RED)
-    glb, _ = sc.write_scene(plan, box, tmp_path)
+    glb, _ = sx.write_scene(plan, box, tmp_path)
     assert sorted(trimesh.load(glb).geometry) == ["floor_grid", "structure"]
 
 
@@ -342,5 +343,5 @@ def test_a_large_structure_is_drawn_decimated_and_keeps_its_gaps(tmp_path):
     assert structure.metadata["faces_in_mesh"] == len(sphere.faces)
     colors = _face_colors(scene)
     assert 1 <= np.all(colors == RED, axis=1).sum() <= 24  # the gap shows, on a few faces
-    legend = sc.legend_html(plan, scene)
+    legend = sx.legend_html(plan, scene)
     assert f"{len(structure.faces)} of {len(sphere.faces)} faces drawn" in legend

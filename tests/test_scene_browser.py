@@ -17,6 +17,7 @@ from browser import Browser, find_chromium
 from test_scene import box_mesh, hand_plan
 
 from optcover import scene as sc
+from optcover import scene_export as sx
 
 CHROMIUM = find_chromium()
 SIZE = (1200, 900)
@@ -44,7 +45,7 @@ def browser(tmp_path_factory):
 def page(browser, tmp_path_factory):
     """The hand-made box plan's scene.html, loaded and drawn: (browser, plan, first screenshot)."""
     plan = hand_plan(box_mesh())
-    _, html = sc.write_scene(plan, box_mesh(), tmp_path_factory.mktemp("scene"))
+    _, html = sx.write_scene(plan, box_mesh(), tmp_path_factory.mktemp("scene"))
     browser.open(html.resolve().as_uri())
     browser.wait_for(LOADED)
     browser.evaluate(f"render(), {NEXT_FRAMES}")
