@@ -203,7 +203,8 @@ def _place_bases(problem, options, chosen) -> _Layout:
 
     Merging bases is left to :func:`_fewest_bases`, which runs once after the repair loop.
     """
-    from .bases import placement
+    from .bases.cluster_bases import place_bases
+    from .bases.footprint import as_footprint
 
     robot = options.robot
     positions = problem.pool.positions[chosen]
@@ -212,8 +213,8 @@ def _place_bases(problem, options, chosen) -> _Layout:
     labels, linkage = clustering.complete_linkage(distances, 2.0 * robot.arm_reach)
     n_clusters = len(np.unique(labels))
     popts = _placement_options(options)
-    obstacles = placement.as_footprint(problem.footprint)
-    result = placement.place_bases(positions, labels, robot, obstacles, popts)
+    obstacles = as_footprint(problem.footprint)
+    result = place_bases(positions, labels, robot, obstacles, popts)
     unreachable = [
         (int(u.index), Reason(PairFailure.NO_BASE, u.reason)) for u in result.unreachable
     ]
@@ -326,6 +327,7 @@ def _fewest_bases(problem, options, chosen, layout, checks, verifier):
 
     from . import cover
     from .bases import placement
+    from .bases.footprint import as_footprint
 
     pool, robot = problem.pool, options.robot
     targets = pool.positions[chosen]
@@ -411,7 +413,7 @@ def _fewest_bases(problem, options, chosen, layout, checks, verifier):
     )
     new_checks = {}
     popts = _placement_options(options)
-    obstacles = placement.as_footprint(problem.footprint)
+    obstacles = as_footprint(problem.footprint)
     for c in picked:
         members = np.array(sorted(i for i, cc in assign.items() if cc == c), dtype=int)
         if len(members) == 0:

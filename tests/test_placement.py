@@ -11,6 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import Point, box
 
+from optcover.bases.cluster_bases import place_bases, split_in_two
 from optcover.bases.placement import (
     BLOCKED,
     INFEASIBLE,
@@ -21,9 +22,7 @@ from optcover.bases.placement import (
     as_footprint,
     horizontal_reach,
     place_base,
-    place_bases,
     reach_margins,
-    split_in_two,
 )
 from optcover.config import RobotParams
 from optcover.errors import ConfigError, MeshError

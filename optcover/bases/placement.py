@@ -21,21 +21,41 @@ solution: a sequential convex programme whose iterates, once feasible, stay feas
 worse. The footprint is not convex, so the answer is a local optimum; every answer is rechecked
 numerically (reach with numpy, clearance exactly with shapely) before it is reported feasible.
 
-:func:`place_bases` places one base per cluster and splits clusters that no base can serve.
+The footprint and its geometry are :mod:`optcover.bases.footprint`'s, the cvxpy programmes and
+the status vocabulary :mod:`optcover.bases.programme`'s;
+:func:`optcover.bases.cluster_bases.place_bases` places one base per cluster and splits clusters
+that no base can serve.
 """
 
 from __future__ import annotations
 
-import functools
 import logging
 import math
-import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..config import RobotParams, validate_robot
-from ..errors import ConfigError, MeshError, unknown_option
+from ..errors import ConfigError, unknown_option
+from .footprint import (
+    Footprint,
+    _away_from_structure,
+    _relevant_triangles,
+    _separating_halfplanes,
+    _unit,
+    as_footprint,
+)
+from .programme import (
+    BLOCKED,
+    FAILED,
+    FEASIBLE_STATUSES,
+    INFEASIBLE,
+    OPTIMAL,
+    OPTIMAL_INACCURATE,
+    TOO_CLOSE,
+    _Solve,
+    _solve,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -48,36 +68,16 @@ __all__ = [
     "OPTIMAL",
     "OPTIMAL_INACCURATE",
     "TOO_CLOSE",
-    "BaseAssignment",
     "Footprint",
     "Placement",
     "PlacementOptions",
-    "PlacementResult",
-    "Unreachable",
     "as_footprint",
     "horizontal_reach",
     "place_base",
-    "place_bases",
     "reach_margins",
-    "split_in_two",
     "validate_placement_options",
 ]
 
-# Status vocabulary of a placement (one vocabulary, mapped from cvxpy's statuses).
-OPTIMAL = "OPTIMAL"
-"""Every constraint holds when rechecked; the solver reported ``optimal``."""
-OPTIMAL_INACCURATE = "OPTIMAL_INACCURATE"
-"""Every constraint holds when rechecked; the solver reported ``optimal_inaccurate``."""
-INFEASIBLE = "INFEASIBLE"
-"""No base position reaches every viewpoint (proven by the convex reach-only programme)."""
-BLOCKED = "BLOCKED"
-"""Positions that reach every viewpoint exist, but none found keeps clear of the structure."""
-TOO_CLOSE = "TOO_CLOSE"
-"""No position found keeps every viewpoint at least ``min_reach`` from the shoulder axis."""
-FAILED = "FAILED"
-"""The solver failed, or its answer did not pass the numerical recheck."""
-
-FEASIBLE_STATUSES = frozenset({OPTIMAL, OPTIMAL_INACCURATE})
 OBJECTIVES = ("max_margin", "standoff")
 
 
@@ -86,114 +86,9 @@ OBJECTIVES = ("max_margin", "standoff")
 # --------------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True, eq=False)
-class Footprint:
-    """The structure's obstacle footprint on the floor.
-
-    Attributes
-    ----------
-    geometry : shapely geometry or None
-        The footprint as a shapely (Multi)Polygon in the xy-plane: the union of the structure's
-        triangles below the base body height, projected to the floor. Clearance is verified
-        exactly against it. ``None`` (or an empty geometry) means no obstacles.
-    triangles : (m, 3, 2) float array, metres
-        Convex pieces of the same footprint (projected triangles; any triangulation of
-        ``geometry`` will do, pieces may overlap). The half-plane constraints are built from them.
-
-    Use :meth:`from_triangles` when only triangles are at hand, :meth:`from_geometry` when only
-    the polygon is, and :meth:`empty` for open floor.
-    """
-
-    geometry: object = None
-    triangles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 2)))
-
-    def __post_init__(self):
-        tris = np.asarray(self.triangles, dtype=float)
-        if tris.size == 0:
-            tris = np.zeros((0, 3, 2))
-        if tris.ndim != 3 or tris.shape[1:] != (3, 2):
-            raise MeshError(f"footprint triangles must have shape (m, 3, 2), got {tris.shape}")
-        if not np.all(np.isfinite(tris)):
-            raise MeshError("footprint triangles contain NaN or infinite coordinates")
-        geometry = self.geometry
-        if geometry is not None:
-            import shapely
-
-            if not isinstance(geometry, shapely.Geometry):
-                raise MeshError(
-                    f"footprint geometry must be a shapely geometry, got {type(geometry).__name__}"
-                )
-            if geometry.is_empty:
-                geometry = None
-        if geometry is None and len(tris):
-            raise MeshError(
-                "footprint has triangles but no geometry; build it with Footprint.from_triangles"
-            )
-        tris = tris.copy()
-        tris.setflags(write=False)
-        object.__setattr__(self, "geometry", geometry)
-        object.__setattr__(self, "triangles", tris)
-        object.__setattr__(self, "_lo", tris.min(axis=1) if len(tris) else np.zeros((0, 2)))
-        object.__setattr__(self, "_hi", tris.max(axis=1) if len(tris) else np.zeros((0, 2)))
-
-    @classmethod
-    def empty(cls) -> Footprint:
-        """Open floor: no obstacles."""
-        return cls(None, np.zeros((0, 3, 2)))
-
-    @classmethod
-    def from_triangles(cls, triangles) -> Footprint:
-        """Footprint of projected triangles ``(m, 3, 2)``; the geometry is their union."""
-        import shapely
-
-        tris = np.asarray(triangles, dtype=float)
-        if tris.size == 0:
-            return cls.empty()
-        if tris.ndim != 3 or tris.shape[1:] != (3, 2):
-            raise MeshError(f"footprint triangles must have shape (m, 3, 2), got {tris.shape}")
-        if not np.all(np.isfinite(tris)):
-            raise MeshError("footprint triangles contain NaN or infinite coordinates")
-        polygons = shapely.polygons(tris)
-        # Zero-area (edge-on) triangles still block the base: keep them as segments.
-        areas = shapely.area(polygons)
-        pieces = [
-            p if a > 0 else shapely.LineString(t)
-            for p, a, t in zip(polygons, areas, tris, strict=True)
-        ]
-        geometry = shapely.union_all(pieces)
-        return cls(geometry, tris)
-
-    @classmethod
-    def from_geometry(cls, geometry) -> Footprint:
-        """Footprint of a shapely (Multi)Polygon; the convex pieces are a constrained Delaunay
-        triangulation of it."""
-        import shapely
-
-        if geometry is None or geometry.is_empty:
-            return cls.empty()
-        if not isinstance(geometry, shapely.Geometry):
-            raise MeshError(
-                f"footprint geometry must be a shapely geometry, got {type(geometry).__name__}"
-            )
-        polys = shapely.get_parts(
-            shapely.constrained_delaunay_triangles(shapely.make_valid(geometry))
-        )
-        coords = [np.asarray(p.exterior.coords)[:3, :2] for p in polys if p.geom_type == "Polygon"]
-        tris = np.array(coords, dtype=float).reshape(-1, 3, 2)
-        return cls(geometry, tris)
-
-    def clearance(self, position) -> float:
-        """Exact 2-D distance (m) from ``position (2,)`` to the footprint (inf if none)."""
-        if self.geometry is None:
-            return math.inf
-        import shapely
-
-        return float(shapely.distance(self.geometry, shapely.Point(position)))
-
-
 @dataclass(frozen=True)
 class PlacementOptions:
-    """Options of :func:`place_base` and :func:`place_bases`.
+    """Options of :func:`place_base` and :func:`optcover.bases.cluster_bases.place_bases`.
 
     Attributes
     ----------
@@ -222,8 +117,9 @@ class PlacementOptions:
     max_starts : int
         Starting points tried when the reach-only optimum is blocked by the structure.
     max_depth : int or None
-        Splits deep into one cluster after which :func:`place_bases` places the remaining
-        viewpoints of a failing cluster one by one (None: no limit; splitting terminates anyway).
+        Splits deep into one cluster after which :func:`~optcover.bases.cluster_bases.place_bases`
+        places the remaining viewpoints of a failing cluster one by one (None: no limit; splitting
+        terminates anyway).
     reuse_problems : bool
         Solve cached parametrised (DPP) problems instead of building each one anew.
 
@@ -287,76 +183,6 @@ class Placement:
         return self.status in FEASIBLE_STATUSES
 
 
-@dataclass(frozen=True, eq=False)
-class BaseAssignment:
-    """A feasible base and the viewpoints it serves.
-
-    Attributes
-    ----------
-    position : (2,) float array, metres
-    yaw : float, radians
-    viewpoints : (k,) int array
-        Indices into the ``viewpoints`` given to :func:`place_bases`.
-    status : str
-        :data:`OPTIMAL` or :data:`OPTIMAL_INACCURATE`.
-    margin : float, metres
-        Smallest horizontal reach margin over its viewpoints.
-    clearance : float, metres
-        Distance to the footprint.
-    label : int
-        Cluster label the viewpoints came from.
-    depth : int
-        Number of splits between the original cluster and this group.
-    """
-
-    position: np.ndarray
-    yaw: float
-    viewpoints: np.ndarray
-    status: str
-    margin: float
-    clearance: float
-    label: int
-    depth: int
-
-
-@dataclass(frozen=True)
-class Unreachable:
-    """A viewpoint no base can serve."""
-
-    index: int
-    label: int
-    status: str
-    reason: str
-
-
-@dataclass(frozen=True, eq=False)
-class PlacementResult:
-    """Result of :func:`place_bases`.
-
-    Attributes
-    ----------
-    bases : tuple of BaseAssignment
-        Feasible bases; every reachable viewpoint belongs to exactly one.
-    unreachable : tuple of Unreachable
-        Viewpoints no base reaches, each with a reason.
-    splits : int
-        Number of clusters split because no base could serve them.
-    """
-
-    bases: tuple
-    unreachable: tuple
-    splits: int
-
-    @property
-    def labels(self) -> np.ndarray:
-        """``(n,)`` base index of every viewpoint (-1 for unreachable ones)."""
-        n = sum(len(b.viewpoints) for b in self.bases) + len(self.unreachable)
-        out = np.full(n, -1, dtype=int)
-        for i, base in enumerate(self.bases):
-            out[base.viewpoints] = i
-        return out
-
-
 # --------------------------------------------------------------------------------------------
 # Validation
 # --------------------------------------------------------------------------------------------
@@ -403,32 +229,8 @@ def _as_viewpoints(viewpoints) -> np.ndarray:
     return pts
 
 
-def as_footprint(obstacles) -> Footprint:
-    """The obstacles as a :class:`Footprint`.
-
-    Accepts a :class:`Footprint`, None (open floor), a ``(geometry, triangles)`` pair, or any
-    object with ``geometry`` and ``triangles`` attributes (e.g. ``optcover.workspace.Footprint``).
-    Converting costs a copy of the triangles: convert once when placing many bases.
-    """
-    if obstacles is None:
-        return Footprint.empty()
-    if isinstance(obstacles, Footprint):
-        return obstacles
-    if isinstance(obstacles, tuple) and len(obstacles) == 2:
-        return Footprint(*obstacles)
-    if hasattr(obstacles, "geometry") and hasattr(obstacles, "triangles"):
-        return Footprint(obstacles.geometry, obstacles.triangles)
-    raise MeshError(
-        "obstacles must be a Footprint, a (geometry, triangles) pair or None, "
-        f"got {type(obstacles).__name__}"
-    )
-
-
-_as_footprint = as_footprint
-
-
 # --------------------------------------------------------------------------------------------
-# Geometry helpers (numpy)
+# Reach and heading (numpy)
 # --------------------------------------------------------------------------------------------
 
 
@@ -466,129 +268,6 @@ def reach_margins(position, viewpoints, robot: RobotParams) -> np.ndarray:
     return out
 
 
-def _closest_on_triangles(point: np.ndarray, tris: np.ndarray):
-    """Closest points of 2-D triangles ``(m, 3, 2)`` to ``point (2,)``.
-
-    Returns ``(closest (m, 2), distance (m,), inside (m,) bool)``.
-    """
-    m = len(tris)
-    best_q = np.empty((m, 2))
-    best_d2 = np.full(m, np.inf)
-    for e0, e1 in ((0, 1), (1, 2), (2, 0)):
-        p0, p1 = tris[:, e0], tris[:, e1]
-        e = p1 - p0
-        len2 = np.einsum("ij,ij->i", e, e)
-        safe = np.where(len2 > 0, len2, 1.0)
-        s = np.clip(np.einsum("ij,ij->i", point - p0, e) / safe, 0.0, 1.0)
-        s = np.where(len2 > 0, s, 0.0)
-        q = p0 + s[:, None] * e
-        d2 = np.einsum("ij,ij->i", point - q, point - q)
-        better = d2 < best_d2
-        best_d2 = np.where(better, d2, best_d2)
-        best_q[better] = q[better]
-    a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
-
-    def cross(u, w):
-        return u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]
-
-    area2 = cross(b - a, c - a)
-    c1 = cross(b - a, point - a)
-    c2 = cross(c - b, point - b)
-    c3 = cross(a - c, point - c)
-    inside = (area2 != 0) & (
-        ((c1 >= 0) & (c2 >= 0) & (c3 >= 0)) | ((c1 <= 0) & (c2 <= 0) & (c3 <= 0))
-    )
-    best_q[inside] = point
-    best_d2[inside] = 0.0
-    return best_q, np.sqrt(best_d2), inside
-
-
-def _separating_halfplanes(point: np.ndarray, tris: np.ndarray, eps: float):
-    """Supporting half-planes of each triangle facing ``point``.
-
-    Returns ``(normals (m, 2), offsets (m,))`` with every triangle inside
-    ``{x : n @ x <= offset}``: a base at ``b`` with ``n @ b >= offset + rho`` is at least ``rho``
-    from the triangle. Outside a triangle, ``n`` points from its closest point to ``point``
-    (the tightest such line); inside or on it, ``n`` is the outward normal of the nearest edge.
-    """
-    q, d, _ = _closest_on_triangles(point, tris)
-    normals = np.zeros((len(tris), 2))
-    far = d > eps
-    normals[far] = (point - q[far]) / d[far, None]
-    offsets = np.einsum("ij,ij->i", normals, q)
-    near = np.flatnonzero(~far)
-    if len(near):
-        t = tris[near]
-        area2 = (t[:, 1, 0] - t[:, 0, 0]) * (t[:, 2, 1] - t[:, 0, 1]) - (
-            t[:, 1, 1] - t[:, 0, 1]
-        ) * (t[:, 2, 0] - t[:, 0, 0])
-        orient = np.where(area2 >= 0, 1.0, -1.0)
-        best_val = np.full(len(near), -np.inf)
-        best_n = np.zeros((len(near), 2))
-        best_c = np.zeros(len(near))
-        for e0, e1, e2 in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
-            e = t[:, e1] - t[:, e0]
-            length = np.linalg.norm(e, axis=1)
-            ok = length > 0
-            n = np.zeros_like(e)
-            n[ok] = np.stack([e[ok, 1], -e[ok, 0]], axis=1) / length[ok, None]
-            n *= orient[:, None]
-            # Degenerate triangle: orient the segment's normal away from the third vertex, or
-            # towards the point if the vertex lies on the line (both sides support it then).
-            side = np.einsum("ij,ij->i", n, t[:, e2] - t[:, e0])
-            flip = side > 0
-            n[flip] *= -1.0
-            on_line = np.abs(side) <= 1e-12
-            towards = np.einsum("ij,ij->i", n, point - t[:, e0]) < 0
-            n[on_line & towards] *= -1.0
-            cst = np.einsum("ij,ij->i", n, t[:, e0])
-            val = np.where(ok, n @ point - cst, -np.inf)
-            better = val > best_val
-            best_val = np.where(better, val, best_val)
-            best_n[better] = n[better]
-            best_c = np.where(better, cst, best_c)
-        normals[near] = best_n
-        offsets[near] = best_c
-    return normals, offsets
-
-
-def _relevant_triangles(footprint: Footprint, center: np.ndarray, radius: float) -> np.ndarray:
-    """Triangles of ``footprint`` closer than ``radius`` to ``center``."""
-    tris = footprint.triangles
-    if len(tris) == 0:
-        return tris
-    lo, hi = footprint._lo, footprint._hi
-    box = np.all((lo <= center + radius) & (hi >= center - radius), axis=1)
-    tris = tris[box]
-    if len(tris) == 0:
-        return tris
-    _, d, _ = _closest_on_triangles(center, tris)
-    return tris[d < radius]
-
-
-def _unit(vector: np.ndarray) -> np.ndarray | None:
-    n = float(np.linalg.norm(vector))
-    return vector / n if n > 1e-12 else None
-
-
-def _away_from_structure(footprint: Footprint, point: np.ndarray) -> np.ndarray | None:
-    """Unit direction from the structure towards ``point`` (outwards if ``point`` is inside)."""
-    if footprint.geometry is None:
-        return None
-    import shapely
-    from shapely.ops import nearest_points
-
-    p = shapely.Point(point)
-    if shapely.distance(footprint.geometry, p) > 0:
-        q = nearest_points(footprint.geometry, p)[0]
-        return _unit(point - np.array([q.x, q.y]))
-    # the nearest edge of the polygonal parts (a GeometryCollection has no boundary)
-    polygons = [g for g in shapely.get_parts(footprint.geometry) if g.geom_type == "Polygon"]
-    edges = shapely.boundary(shapely.multipolygons(polygons)) if polygons else footprint.geometry
-    q = nearest_points(edges, p)[0]
-    return _unit(np.array([q.x, q.y]) - point)
-
-
 def _facing_yaw(position: np.ndarray, xy: np.ndarray, footprint: Footprint) -> float:
     d = xy - position[None, :]
     lengths = np.linalg.norm(d, axis=1)
@@ -602,117 +281,6 @@ def _facing_yaw(position: np.ndarray, xy: np.ndarray, footprint: Footprint) -> f
         away = _away_from_structure(footprint, position)
         direction = -away if away is not None else np.array([1.0, 0.0])
     return float(math.atan2(direction[1], direction[0]))
-
-
-# --------------------------------------------------------------------------------------------
-# Convex programmes
-# --------------------------------------------------------------------------------------------
-
-
-def _bucket(n: int) -> int:
-    """Padded size of a parametrised problem (limits the number of cached shapes)."""
-    if n <= 4:
-        return n
-    size = 4
-    while size < n:
-        size = size * 3 // 2 if (size & (size - 1)) == 0 else (size // 3) * 4
-    return size
-
-
-@dataclass
-class _Programme:
-    problem: object
-    b: object
-    t: object | None
-    params: dict
-
-
-def _build(objective: str, k: int, m: int, values: dict | None) -> _Programme:
-    """Build the problem; with ``values`` None its data are Parameters (DPP), else constants."""
-    import cvxpy as cp
-
-    params: dict = {}
-
-    def data(name, shape):
-        if values is None:
-            params[name] = cp.Parameter(shape, name=name)
-            return params[name]
-        return values[name]
-
-    b = cp.Variable(2, name="b")
-    xy = data("xy", (k, 2))
-    reach = data("reach", (k,))
-    t = None
-    if objective == "max_margin":
-        t = cp.Variable(name="t")
-        constraints = [cp.SOC(reach - t, b[None, :] - xy, axis=1)]
-        cost = cp.Maximize(t)
-    else:
-        margin = data("margin", ())
-        target = data("target", (2,))
-        constraints = [cp.SOC(reach - margin, b[None, :] - xy, axis=1)]
-        cost = cp.Minimize(cp.sum_squares(b - target))
-    if m:
-        normals = data("normals", (m, 2))
-        offsets = data("offsets", (m,))
-        constraints.append(normals @ b >= offsets)
-    return _Programme(cp.Problem(cost, constraints), b, t, params)
-
-
-@functools.lru_cache(maxsize=96)
-def _parametrised(objective: str, k: int, m: int) -> _Programme:
-    return _build(objective, k, m, None)
-
-
-@dataclass
-class _Solve:
-    status: str  # OPTIMAL, OPTIMAL_INACCURATE, INFEASIBLE, FAILED
-    b: np.ndarray | None
-    t: float | None
-    time: float
-    message: str = ""
-
-
-def _solve(objective, xy, reach, normals, offsets, options, margin=0.0, target=None) -> _Solve:
-    """Solve one programme in local coordinates and map cvxpy's status to our vocabulary."""
-    import cvxpy as cp
-
-    k, m = len(xy), len(normals)
-    values = {"xy": xy, "reach": reach}
-    if objective == "standoff":
-        values["margin"] = float(margin)
-        values["target"] = np.asarray(target, dtype=float)
-    if options.reuse_problems:
-        kb, mb = _bucket(k), _bucket(m)
-        # Padding: repeated viewpoints and vacuous half-planes (0 @ b >= -1) change nothing.
-        pad = np.r_[np.arange(k), np.zeros(kb - k, dtype=int)]
-        values["xy"], values["reach"] = xy[pad], reach[pad]
-        if mb:
-            values["normals"] = np.vstack([normals, np.zeros((mb - m, 2))])
-            values["offsets"] = np.r_[offsets, -np.ones(mb - m)]
-        prog = _parametrised(objective, kb, mb)
-        for name, param in prog.params.items():
-            param.value = values[name]
-    else:
-        if m:
-            values["normals"], values["offsets"] = normals, offsets
-        prog = _build(objective, k, m, values)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            prog.problem.solve(solver=cp.CLARABEL)
-    except cp.error.SolverError as exc:  # Clarabel InsufficientProgress etc. (cvxpy #2506)
-        return _Solve(FAILED, None, None, 0.0, f"solver error: {exc}")
-    stats = prog.problem.solver_stats
-    seconds = float(stats.solve_time or 0.0) if stats is not None else 0.0
-    status = prog.problem.status
-    if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
-        return _Solve(INFEASIBLE, None, None, seconds, f"solver status {status}")
-    if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or prog.b.value is None:
-        return _Solve(FAILED, None, None, seconds, f"solver status {status}")
-    t = float(prog.t.value) if prog.t is not None else None
-    ours = OPTIMAL if status == cp.OPTIMAL else OPTIMAL_INACCURATE
-    return _Solve(ours, np.array(prog.b.value, dtype=float), t, seconds)
 
 
 # --------------------------------------------------------------------------------------------
@@ -916,7 +484,7 @@ def place_base(
     pts = _as_viewpoints(viewpoints)
     if len(pts) == 0:
         raise ConfigError("place_base needs at least one viewpoint")
-    footprint = _as_footprint(obstacles)
+    footprint = as_footprint(obstacles)
     if initial is not None:
         initial = np.asarray(initial, dtype=float)
         if initial.shape != (2,) or not np.all(np.isfinite(initial)):
@@ -1042,163 +610,3 @@ def place_base(
     if message:  # cannot happen: every kept answer was verified
         return result(best, FAILED, f"recheck failed: {message}")
     return result(best, ctx.worst)
-
-
-# --------------------------------------------------------------------------------------------
-# place_bases
-# --------------------------------------------------------------------------------------------
-
-
-def split_in_two(points) -> np.ndarray:
-    """Split points into two non-empty groups, deterministically.
-
-    Farthest-pair seeding (the point farthest from the centroid, then the point farthest from
-    it) followed by 2-means (Lloyd) iterations. Points that all coincide are split into halves
-    of their input order.
-
-    Parameters
-    ----------
-    points : (n, d) float array, n >= 2
-
-    Returns
-    -------
-    (n,) bool array
-        True for the second group; both groups are non-empty.
-    """
-    pts = np.asarray(points, dtype=float)
-    if pts.ndim != 2 or len(pts) < 2:
-        raise ConfigError(f"split_in_two needs an (n, d) array with n >= 2, got {pts.shape}")
-    n = len(pts)
-    a = int(np.argmax(np.linalg.norm(pts - pts.mean(axis=0), axis=1)))
-    far = np.linalg.norm(pts - pts[a], axis=1)
-    b = int(np.argmax(far))
-    scale = float(np.abs(pts).max()) + 1.0
-    if far[b] <= 1e-12 * scale:
-        mask = np.zeros(n, dtype=bool)
-        mask[n // 2 :] = True
-        return mask
-    centres = pts[[a, b]]
-    mask = np.linalg.norm(pts - centres[1], axis=1) < np.linalg.norm(pts - centres[0], axis=1)
-    for _ in range(50):
-        centres = np.stack([pts[~mask].mean(axis=0), pts[mask].mean(axis=0)])
-        new = np.linalg.norm(pts - centres[1], axis=1) < np.linalg.norm(pts - centres[0], axis=1)
-        if np.array_equal(new, mask) or new.all() or not new.any():
-            break
-        mask = new
-    return mask
-
-
-def place_bases(
-    viewpoints,
-    labels,
-    robot: RobotParams,
-    obstacles: Footprint | None = None,
-    options: PlacementOptions = PlacementOptions(),
-) -> PlacementResult:
-    """Place one base per cluster, splitting clusters no single base can serve.
-
-    Parameters
-    ----------
-    viewpoints : (n, 3) float array, metres
-    labels : (n,) int array
-        Cluster label of each viewpoint (e.g. from complete-linkage clustering).
-    robot : RobotParams
-    obstacles : Footprint, workspace footprint, (geometry, triangles) pair, or None
-        See :func:`as_footprint`; converted once for all clusters.
-    options : PlacementOptions
-
-    Returns
-    -------
-    PlacementResult
-        Every base in ``bases`` passed :func:`place_base`'s rechecks; every viewpoint is in
-        exactly one base or in ``unreachable``.
-
-    Notes
-    -----
-    Clusters are processed in ascending label order. A cluster whose placement is not feasible
-    is split in two (:func:`split_in_two` on the viewpoints' xy positions) and both halves are
-    placed again, depth first; past ``options.max_depth`` splits its viewpoints are placed one
-    by one. A single viewpoint that cannot be placed is reported unreachable, so the recursion
-    ends after at most ``n - 1`` splits per cluster. Viewpoints out of reach vertically are
-    reported before any solve.
-    """
-    validate_placement_options(options)
-    validate_robot(robot)
-    pts = _as_viewpoints(viewpoints)
-    labs = np.asarray(labels)
-    if labs.shape != (len(pts),):
-        raise ConfigError(f"labels must have shape ({len(pts)},), got {labs.shape}")
-    if len(labs) and not np.issubdtype(labs.dtype, np.integer):
-        raise ConfigError(f"labels must be integers, got dtype {labs.dtype}")
-    footprint = _as_footprint(obstacles)
-    reach = horizontal_reach(pts, robot)
-
-    bases: list[BaseAssignment] = []
-    unreachable: list[Unreachable] = []
-    splits = 0
-    stack = []
-    for lab in np.unique(labs)[::-1]:
-        idx = np.flatnonzero(labs == lab)
-        stack.append((idx, int(lab), 0))
-    while stack:
-        idx, lab, depth = stack.pop()
-        vertical = np.isnan(reach[idx])
-        for i in idx[vertical]:
-            unreachable.append(
-                Unreachable(
-                    int(i),
-                    lab,
-                    INFEASIBLE,
-                    f"viewpoint at height {pts[i, 2]:.3f} m: |z - {robot.arm_base_height:g}| "
-                    f"> arm reach {robot.arm_reach:g} m",
-                )
-            )
-        idx = idx[~vertical]
-        if len(idx) == 0:
-            continue
-        placement = place_base(pts[idx], robot, footprint, options=options)
-        if placement.feasible:
-            bases.append(
-                BaseAssignment(
-                    position=placement.position,
-                    yaw=placement.yaw,
-                    viewpoints=idx,
-                    status=placement.status,
-                    margin=placement.min_reach_margin,
-                    clearance=placement.clearance,
-                    label=lab,
-                    depth=depth,
-                )
-            )
-            continue
-        if len(idx) == 1:
-            unreachable.append(Unreachable(int(idx[0]), lab, placement.status, placement.message))
-            continue
-        splits += 1
-        logger.debug(
-            "cluster %d (%d viewpoints, depth %d): %s; splitting",
-            lab,
-            len(idx),
-            depth,
-            placement.status,
-        )
-        if options.max_depth is not None and depth >= options.max_depth:
-            children = [idx[j : j + 1] for j in range(len(idx))]
-        else:
-            xy = pts[idx, :2]
-            if np.ptp(xy, axis=0).max() <= 1e-12 * (np.abs(xy).max() + 1.0):
-                mask = split_in_two(pts[idx][:, 2:])  # same spot, different heights
-            else:
-                mask = split_in_two(xy)
-            children = [idx[~mask], idx[mask]]
-        for child in reversed(children):
-            stack.append((child, lab, depth + 1))
-    unreachable.sort(key=lambda u: u.index)
-    logger.info(
-        "placed %d bases for %d clusters (%d splits, %d unreachable viewpoints)",
-        len(bases),
-        len(np.unique(labs)),
-        splits,
-        len(unreachable),
-    )
-    return PlacementResult(tuple(bases), tuple(unreachable), splits)
