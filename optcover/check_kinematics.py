@@ -16,19 +16,11 @@ import numpy as np
 from .check_geometry import _angle_deg
 from .check_parse import _Plan, _resolve
 from .check_report import CheckResult, _skip, _Tally
+from .robot.spec import AXES
 
 FK_POSITION_TOL = 1e-3  # m
 FK_ANGLE_TOL_DEG = 1.0
 JOINT_LIMIT_EPS = 1e-9  # rad or m
-
-_AXES = {
-    "x": (0, 1.0),
-    "y": (1, 1.0),
-    "z": (2, 1.0),
-    "-x": (0, -1.0),
-    "-y": (1, -1.0),
-    "-z": (2, -1.0),
-}
 
 
 def _check_ik_claims(p: _Plan) -> CheckResult:
@@ -80,7 +72,7 @@ def _check_ik_fk(p: _Plan, plan_dir) -> CheckResult:
         return t.result()
     frame = model.getFrameId(r.camera_frame)
     data = model.createData()
-    axis, sign = _AXES.get(r.optical_axis, (2, 1.0))
+    axis, sign = AXES.get(r.optical_axis, (2, 1.0))
     lower, upper = np.asarray(model.lowerPositionLimit), np.asarray(model.upperPositionLimit)
     bounded = np.zeros(model.nq, dtype=bool)  # joints whose q coordinate is an angle / length
     for j in model.joints[1:]:
