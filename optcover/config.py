@@ -431,6 +431,12 @@ class JointOptions:
     polish_rounds : int
         Most solves of each polish attempt's lazy verification (an attempt that needs more is
         dropped).
+    refine : bool
+        Move each chosen base off its grid cell, within ``refine_radius``, where that raises the
+        position error it tolerates (reach margin on the capability map, clearance) and every one
+        of its views verifies again there (:mod:`optcover.joint.refine`).
+    refine_radius : float, metres
+        How far off its grid cell a refined base may move.
     """
 
     base_step: float = option(0.15, Number(low=0, low_open=True))
@@ -446,6 +452,8 @@ class JointOptions:
     mip_max_nodes: int = option(10_000, Integer(0, 1_000_000_000))
     lp_bound_nnz: int = option(3_000_000, Integer(0, 1_000_000_000))
     point_base_nnz: int = option(3_000_000, Integer(0, 1_000_000_000))
+    refine: bool = option(True, Boolean())
+    refine_radius: float = option(0.15, Number(low=0, low_open=True))
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..errors import MeshError
 
-__all__ = ["Footprint", "as_footprint"]
+__all__ = ["Footprint", "as_footprint", "separating_halfplanes"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -183,7 +183,7 @@ def _closest_on_triangles(point: np.ndarray, tris: np.ndarray):
     return best_q, np.sqrt(best_d2), inside
 
 
-def _separating_halfplanes(point: np.ndarray, tris: np.ndarray, eps: float):
+def separating_halfplanes(point: np.ndarray, tris: np.ndarray, eps: float):
     """Supporting half-planes of each triangle facing ``point``.
 
     Returns ``(normals (m, 2), offsets (m,))`` with every triangle inside

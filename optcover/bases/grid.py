@@ -112,20 +112,8 @@ def base_grid(
     clearance = footprint.clearance(xy) if len(xy) else np.zeros(0)
     keep = clearance >= radius
     xy, clearance = xy[keep], clearance[keep]
-    if len(xy) and len(roadmap.nodes):
-        k = min(6, len(roadmap.nodes))
-        _, idx = roadmap.tree.query(xy, k=k)
-        idx = np.asarray(idx).reshape(len(xy), k)
-        attached = np.zeros(len(xy), dtype=bool)
-        for col in range(k):
-            todo = np.flatnonzero(~attached)
-            if len(todo) == 0:
-                break
-            free = footprint.segment_clearance(xy[todo], roadmap.nodes[idx[todo, col]])
-            attached[todo[free >= radius - 1e-9]] = True
-        xy, clearance = xy[attached], clearance[attached]
-    elif len(xy):
-        xy, clearance = xy[:0], clearance[:0]
+    joined = attached(footprint, roadmap, xy, radius)
+    xy, clearance = xy[joined], clearance[joined]
     cells = np.arange(len(xy))
     yaws = 2.0 * np.pi * np.arange(n_yaws) / n_yaws
     grid = BaseGrid(
@@ -138,6 +126,40 @@ def base_grid(
     )
     log.info("base grid: %d free cells at %.2f m, %d poses", len(xy), step, len(grid))
     return grid
+
+
+def attached(footprint, roadmap, xy, radius: float, k: int = 6) -> np.ndarray:
+    """Whether a free straight segment joins each floor position to one of its ``k`` nearest
+    roadmap nodes (the route can reach it).
+
+    Parameters
+    ----------
+    footprint : optcover.workspace.Footprint
+    roadmap : optcover.workspace.Roadmap
+    xy : (n, 2) float, metres
+    radius : float, metres
+        Clearance the segment needs (the robot radius).
+    k : int
+        Nearest nodes tried.
+
+    Returns
+    -------
+    (n,) bool
+    """
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    joined = np.zeros(len(xy), dtype=bool)
+    if len(xy) == 0 or len(roadmap.nodes) == 0:
+        return joined
+    k = min(k, len(roadmap.nodes))
+    _, idx = roadmap.tree.query(xy, k=k)
+    idx = np.asarray(idx).reshape(len(xy), k)
+    for col in range(k):
+        todo = np.flatnonzero(~joined)
+        if len(todo) == 0:
+            break
+        free = footprint.segment_clearance(xy[todo], roadmap.nodes[idx[todo, col]])
+        joined[todo[free >= radius - 1e-9]] = True
+    return joined
 
 
 #: Most candidate cells a base grid may have (beyond this, a structure is far larger than the robot).

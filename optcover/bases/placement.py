@@ -41,9 +41,9 @@ from .footprint import (
     Footprint,
     _away_from_structure,
     _relevant_triangles,
-    _separating_halfplanes,
     _unit,
     as_footprint,
+    separating_halfplanes,
 )
 from .programme import (
     BLOCKED,
@@ -311,7 +311,7 @@ class _Context:
         """Half-planes linearised at ``point`` (local): obstacles, then min-reach keep-outs."""
         radius = self.robot.radius
         eps = 1e-9 * max(1.0, float(np.abs(point).max()))
-        normals, offsets = _separating_halfplanes(point, self.tris, eps)
+        normals, offsets = separating_halfplanes(point, self.tris, eps)
         # Half the tolerance as a safety margin: solver slack cannot leave clearance < radius.
         offsets = offsets + radius + 0.5 * self.options.tolerance
         if keepout:

@@ -175,42 +175,128 @@ def solve_joint_plan(problem) -> Plan:
         # the main solve's bound and record stay; the plan uses the polished assignment
         result = dataclasses.replace(result, assignment=polished.assignment, checks=polished.checks)
         timings["polish"] = time.perf_counter() - t0
+    refined = None
+    if options.joint.refine and len(result.bases):
+        refined = _refine(problem, result, yaws, verifier)
+        timings["refine"] = refined.seconds
     if verifier is not None:
         timings["verify"] = verifier.seconds
     t0 = time.perf_counter()
-    route = _route(problem, result, yaws)
+    positions = (
+        np.array([b.xy for b in refined.bases]).reshape(-1, 2)
+        if refined is not None
+        else grid.xy[result.bases]
+    )
+    route = _route(problem, positions)
     timings["route"] = time.perf_counter() - t0
     timings["total"] = sum(v for k, v in timings.items() if k not in ("total", "verify"))
-    return _assemble(problem, result, yaws, route, timings, verifier, before)
+    return _assemble(problem, result, yaws, route, timings, verifier, before, refined)
 
 
-def _route(problem, result: VerifiedPlan, yaws) -> dict:
+def reach_model(problem):
+    """The reach model the dense pool chose pairs on, as one callable:
+    ``reach(base_xy (n, 2), base_yaw (n,), positions (n, 3), directions (n, 3)) -> (n,) bool``.
+
+    The capability map is asked as :func:`optcover.dense.reach_matrix` asks it: at the base pose's
+    yaw where the map depends on it, else at yaw 0 (the plan's yaw then only turns the base towards
+    the work); and the user's ``arm_reach`` limit, if set, applies too.
+    """
+    capmap, dependent = problem.capmap, problem.grid.yaw_dependent
+    limit = arm_reach_limit(problem.options.robot)
+
+    def reach(base_xy, base_yaw, positions, directions):
+        yaw = np.asarray(base_yaw, dtype=float) if dependent else np.zeros(len(base_xy))
+        ok = capmap.reaches(base_xy, yaw, positions, directions)
+        if limit is not None:
+            ok &= limit(np.asarray(base_xy, dtype=float), np.asarray(positions, dtype=float))
+        return ok
+
+    return reach
+
+
+def _members(result: VerifiedPlan, base: int) -> list:
+    return sorted(v for v, b in result.assignment.items() if b == base)
+
+
+def _refine(problem, result: VerifiedPlan, yaws, verifier):
+    """The refinement stage (:mod:`optcover.joint.refine`) over the verified bases, in the order
+    of ``result.bases``."""
+    from .refine import BaseViews, RefineOptions, refine_bases
+
+    pool, grid = problem.pool, problem.grid
+    inputs = []
+    for b in result.bases:
+        members = np.array(_members(result, int(b)), dtype=int)
+        inputs.append(
+            BaseViews(
+                xy=grid.xy[b],
+                yaw=float(yaws[b]),
+                views=members,
+                positions=pool.positions[members],
+                directions=pool.directions[members],
+                checks=tuple(result.checks[int(v)] for v in members),
+            )  # fmt: skip
+        )
+    if verifier is not None:
+
+        def check(view, xy, yaw, q_init):
+            return verifier.check(
+                view, xy, yaw, pool.positions[view], pool.directions[view], q_init=q_init
+            )
+
+    else:
+
+        def check(view, xy, yaw, q_init):
+            return _Unverified()
+
+    options = RefineOptions(radius=problem.options.joint.refine_radius)
+    return refine_bases(
+        inputs, reach_model(problem), check, problem.footprint, problem.roadmap,
+        problem.options.robot.radius, options,
+    )  # fmt: skip
+
+
+def _route(problem, positions) -> dict:
     from ..bases.route import plan_route
 
-    positions = problem.grid.xy[result.bases]
     return plan_route(problem.roadmap, positions)
 
 
-def _assemble(problem, result: VerifiedPlan, yaws, route, timings, verifier, before) -> Plan:
+def _assemble(
+    problem, result: VerifiedPlan, yaws, route, timings, verifier, before, refined=None
+) -> Plan:
     from ..assembly import coverage_record, mesh_record, points_record
     from ..bases import route as routing
     from ..bases.route import route_in_order
+    from .refine import GRID_CELL, RefineOptions, map_margin
 
     options, pool, grid, surface = problem.options, problem.pool, problem.grid, problem.surface
     bases_used = result.bases  # grid pose indices
     order = route["order"]
+    reach = reach_model(problem)
     viewpoints, bases = [], []
     for new, k in enumerate(order):
         b = int(bases_used[k])
-        members = sorted(v for v, base in result.assignment.items() if base == b)
+        members = _members(result, b)
+        if refined is not None:
+            here = refined.bases[k]
+            checks = dict(zip(members, here.checks))
+            position, clearance, margin, status = here.xy, here.clearance, here.margin, here.status
+        else:
+            checks = {v: result.checks[v] for v in members}
+            position, clearance, status = grid.xy[b], float(grid.clearance[b]), GRID_CELL
+            margin = map_margin(
+                reach, position, float(yaws[b]), pool.positions[members],
+                pool.directions[members], RefineOptions(),
+            )  # fmt: skip
         if verifier is not None and len(members) > 1:
-            qs = np.array([result.checks[v].q for v in members])
+            qs = np.array([checks[v].q for v in members])
             members = [members[t] for t in routing.order_viewpoints(qs)]
         first = len(viewpoints)
         for v in members:
             extra = {"candidate": int(v)}
             if verifier is not None:
-                extra["ik"] = result.checks[v].to_json()
+                extra["ik"] = checks[v].to_json()
             viewpoints.append(
                 Viewpoint(
                     position=tuple(pool.positions[v]),
@@ -221,18 +307,17 @@ def _assemble(problem, result: VerifiedPlan, yaws, route, timings, verifier, bef
                     extra=extra,
                 )
             )
+        extra = {"status": status, "clearance_m": float(clearance), "pose": int(b)}
+        if refined is not None:
+            extra["refine"] = refined.bases[k].to_json()
         bases.append(
             Base(
-                position=tuple(grid.xy[b]),
+                position=tuple(float(x) for x in position),
                 yaw=float(yaws[b]),
                 viewpoints=tuple(range(first, len(viewpoints))),
-                margin=float("nan"),
-                extra={
-                    "status": "GRID_CELL",
-                    "clearance_m": float(grid.clearance[b]),
-                    "pose": int(b),
-                },
-            )  # fmt: skip
+                margin=float(margin),
+                extra=extra,
+            )
         )
     coverage = coverage_record(surface, viewpoints, _reasons(pool, result))
     tm = options.time_model
@@ -316,6 +401,7 @@ def _assemble(problem, result: VerifiedPlan, yaws, route, timings, verifier, bef
             "mission": mission,
             "route": route_in_order(route),
             "verification": verification,
+            "refine": refined.summary() if refined is not None else {"enabled": False},
             "stats": {
                 "pipeline": "joint",
                 "n_patches": int(pool.n_patches),
