@@ -31,11 +31,20 @@ says radians):
   their values, continuous joints as cos, sin), ``position_error_m``, ``angle_error_deg`` (by forward
   kinematics), ``collision_free``.
 - ``bases``, in route order: ``position`` [x, y], ``yaw`` (radians about z; the robot's root frame
-  stands at (x, y, 0) turned by yaw), ``viewpoints`` (indices), ``margin`` (smallest ``arm_reach -
-  distance`` from the shoulder to its viewpoints, m; NaN in the joint pipeline, whose reach model is
-  the capability map), ``status`` (how it was placed: a cvxpy status, ``ROADMAP_NODE`` or
-  ``VERIFIED_POSE`` in the sequential pipeline; ``GRID_CELL`` in the joint one, with ``pose`` its
-  index in the base grid), ``clearance_m`` (distance to the footprint).
+  stands at (x, y, 0) turned by yaw), ``viewpoints`` (indices), ``margin`` (sequential pipeline:
+  smallest ``arm_reach - distance`` from the shoulder to its viewpoints, m; joint pipeline: how far,
+  in m, the base may stand off its position in any direction with the capability map still reaching
+  every one of its viewpoints, probed every 1 cm up to 0.3 m, see :mod:`optcover.joint.refine`;
+  NaN where the map does not reach them all), ``status`` (how it was placed: a cvxpy status,
+  ``ROADMAP_NODE`` or ``VERIFIED_POSE`` in the sequential pipeline; ``GRID_CELL`` or ``REFINED``
+  (moved off its cell by ``joint.refine``) in the joint one, with ``pose`` its index in the base
+  grid and, when ``joint.refine`` ran, ``refine``: ``cell`` [x, y], ``moved_m``,
+  ``clearance_before_m``, ``margin_before_m``, ``solver`` and, for a base kept on its cell,
+  ``reason``), ``clearance_m`` (distance to the footprint).
+- ``refine`` (joint pipeline): ``enabled``; when it ran, its ``options``, ``bases``, ``moved``,
+  ``kept_because`` (counts by reason), ``moved_m``, ``clearance_before_m``, ``clearance_after_m``,
+  ``margin_before_m``, ``margin_after_m`` (each ``min`` and ``mean``), ``mean_clearance_gain_m``,
+  ``checks`` and ``checks_failed`` (re-verifications at trial positions) and ``time_s``.
 - ``objective`` (joint pipeline): ``name`` (``time``, ``views`` or ``bases``), ``time_model``
   (``stop_s``, ``view_s``, ``drive_speed``), ``route`` (how the route enters: a second pass, not in
   the model's objective), ``model_view_cost`` and ``model_base_cost`` (the joint model's costs),

@@ -40,6 +40,12 @@ def test_plan_on_bundled_tank_writes_plan_and_pictures(tmp_path, capsys):
     assert plan["cover"]["objective"] == objective["value"]
     assert plan["cover"]["gap"] == objective["gap"]
     assert all(v["ik"]["ok"] for v in plan["viewpoints"])
+    # refined bases: within the trust region of their cell, clear of the structure, said so
+    assert plan["refine"]["bases"] == len(plan["bases"])
+    for b in plan["bases"]:
+        assert b["status"] in ("GRID_CELL", "REFINED")
+        assert b["refine"]["moved_m"] <= 0.15 + 1e-9 and b["clearance_m"] >= 0.6
+        assert (b["refine"]["moved_m"] > 0) == (b["status"] == "REFINED")
     assert plan["mesh"]["path"].endswith("tank.stl")
     assert plan["coverage"]["covered"] > 0
     # the tank's top is out of the arm's reach: reported, not hidden
@@ -101,6 +107,7 @@ def test_config_from_plan_reproduces_the_plan(tmp_path, capsys):
     for d in (a, b):
         d.pop("timings_s")
         d["cover"].pop("time_s")
+        d["refine"].pop("time_s")
     assert a == b and a["seed"] == 4 and a["options"]["samples"] == 40
 
 
