@@ -51,6 +51,7 @@ pair: a refined base carries the new checks, a kept one the old ones.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
@@ -216,7 +217,7 @@ class RefineResult:
         gains = [b.clearance - b.clearance_before for b in bases]
         return {
             "enabled": True,
-            "options": {k: getattr(self.options, k) for k in self.options.__dataclass_fields__},
+            "options": dataclasses.asdict(self.options),
             "bases": len(bases),
             "moved": len(moved),
             "kept_because": reasons,
@@ -481,6 +482,8 @@ def _refine_one(base: BaseViews, reach, check, footprint, roadmap, radius, trian
             tuple(base.checks), reason, solver, n_checks, n_failed,
         )  # fmt: skip
 
+    if len(views) == 0:
+        return keep("no views: nothing to refine for")
     if not np.isfinite(margin0):
         return keep("reach model: it does not reach every view from the cell")
     tolerance0 = min(margin0, clearance0 - radius)
