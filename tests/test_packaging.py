@@ -1,8 +1,9 @@
 """The project installs whole: every subpackage of optcover is in pyproject's package list (a
 non-editable ``pip install .`` ships only the packages listed)."""
 
-import tomllib
 from pathlib import Path
+
+import tomllib
 
 ROOT = Path(__file__).resolve().parents[1]
 
