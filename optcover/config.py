@@ -419,6 +419,18 @@ class JointOptions:
     point_base_nnz : int
         Nonzeros up to which the joint MIP gets its point-base rows (point i is covered by a
         chosen base that serves some view seeing it: valid, and they tighten the relaxation).
+    alike : bool
+        When a pair fails verification for a reason that depends only on the camera pose
+        relative to the base (IK, the robot's own links, the floor), also forbid, unchecked, the
+        pairs in the same capability-map cell (:meth:`optcover.reach.CapabilityMap.cell_index`).
+    row_points : int
+        Coverable points up to which every point is a row of the joint model; beyond, row
+        generation over representative points (:mod:`optcover.joint.rows`).
+    row_cell : float, metres
+        Side of the patches whose hardest point is a representative row.
+    row_rounds : int
+        Solves again with the points an answer left unseen added as rows, before the rest is
+        covered greedily.
     polish : bool
         With ``ilp`` and the ``time`` or ``bases`` objective: fix the verified bases (and each one
         left out in turn) and choose the fewest views again, exactly, keeping what lowers the
@@ -452,6 +464,10 @@ class JointOptions:
     mip_max_nodes: int = option(10_000, Integer(0, 1_000_000_000))
     lp_bound_nnz: int = option(3_000_000, Integer(0, 1_000_000_000))
     point_base_nnz: int = option(3_000_000, Integer(0, 1_000_000_000))
+    alike: bool = option(True, Boolean())
+    row_points: int = option(4000, Integer(0, 1_000_000_000))
+    row_cell: float = option(0.15, Number(low=0, low_open=True))
+    row_rounds: int = option(1, Integer(0, 1000))
     refine: bool = option(True, Boolean())
     refine_radius: float = option(0.15, Number(low=0, low_open=True))
 

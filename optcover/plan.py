@@ -54,8 +54,9 @@ says radians):
   the bound, else ``FEASIBLE``, or ``TIME_LIMIT`` when the last solve stopped on its time limit;
   ``cover`` repeats ``value`` as its ``objective`` with the same status, bound and gap), and the bound's scope: ``scope`` ("candidate pool"),
   ``n_candidates``, ``n_candidates_sampled``, ``candidates_per_patch``, ``n_patches``,
-  ``n_base_poses``, ``base_step_m``, ``pairs_forbidden``, ``holds_for`` (in words: the joint model over
-  this pool and base grid, on the capability map, less the pairs that failed verification).
+  ``n_base_poses``, ``base_step_m``, ``pairs_forbidden``, ``pairs_set_aside``, ``holds_for`` (in
+  words: the joint model over this pool and base grid, on the capability map, less the pairs that
+  failed verification and those set aside as alike to them).
 - ``mission`` (joint pipeline): ``time_s = stops_s + views_s + drive_s``: ``stop_s`` per base,
   ``view_s`` per viewpoint, the route's ``length_m / drive_speed``.
 - ``route``: ``order`` (base indices), ``path`` (floor polyline through the bases), ``length_m``,
@@ -67,7 +68,10 @@ says radians):
 - ``verification``: ``ik`` and ``collision`` (whether viewpoints were verified by the robot model),
   ``verified``, ``rounds``, ``ik_checks``; the sequential pipeline's ``dropped_candidates``,
   ``dropped_reasons``; the joint pipeline's ``pairs_checked``, ``pairs_forbidden`` (failed pairs
-  the model may no longer use), ``failure_reasons`` (counts), ``stopped_after_rounds`` (null unless
+  the model may no longer use), ``pairs_set_aside`` (pairs never checked but no longer used either:
+  in the capability-map cell of a pair that failed on IK or on the robot's own links or the floor,
+  option ``joint.alike``), ``failure_reasons`` (counts by kind, the words of
+  ``optcover.reasons.PairFailure``), ``stopped_after_rounds`` (null unless
   the lazy verification hit ``joint.max_rounds``), ``before_polish`` (views and bases before it).
 - ``timings_s``: seconds per stage; ``options``: the full effective configuration; ``stats``: pool
   and base counts; ``linkage``: the complete-linkage matrix (scipy) of the last clustering.

@@ -285,6 +285,39 @@ class CapabilityMap:
             raise ConfigError("yaws must be finite numbers")
         return self._reach_table(xy, np.broadcast_to(yaws, (len(xy), len(yaws))), p, d)
 
+    def cell_index(self, base_xy, base_yaw, positions, directions) -> np.ndarray:
+        """The map cell of each camera pose relative to its base pose (elementwise pairs).
+
+        Two pairs in one cell are the same pose for the map, to within a bin: what IK and the
+        robot's own links do to one (as measured on the bunny: 56 % of the other poses of a cell
+        where one failed fail too, against 3 % of those of a cell where one passed) says much of
+        the other.
+
+        Parameters
+        ----------
+        base_xy : (n, 2) float, metres
+        base_yaw : (n,) float, radians
+        positions : (n, 3) float, metres, world
+        directions : (n, 3) float, world; non-zero
+
+        Returns
+        -------
+        (n,) int64
+            Flat index into :attr:`occupancy`'s cells; -1 for a pose outside the grid.
+        """
+        xy, p, d = self._pairs(base_xy, positions, directions)
+        yaw = np.asarray(base_yaw, dtype=float).reshape(-1)
+        if yaw.shape != (len(xy),) or not np.all(np.isfinite(yaw)):
+            raise ConfigError(f"base_yaw must be {len(xy)} finite numbers, got shape {yaw.shape}")
+        rel = p[:, :2] - xy
+        phi = np.arctan2(rel[:, 1], rel[:, 0])
+        inside, index = self._grid.frame_cells(np.hypot(rel[:, 0], rel[:, 1]), p[:, 2], phi, d)
+        if not self.yaw_invariant:
+            index = (self._grid.bearing_bins(phi[inside] - yaw[inside]),) + index
+        out = np.full(len(xy), -1, dtype=np.int64)
+        out[inside] = np.ravel_multi_index(index, self.occupancy.shape)
+        return out
+
     def _pairs(self, base_xy, positions, directions):
         """Validated ``(base_xy, positions, unit directions)`` of equal lengths."""
         xy = _array("base_xy", base_xy, 2)

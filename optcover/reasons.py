@@ -22,8 +22,15 @@ class PairFailure(enum.Enum):
 
     NO_IK = "no IK solution"
     JOINT_LIMITS = "no IK solution within the joint limits"
-    COLLISION = "every IK solution found collides"
+    COLLISION = "every IK solution found collides with the structure"
+    SELF_COLLISION = "every IK solution found collides with the robot itself or the floor"
     NO_BASE = "no base position reaches it"
+
+    @property
+    def relative(self) -> bool:
+        """Whether the failure depends only on the camera pose relative to the base (IK, the
+        robot's own links, the floor), not on where the structure is."""
+        return self in (PairFailure.NO_IK, PairFailure.JOINT_LIMITS, PairFailure.SELF_COLLISION)
 
 
 class Uncoverable(enum.Enum):

@@ -183,7 +183,9 @@ class Verifier:
             )
         elif report.collides:
             contacts = sorted({f"{a} with {b}" for a, b in report.contacts})[:3]
-            failure = Reason(PairFailure.COLLISION, ", ".join(contacts))
+            structure = any(b in ("structure", "inside structure") for _, b in report.contacts)
+            kind = PairFailure.COLLISION if structure else PairFailure.SELF_COLLISION
+            failure = Reason(kind, ", ".join(contacts))
         elif not ik.ok:
             failure = Reason(PairFailure.JOINT_LIMITS)
         else:

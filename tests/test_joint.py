@@ -322,3 +322,80 @@ def test_repair_replaces_failed_views_from_other_bases_without_solving_again():
     assert sorted(plan.bases.tolist()) == [1, 2]
     assert all((v, b) not in checker.bad for v, b in plan.assignment.items())
     assert sorted(plan.assignment) == [0, 1, 2, 3]
+
+
+def _row_instance(seed):
+    rng = np.random.default_rng(seed)
+    matrix, reach = random_instance(rng, n_views=9, n_points=8, n_bases=4, density=0.35)
+    # points in two patches of four (cells of 1 m), all facing +z
+    points = np.array([[0.1 * k + (2.0 if k >= 4 else 0.0), 0.0, 0.0] for k in range(8)])
+    normals = np.tile([0.0, 0.0, 1.0], (8, 1))
+    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
+    return matrix, reach, points, normals, problem
+
+
+@pytest.mark.parametrize("rounds", [0, 1, 3])
+@pytest.mark.parametrize("seed", range(8))
+def test_row_generation_covers_every_point_and_its_bound_holds(seed, rounds):
+    from optcover.joint.rows import RowGeneration
+
+    matrix, reach, points, normals, problem = _row_instance(seed)
+    options = JointOptions(row_points=0, row_cell=1.0, row_rounds=rounds, mip_rel_gap=0.0)
+    seen_rows = []
+
+    def inner(p, warm):
+        seen_rows.append(p.coverable.copy())
+        return solve_joint(p, "ilp", options=options)
+
+    solution = RowGeneration(inner, points, normals, options)(problem)
+    problem.verify(solution.views, solution.bases)  # every coverable point of the whole model
+    assert solution.objective == pytest.approx(problem.objective(solution.views, solution.bases))
+    optimum = brute_force(matrix, reach, 4.0, 20.0)
+    assert solution.lower_bound <= optimum + 1e-9 <= solution.objective + 1e-9
+    # the first solve sees one representative per patch: of each, the point fewest views see
+    first = seen_rows[0]
+    coverable = problem.coverable
+    assert len(first) == len({int(points[i, 0] >= 2.0) for i in coverable})
+    assert 1 <= len(seen_rows) <= rounds + 1
+    for earlier, later in zip(seen_rows, seen_rows[1:]):
+        assert set(earlier) < set(later)  # solving again only when rows were added
+
+
+def test_row_generation_leaves_small_models_to_the_inner_solver():
+    from optcover.joint.rows import RowGeneration
+
+    _, _, points, normals, problem = _row_instance(0)
+    calls = []
+
+    def inner(p, warm):
+        calls.append(p)
+        return solve_joint(p, "ilp")
+
+    RowGeneration(inner, points, normals, JointOptions(row_points=100))(problem)
+    assert calls == [problem]  # the model itself, every row
+
+
+def test_lazy_verification_sets_aside_pairs_alike_to_a_failed_one():
+    # views 0..3; base 0 serves all, base 1 serves 0 and 1, base 2 serves 2 and 3. Every pair of
+    # base 0 fails, and its failure says the pairs of "its cell" (here: view 0 at base 0 and view
+    # 1 at base 1) are alike; (1, 1) then must never be checked nor used, even though it would pass
+    matrix = np.eye(4, dtype=bool)
+    reach = np.array([[1, 1, 0], [1, 1, 0], [1, 0, 1], [1, 0, 1]], dtype=bool)
+    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
+    checker = ScriptedChecker(bad={(v, 0) for v in range(4)})
+    cells = {(0, 0): [(1, 0), (1, 1)], (1, 0): [(0, 1)]}
+
+    def alike(view, base, result):
+        assert not result.ok
+        return cells.get((view, base), [])
+
+    solve, _ = _solver()
+    lazy = LazyVerification(problem, checker, solve, max_rounds=10, repair_checks=0, alike=alike)
+    plan = lazy.run()
+    assert (1, 1) not in checker.calls
+    assert all((v, b) not in lazy.set_aside for v, b in plan.assignment.items())
+    assert all(plan.checks[v].ok for v in plan.assignment)
+    # view 1 is only served by bases 0 (failed) and 1 (set aside): the plan leaves it out, and
+    # says so through the model it answers with
+    assert 1 not in plan.assignment and 1 not in plan.problem.coverable
+    assert plan.n_set_aside >= 1 and plan.n_forbidden == len(lazy.forbidden - lazy.set_aside)

@@ -425,3 +425,27 @@ def test_reach_matrix_of_a_multi_yaw_grid_agrees_with_reaches_pair_by_pair(tmp_p
     )
     assert shuffled.cell_yaws() is None
     np.testing.assert_array_equal(reach_matrix(shuffled, cmap, pw, dw).toarray(), got[:, order])
+
+
+def test_cell_index_groups_poses_the_map_cannot_tell_apart(small_map):
+    # a pose, the same pose 1 mm off, and the same pose relative to a base moved and turned:
+    # one cell; a pose 0.3 m further out: another; a pose beyond the grid: -1
+    p = np.array([[0.5, 0.1, 1.0]])
+    d = np.array([[1.0, 0.0, 0.0]])
+    here = small_map.cell_index(np.zeros((1, 2)), np.zeros(1), p, d)
+    near = small_map.cell_index(np.zeros((1, 2)), np.zeros(1), p + 1e-3, d)
+    yaw = 0.7
+    turn = np.array(
+        [[math.cos(yaw), -math.sin(yaw), 0], [math.sin(yaw), math.cos(yaw), 0], [0, 0, 1]]
+    )
+    base = np.array([[2.0, -1.0]])
+    moved = small_map.cell_index(base, np.array([yaw]), p @ turn.T + [2.0, -1.0, 0.0], d @ turn.T)
+    far = small_map.cell_index(np.zeros((1, 2)), np.zeros(1), p + [0.3, 0.0, 0.0], d)
+    out = small_map.cell_index(np.zeros((1, 2)), np.zeros(1), np.array([[50.0, 0, 1.0]]), d)
+    assert here[0] >= 0 and here[0] == near[0] == moved[0]
+    assert far[0] != here[0] and out[0] == -1
+    # the index is the cell whose occupancy reaches() reads
+    assert (
+        small_map.occupancy.reshape(-1)[here[0]]
+        == small_map.reaches(np.zeros((1, 2)), np.zeros(1), p, d)[0]
+    )

@@ -45,6 +45,8 @@ class VerifiedPlan:
         Solves run.
     n_forbidden : int
         Pairs forbidden after failing.
+    n_set_aside : int
+        Pairs never checked but forbidden too, as alike to one that failed (``alike``).
     n_checks : int
         Pairs checked (each at most once).
     failures : dict
@@ -62,6 +64,7 @@ class VerifiedPlan:
     rounds: int
     n_forbidden: int
     n_checks: int
+    n_set_aside: int = 0
     failures: dict = field(default_factory=dict)
     stopped: bool = False
 
@@ -96,6 +99,11 @@ class LazyVerification:
         those views left uncovered with other views the chosen bases verifiably serve (0: always
         solve again instead). A repaired answer keeps the solve's bases; its objective is
         recomputed from what it uses.
+    alike : callable, optional
+        ``alike(view, base, result) -> iterable of (view, base)``: pairs a failed check says
+        are likely to fail too (in the planner: the same capability-map cell, for failures that
+        depend only on the pose relative to the base). They are forbidden unchecked (set aside),
+        unless they passed a check already. None: only the failed pair itself.
     """
 
     def __init__(
@@ -106,8 +114,11 @@ class LazyVerification:
         max_rounds: int = 100,
         order: Callable | None = None,
         repair_checks: int = 20,
+        alike: Callable | None = None,
     ):
         self._problem = problem
+        self._alike = alike
+        self.set_aside: set[tuple[int, int]] = set()
         self._check = check
         self._solve = solve
         self._order = order
@@ -116,29 +127,49 @@ class LazyVerification:
         self._reach.sort_indices()
         self.results: dict[tuple[int, int], object] = {}
         self.forbidden: set[tuple[int, int]] = set()
+        self._pending: list[tuple[int, int]] = []  # forbidden, not yet out of ``_reach``
         self.rounds = 0
         self.repair_checks = int(repair_checks)
 
     def _result(self, view: int, base: int):
         key = (view, base)
         if key not in self.results:
-            self.results[key] = self._check(view, base)
+            result = self._check(view, base)
+            self.results[key] = result
+            if not result.ok and self._alike is not None:
+                self._set_aside(self._alike(view, base, result))
         return self.results[key]
 
+    def _set_aside(self, pairs) -> None:
+        """Forbid unchecked pairs alike to a failed one (never one that passed)."""
+        fresh = [
+            (int(v), int(b)) for v, b in pairs
+            if (int(v), int(b)) not in self.forbidden
+            and getattr(self.results.get((int(v), int(b))), "ok", None) is not True
+        ]  # fmt: skip
+        if fresh:
+            self.set_aside.update(p for p in fresh if p not in self.results)
+            self._forbid(fresh)
+
     def _current(self) -> JointProblem:
+        """The model less every pair forbidden so far."""
+        if self._pending:
+            reach = self._reach.copy()  # the answers handed out keep the matrix they were given
+            for view, base in self._pending:
+                row = slice(reach.indptr[view], reach.indptr[view + 1])
+                k = np.searchsorted(reach.indices[row], base)
+                if k < row.stop - row.start and reach.indices[row.start + k] == base:
+                    reach.data[row.start + k] = False
+            reach.eliminate_zeros()
+            self._reach, self._pending = reach, []
         p = self._problem
         return JointProblem(p.matrix, self._reach, p.view_cost, p.base_cost)
 
     def _forbid(self, pairs) -> None:
-        reach = self._reach.copy()  # the answers handed out keep the matrix they were given
-        for view, base in pairs:
-            row = slice(reach.indptr[view], reach.indptr[view + 1])
-            k = np.searchsorted(reach.indices[row], base)
-            if k < row.stop - row.start and reach.indices[row.start + k] == base:
-                reach.data[row.start + k] = False
-            self.forbidden.add((view, base))
-        reach.eliminate_zeros()
-        self._reach = reach
+        for pair in pairs:
+            if pair not in self.forbidden:
+                self.forbidden.add(pair)
+                self._pending.append(pair)
 
     def run(self) -> VerifiedPlan:
         """Run the loop to its end; returns the verified answer."""
@@ -159,6 +190,8 @@ class LazyVerification:
                     key=lambda b: 0 if getattr(self.results.get((view, b)), "ok", False) else 1,
                 )
                 for base in bases:
+                    if (view, base) in self.set_aside:
+                        continue  # alike to a failed pair: not checked
                     result = self._result(view, base)
                     if result.ok:
                         assignment[view], checks[view] = base, result
@@ -285,8 +318,9 @@ class LazyVerification:
             assignment=dict(assignment),
             checks=dict(checks),
             rounds=self.rounds,
-            n_forbidden=len(self.forbidden),
+            n_forbidden=len(self.forbidden - self.set_aside),
             n_checks=len(self.results),
+            n_set_aside=len(self.set_aside),
             failures=dict(failures.most_common()),
             stopped=stopped,
         )

@@ -27,6 +27,7 @@ from ..plan import Base, Plan, Viewpoint
 from .lazy import LazyVerification, VerifiedPlan
 from .polish import polish
 from .problem import JointProblem, costs_for, solve_joint
+from .rows import RowGeneration
 from .solver import JointSolver
 
 log = logging.getLogger(__name__)
@@ -99,6 +100,51 @@ def base_yaws(grid: BaseGrid, surface) -> np.ndarray:
     return np.arctan2(delta[:, 1], delta[:, 0])
 
 
+def alike_pairs(capmap, pool, grid: BaseGrid, yaws):
+    """``alike(view, base, result)``: the pool's pairs in the capability-map cell of a pair that
+    failed for a reason relative to the base (:attr:`optcover.reasons.PairFailure.relative`);
+    none for other failures (a collision with the structure depends on where the pair stands).
+
+    Parameters
+    ----------
+    capmap : optcover.reach.CapabilityMap
+    pool : optcover.dense.DensePool
+    grid : BaseGrid
+    yaws : (len(grid),) float, radians
+        The yaw each base pose is planned with.
+    """
+    from ..reasons import Reason
+
+    reach = pool.reach.tocsr().astype(bool)
+    reach.sort_indices()
+    pairs = reach.tocoo()
+    views, bases = pairs.row.astype(np.int64), pairs.col.astype(np.int64)
+    cells = capmap.cell_index(
+        grid.xy[bases], np.asarray(yaws)[bases], pool.positions[views], pool.directions[views]
+    )
+    order = np.argsort(cells, kind="stable")
+    by_cell = cells[order]
+    # (view, base) -> its cell, by binary search within the view's sorted row
+    indptr = np.searchsorted(views, np.arange(pool.reach.shape[0] + 1))
+
+    def alike(view, base, result):
+        failure = getattr(result, "failure", None)
+        if not isinstance(failure, Reason) or not getattr(failure.kind, "relative", False):
+            return ()
+        lo, hi = indptr[view], indptr[view + 1]
+        k = lo + np.searchsorted(bases[lo:hi], base)
+        if k >= hi or bases[k] != base or cells[k] < 0:
+            return ()
+        first, last = (
+            np.searchsorted(by_cell, cells[k], "left"),
+            np.searchsorted(by_cell, cells[k], "right"),
+        )
+        members = order[first:last]
+        return zip(views[members].tolist(), bases[members].tolist())
+
+    return alike
+
+
 @dataclass(frozen=True)
 class _Unverified:
     """The answer for a pair when the robot model is not used (``verify = False``)."""
@@ -128,10 +174,12 @@ def solve_joint_plan(problem) -> Plan:
     model = JointProblem(pool.matrix, pool.reach, view_cost, base_cost)
     yaws = base_yaws(grid, surface)
 
-    solve = JointSolver(
+    solver = JointSolver(
         options.strategy, options.objective, grid.xy, options.time_limit, options.seed,
         options.joint,
     )  # fmt: skip
+    # large meshes: the model over representative points, the rest covered after
+    solve = RowGeneration(solver, surface.points, surface.normals, options.joint)
 
     verifier = problem.verifier if options.verify else None
     if verifier is not None:
@@ -150,9 +198,12 @@ def solve_joint_plan(problem) -> Plan:
         gap = np.linalg.norm(grid.xy[bases] - pool.positions[view, :2], axis=1)
         return np.asarray(bases)[np.argsort(gap, kind="stable")]
 
+    alike = None
+    if verifier is not None and options.joint.alike:
+        alike = alike_pairs(problem.capmap, pool, grid, yaws)
     lazy = LazyVerification(
         model, check, solve, options.joint.max_rounds, order=nearest,
-        repair_checks=options.joint.repair_checks,
+        repair_checks=options.joint.repair_checks, alike=alike,
     )  # fmt: skip
     result = lazy.run()
     timings["solve_verify"] = time.perf_counter() - t0
@@ -168,10 +219,13 @@ def solve_joint_plan(problem) -> Plan:
     ):
         t0 = time.perf_counter()
 
-        def exact(p, warm):
+        def exact_all_rows(p, warm):
             return solve_joint(p, "ilp", options.time_limit, options.seed, warm, options.joint)
 
-        polished = polish(result, check, exact, options.joint.polish_rounds, order=nearest)
+        exact = solve.fork(exact_all_rows)
+        polished = polish(
+            result, check, exact, options.joint.polish_rounds, order=nearest, alike=alike
+        )
         # the main solve's bound and record stay; the plan uses the polished assignment
         result = dataclasses.replace(result, assignment=polished.assignment, checks=polished.checks)
         timings["polish"] = time.perf_counter() - t0
@@ -342,6 +396,7 @@ def _assemble(
             "rounds": result.rounds,
             "pairs_checked": result.n_checks,
             "pairs_forbidden": result.n_forbidden,
+            "pairs_set_aside": result.n_set_aside,
             "failure_reasons": {
                 getattr(kind, "value", str(kind)): n for kind, n in result.failures.items()
             },
@@ -358,9 +413,11 @@ def _assemble(
         "n_base_poses": int(len(grid)),
         "base_step_m": float(grid.step),
         "pairs_forbidden": int(result.n_forbidden),
+        "pairs_set_aside": int(result.n_set_aside),
         "holds_for": (
             "the joint model over this candidate pool and base grid, on the capability map, less "
-            "the pairs that failed verification; not over every camera pose or base position"
+            "the pairs that failed verification and those set aside as alike to them; not over "
+            "every camera pose or base position"
         ),
     }
     objective = {

@@ -40,6 +40,7 @@ def polish(
     max_rounds: int,
     order: Callable | None = None,
     drop: bool = True,
+    alike: Callable | None = None,
 ) -> VerifiedPlan:
     """The best of ``plan`` and its polished variants (see the module docstring).
 
@@ -47,7 +48,7 @@ def polish(
     ----------
     plan : VerifiedPlan
         A verified answer (its ``problem`` holds the pairs still allowed).
-    check, order : callables
+    check, order, alike : callables
         As for :class:`LazyVerification`.
     solve : callable
         ``solve(problem, warm) -> JointSolution`` for the small fixed-base models.
@@ -79,7 +80,9 @@ def polish(
         if (_seen(sub, sub.usable) < target).any():
             return None  # these bases cannot see all the original saw
         # exact solves are cheap here: solve again rather than patch failed views
-        result = LazyVerification(sub, check, solve, max_rounds, order=order, repair_checks=0).run()
+        result = LazyVerification(
+            sub, check, solve, max_rounds, order=order, repair_checks=0, alike=alike
+        ).run()
         if result.stopped or (_seen(sub, result.views) < target).any():
             return None
         return result

@@ -1,0 +1,170 @@
+"""Row generation: solve the joint model over representative points, then cover the rest.
+
+On a large mesh the joint model's rows (one per coverable point) make its LP relaxation huge: the
+bunny at 2 m has 11,879 coverable points, each seen by a median of 2,223 of 58,768 views (28 M
+nonzeros), and HiGHS does not finish the root LP of the restricted MIP in a minute. Nearby,
+similarly facing points are seen by nearly the same views, so covering one of them almost always
+covers the others:
+
+1. The *active rows* start as one representative per surface patch (cells of ``row_cell`` metres
+   crossed with the 26 normal bins of :func:`optcover.dense.surface_patches`): the point of the
+   patch that the fewest views see (the hardest to cover).
+2. The inner solver solves the model with only the active rows. Its lower bound holds for the whole
+   model: dropping rows can only lower the optimum.
+3. Coverable points the answer leaves unseen join the active rows and the model is solved again,
+   warm started, at most ``row_rounds`` times. Then what is still unseen is covered greedily
+   (:func:`~optcover.joint.problem.greedy_completion`: views the chosen bases serve first).
+
+The answer covers every coverable point of the whole model and is re-checked on it; its objective
+is recomputed there. The loop is one object (:class:`RowGeneration`) that owns its state: the active
+rows, kept from one call to the next (the lazy verification calls it again after forbidding pairs).
+Models with at most ``row_points`` coverable points are passed straight to the inner solver.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from collections.abc import Callable
+
+import numpy as np
+from scipy import sparse
+
+from ..cover.problem import FEASIBLE, OPTIMAL, TIME_LIMIT
+from .problem import JointProblem, JointSolution, greedy_completion
+
+log = logging.getLogger(__name__)
+
+
+def representatives(points, normals, candidates, matrix, cell: float) -> np.ndarray:
+    """Per patch of ``candidates``, the point the fewest views see.
+
+    Parameters
+    ----------
+    points, normals : (n, 3) float
+        Every point (metres) and its unit normal.
+    candidates : (c,) int
+        The points to choose among (the coverable ones).
+    matrix : (n_views, n) sparse bool
+        Visibility.
+    cell : float, metres
+        Side of the patches' cells.
+
+    Returns
+    -------
+    (p,) int, sorted: one point per patch.
+    """
+    from ..dense import surface_patches
+
+    candidates = np.asarray(candidates, dtype=int)
+    if len(candidates) == 0:
+        return candidates
+    labels, _ = surface_patches(points[candidates], normals[candidates], cell)
+    seen_by = np.diff(sparse.csc_matrix(matrix).indptr)[candidates]
+    order = np.lexsort((candidates, seen_by, labels))  # per patch: fewest views, then lowest index
+    first = np.r_[True, labels[order][1:] != labels[order][:-1]]
+    return np.sort(candidates[order[first]])
+
+
+def with_rows(problem: JointProblem, rows) -> JointProblem:
+    """The model with only ``rows`` as points to cover (the other columns emptied)."""
+    keep = np.zeros(problem.n_points, dtype=np.float64)
+    keep[np.asarray(rows, dtype=int)] = 1.0
+    matrix = (problem.matrix.tocsr().astype(np.float64) @ sparse.diags(keep)).astype(bool).tocsr()
+    matrix.eliminate_zeros()
+    return JointProblem(matrix, problem.reach, problem.view_cost, problem.base_cost)
+
+
+class RowGeneration:
+    """``solver(problem, warm) -> JointSolution`` over every row (see the module docstring).
+
+    Parameters
+    ----------
+    inner : callable
+        ``inner(problem, warm) -> JointSolution``, e.g. a :class:`~optcover.joint.solver.JointSolver`.
+    points, normals : (n, 3) float
+        The model's points (metres) and unit normals.
+    options : optcover.config.JointOptions
+        ``row_points``, ``row_cell`` and ``row_rounds``.
+    active : (k,) int, optional
+        Active rows to start from (default: the representatives, chosen on the first call).
+    """
+
+    def __init__(self, inner: Callable, points, normals, options, active=None):
+        self.inner = inner
+        self.points = np.asarray(points, dtype=float)
+        self.normals = np.asarray(normals, dtype=float)
+        self.options = options
+        self.row_points, self.row_rounds = int(options.row_points), int(options.row_rounds)
+        self.cell = float(options.row_cell)
+        # the active rows, kept between calls
+        self.active = None if active is None else np.array(active, dtype=int)
+        self.solves = 0
+        self.rows_added = 0
+
+    def fork(self, inner: Callable) -> RowGeneration:
+        """The same loop around another inner solver, starting from this one's active rows (the
+        polish solves models with the same points)."""
+        return RowGeneration(inner, self.points, self.normals, self.options, self.active)
+
+    def __call__(self, problem: JointProblem, warm=None) -> JointSolution:
+        coverable = problem.coverable
+        if len(coverable) <= self.row_points:
+            return self.inner(problem, warm)
+        start = time.perf_counter()
+        if self.active is None:
+            self.active = representatives(
+                self.points, self.normals, coverable, problem.matrix, self.cell
+            )
+            log.info(
+                "row generation: %d representative points of %d coverable (%.2f m patches)",
+                len(self.active), len(coverable), self.cell,
+            )  # fmt: skip
+        rounds, missing = 0, coverable[:0]
+        while True:
+            rounds += 1
+            self.solves += 1
+            solution = self.inner(with_rows(problem, self.active), warm)
+            missing = np.setdiff1d(coverable, _seen(problem, solution.views))
+            if len(missing) == 0 or rounds > self.row_rounds:
+                break
+            self.active = np.union1d(self.active, missing)
+            self.rows_added += len(missing)
+            log.info(
+                "row generation: %d points the answer leaves unseen join the %d active rows",
+                len(missing), len(self.active),
+            )  # fmt: skip
+            warm = (solution.views, solution.bases)
+        views, bases = solution.views, solution.bases
+        if len(missing):
+            views, bases = greedy_completion(problem, views, bases)
+        problem.verify(views, bases)  # every coverable point of the whole model
+        objective = problem.objective(views, bases)
+        bound = min(float(solution.lower_bound), objective)  # a relaxation's bound
+        if objective - bound <= 1e-6 * max(1.0, objective):
+            status = OPTIMAL
+        else:
+            status = TIME_LIMIT if solution.status == TIME_LIMIT else FEASIBLE
+        info = {
+            **solution.info,
+            "row_generation": {
+                "active_rows": int(len(self.active)),
+                "coverable_points": int(len(coverable)),
+                "rounds": rounds,
+                "completed_points": int(len(missing)),
+                "completed_views": int(len(np.setdiff1d(views, solution.views))),
+            },
+        }
+        return dataclasses.replace(
+            solution, views=views, bases=bases, objective=objective, lower_bound=bound,
+            status=status, info=info, time_s=time.perf_counter() - start,
+            uncoverable=np.setdiff1d(np.arange(problem.n_points), coverable),
+        )  # fmt: skip
+
+
+def _seen(problem: JointProblem, views) -> np.ndarray:
+    views = np.asarray(views, dtype=int)
+    if len(views) == 0:
+        return np.zeros(0, dtype=int)
+    return np.unique(problem.matrix.tocsr()[views].indices)
