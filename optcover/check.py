@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .check_claims import check_claims
 from .check_collision import check_collision
 from .check_geometry import SegmentTester, _angle_deg, floor_faces, structure_footprint
 from .check_kinematics import _check_ik_claims, _check_ik_fk
@@ -58,6 +59,7 @@ CHECK_NAMES = (
     "ik_claims",
     "ik_fk",
     "collision",
+    "claims",
 )
 
 RANGE_EPS = 1e-6  # m, on d_min / d_max
@@ -475,6 +477,7 @@ def check_plan(
     results["ik_claims"] = _check_ik_claims(parsed)
     results["ik_fk"] = _check_ik_fk(parsed, plan_dir)
     results["collision"] = check_collision(parsed, plan.get("robot"), tri, plan_dir)
+    results["claims"] = check_claims(plan)
     checks = tuple(results[n] for n in CHECK_NAMES)
     return CheckReport(
         ok=all(c.ok for c in checks),

@@ -215,9 +215,10 @@ class LazyVerification:
                 # cover any more is what the robot failed on
                 return self._answer(solution, self._current(), assignment, checks, stopped=False)
             log.info(
-                "lazy verification round %d: %d of %d views have no verified base; %d pairs "
-                "forbidden in all, solving again",
-                self.rounds, len(unserved), len(solution.views), len(self.forbidden),
+                "lazy verification round %d: %d of %d views have no verified base (failed this "
+                "round: %s); %d pairs forbidden in all, solving again",
+                self.rounds, len(unserved), len(solution.views), _kinds(self.results, failed),
+                len(self.forbidden),
             )  # fmt: skip
             if self.rounds >= self.max_rounds:
                 log.warning(
@@ -324,3 +325,15 @@ class LazyVerification:
             failures=dict(failures.most_common()),
             stopped=stopped,
         )
+
+
+def _kinds(results, pairs) -> str:
+    """``"3 NO_IK, 1 COLLISION"``: the failure kinds of checked ``pairs``."""
+    from collections import Counter
+
+    def kind(result):
+        failure = getattr(result, "failure", None)
+        return getattr(getattr(failure, "kind", failure), "name", str(failure))
+
+    counts = Counter(kind(results[p]) for p in pairs if p in results)
+    return ", ".join(f"{n} {k}" for k, n in counts.most_common()) or "none"
