@@ -440,6 +440,8 @@ class JointOptions:
     restricted_pairs : int
         Pairs a restricted model may hold before its neighbourhood is halved (HiGHS closes models
         of about this size in seconds; the bundled tank's holds 72k at 0.35 m).
+    polish_drops : int
+        Bases the polish tries leaving out, one at a time, the least loaded first (0: none).
     polish_rounds : int
         Most solves of each polish attempt's lazy verification (an attempt that needs more is
         dropped).
@@ -459,6 +461,7 @@ class JointOptions:
     repair_checks: int = option(20, Integer(0, 1_000_000))
     polish: bool = option(True, Boolean())
     polish_rounds: int = option(8, Integer(1, 100_000))
+    polish_drops: int = option(8, Integer(0, 100_000))
     exact_pairs: int = option(200_000, Integer(0, 1_000_000_000))
     restricted_pairs: int = option(150_000, Integer(1, 1_000_000_000))
     mip_max_nodes: int = option(10_000, Integer(0, 1_000_000_000))

@@ -62,6 +62,7 @@ HELP = {
     "row_points": "coverable points up to which every point is a row; beyond, row generation",
     "row_cell": "patch side whose hardest point is a representative row (m)",
     "row_rounds": "solves again with the points left unseen as rows, before covering greedily",
+    "polish_drops": "bases the polish tries leaving out, one at a time, least loaded first",
     "polish_rounds": "most solves of each polish attempt's lazy verification",
     "exact_pairs": "base-view pairs up to which the whole joint MIP is solved",
     "restricted_pairs": "pairs a restricted joint MIP may hold before its neighbourhood is halved",

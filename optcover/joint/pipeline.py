@@ -224,8 +224,9 @@ def solve_joint_plan(problem) -> Plan:
 
         exact = solve.fork(exact_all_rows)
         polished = polish(
-            result, check, exact, options.joint.polish_rounds, order=nearest, alike=alike
-        )
+            result, check, exact, options.joint.polish_rounds, order=nearest, alike=alike,
+            max_drops=options.joint.polish_drops,
+        )  # fmt: skip
         # the main solve's bound and record stay; the plan uses the polished assignment
         result = dataclasses.replace(result, assignment=polished.assignment, checks=polished.checks)
         timings["polish"] = time.perf_counter() - t0

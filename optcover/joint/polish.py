@@ -41,6 +41,7 @@ def polish(
     order: Callable | None = None,
     drop: bool = True,
     alike: Callable | None = None,
+    max_drops: int | None = None,
 ) -> VerifiedPlan:
     """The best of ``plan`` and its polished variants (see the module docstring).
 
@@ -55,6 +56,9 @@ def polish(
     max_rounds : int
     drop : bool
         Also try leaving out each base in turn (fewest views first).
+    max_drops : int, optional
+        Leave out at most this many bases in turn (the least loaded; None: every one). Each try
+        is a solve and a lazy verification: on the bunny's 39 bases, trying all took 104 s.
 
     Returns
     -------
@@ -94,7 +98,8 @@ def polish(
         load = {b: 0 for b in best.bases.tolist()}
         for b in best.assignment.values():
             load[b] += 1
-        for base in sorted(load, key=lambda b: (load[b], b)):
+        ranked = sorted(load, key=lambda b: (load[b], b))
+        for base in ranked if max_drops is None else ranked[:max_drops]:
             if base not in best.bases:
                 continue
             result = attempt(np.setdiff1d(best.bases, [base]))
