@@ -17,6 +17,7 @@ def mesh_record(surface) -> dict:
         "watertight": bool(surface.mesh.is_watertight),
         "ground": surface.ground,
         "below_floor": surface.below_floor,
+        "point_spacing_m": surface.point_spacing,
     }
 
 

@@ -34,6 +34,12 @@ class _Parser(argparse.ArgumentParser):
 FLAGS = [
     ("--scale", "scale", float, "factor applied to the mesh (0.001 for millimetres)"),
     ("--max-edge", "max_edge", float, "subdivide faces to this edge length (m)"),
+    (
+        "--point-spacing",
+        "point_spacing",
+        float,
+        "one inspection point per surface patch of this side (m)",
+    ),
     ("--d-min", "sensor.d_min", float, "closest viewing distance (m)"),
     ("--d-max", "sensor.d_max", float, "farthest viewing distance (m)"),
     ("--incidence-deg", "sensor.incidence_deg", float, "largest incidence angle (deg)"),

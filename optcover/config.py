@@ -358,10 +358,16 @@ class PoolOptions:
         Camera poses kept per surface patch (those the capability map says some base reaches).
     patch_size : float, metres
         Side of the cubic cells that, with 26 normal bins, cut the surface into patches.
+    corridor : bool
+        A base pose reaches a camera only if the straight segment from its shoulder (the base
+        centre, ``arm_base_height`` up) to the camera misses the structure: the arm does not reach
+        through it. The capability map knows nothing of the structure; this is its cheapest test
+        (one ray per pair).
     """
 
     candidates_per_patch: int = option(96, Integer(1, 100_000))
     patch_size: float = option(0.25, Number(low=0, low_open=True))
+    corridor: bool = option(False, Boolean())
 
 
 @dataclass(frozen=True)
@@ -525,6 +531,13 @@ class PlannerOptions:
         Seed of the ``numpy.random.Generator`` behind every random choice.
     max_edge : float or None, metres
         Subdivide the mesh until no edge is longer than this before taking inspection points.
+    point_spacing : float or None, metres
+        One inspection point per surface patch of this side and normal direction, standing for
+        the patch's area (None: one per face; see :mod:`optcover.surface`).
+    max_points : int or None
+        Without ``point_spacing``, a mesh with more faces than this gets one inspection point per
+        patch, the patch side chosen for about this many squares (``plan.mesh.point_spacing_m``
+        says which); None: one per face, however many.
     clearance : float, metres
         A candidate closer than this to the surface is dropped.
     roadmap_samples : int
@@ -569,6 +582,8 @@ class PlannerOptions:
     strategy: str = option("ilp", Choice(_strategies))
     seed: int = option(0, Integer(0))
     max_edge: float | None = option(None, Number(low=0, low_open=True, optional=True))
+    point_spacing: float | None = option(None, Number(low=0, low_open=True, optional=True))
+    max_points: int | None = option(20_000, Integer(1, optional=True))
     clearance: float = option(0.05, Number(low=0))
     roadmap_samples: int = option(3000, Integer(1, MAX_COUNT))
     roadmap_neighbors: int = option(10, Integer(1, 1_000))

@@ -27,6 +27,7 @@ from scipy import sparse
 from scipy.spatial import cKDTree
 
 from .config import PlannerOptions
+from .patches import surface_patches
 from .reasons import Uncoverable
 from .sampling import cone_z_range, surface_distance_at_least
 from .surface import inside_closed_bodies
@@ -97,62 +98,6 @@ class DensePool:
     @property
     def n_candidates(self) -> int:
         return int(self.matrix.shape[0])
-
-
-#: 26 unit directions (the cube's faces, edges and corners): normal bins of the patches.
-_BINS = np.array(
-    [
-        (x, y, z)
-        for x in (-1, 0, 1)
-        for y in (-1, 0, 1)
-        for z in (-1, 0, 1)
-        if (x, y, z) != (0, 0, 0)
-    ],
-    dtype=float,
-)
-_BINS /= np.linalg.norm(_BINS, axis=1)[:, None]
-
-
-def surface_patches(points, normals, size: float) -> tuple[np.ndarray, np.ndarray]:
-    """Group points into patches of nearby, similarly facing points.
-
-    Parameters
-    ----------
-    points : (n, 3) float, metres
-    normals : (n, 3) float
-        Unit normals.
-    size : float, metres
-        Side of the cubic cells.
-
-    Returns
-    -------
-    labels : (n,) int
-        Patch of each point, numbered in order of first appearance.
-    representatives : (p,) int
-        Per patch, the point nearest its centroid.
-    """
-    points = np.asarray(points, dtype=float)
-    if len(points) == 0:
-        return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
-    cells = np.floor((points - points.min(axis=0)) / size).astype(np.int64)
-    direction = np.argmax(np.asarray(normals, dtype=float) @ _BINS.T, axis=1)
-    key = np.column_stack([cells, direction])
-    _, first, labels = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    labels = labels.reshape(-1)
-    # renumber patches by first appearance: stable under reordering of np.unique's sort
-    order = np.argsort(first)
-    rank = np.empty_like(order)
-    rank[order] = np.arange(len(order))
-    labels = rank[labels]
-    n = len(order)
-    counts = np.bincount(labels, minlength=n)
-    centroid = np.zeros((n, 3))
-    np.add.at(centroid, labels, points)
-    centroid /= counts[:, None]
-    gap = np.linalg.norm(points - centroid[labels], axis=1)
-    by = np.lexsort((gap, labels))  # per patch, nearest first
-    starts = np.searchsorted(labels[by], np.arange(n))
-    return labels, by[starts]
 
 
 def sample_cones(points, normals, n: int, sensor, rng) -> np.ndarray:

@@ -9,7 +9,8 @@ says radians):
   ``ground`` (faces on the floor plane facing up, dropped as a scanned ground: ``dropped`` (whether
   ground handling was on, option ``ground``), ``faces``, ``area_m2``) and ``below_floor`` (the mesh
   clipped at the floor z = 0: ``faces`` cut or removed, ``area_m2`` removed; nothing below the floor
-  is seen).
+  is seen) and ``point_spacing_m`` (null: one inspection point per face; a number: one per surface
+  patch of that side, options ``point_spacing`` and ``max_points``).
 - ``sensor``: ``d_min``, ``d_max``, ``incidence_deg``, ``fov_deg`` (full apex angle of the view cone).
 - ``robot``: ``radius``, ``arm_reach``, ``arm_base_height``, ``body_height`` (the geometry every check
   uses), ``urdf``, ``camera_frame``, ``optical_axis``, ``spec`` (robot config TOML), and with a robot

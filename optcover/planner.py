@@ -112,7 +112,10 @@ def build_problem(
     if source is None:
         source = default_mesh_path()
     where = {"path": source} if isinstance(source, (str, Path)) else {"mesh": source}
-    surface = load_surface(**where, scale=scale, max_edge=options.max_edge, ground=options.ground)
+    surface = load_surface(
+        **where, scale=scale, max_edge=options.max_edge, ground=options.ground,
+        point_spacing=options.point_spacing, max_points=options.max_points,
+    )  # fmt: skip
     _check_size(surface, options)
     timings["load"] = time.perf_counter() - t0
     rng = np.random.default_rng(options.seed)

@@ -4,6 +4,14 @@ Inspection points are face centroids with unit face normals, optionally after su
 until no edge is longer than ``max_edge``. Each point remembers the face of the loaded mesh it lies on
 and the area it stands for, so coverage can be reported by area.
 
+On a large mesh, points per face would make every later stage grow with the face count (a scan of
+a million faces: a million points, a visibility matrix of billions of pairs) where the camera's
+footprint is thousands of times larger than a face. With ``point_spacing`` (or automatically when
+the mesh has more than ``max_points`` faces) there is one point per surface patch instead
+(:func:`optcover.patches.surface_patches`: cells of ``point_spacing`` crossed with 26 normal bins):
+the centroid of the patch face nearest the patch's centroid, with that face's normal, standing for
+the patch's whole area.
+
 :func:`load_surface` reads and validates the mesh (:mod:`optcover.mesh_file`), drops its scanned
 ground and clips it at the opaque floor (:mod:`optcover.floor`): every later stage sees only the
 structure above the floor. :func:`inside_closed_bodies` is the one test of "inside the structure".
@@ -40,7 +48,7 @@ class Surface:
         (:func:`optcover.floor.floor_cap`) follows the structure's faces: an obstacle without
         inspection points.
     points : (n, 3) float, metres
-        Inspection points (face centroids).
+        Inspection points (face centroids; with ``point_spacing``, of one face per patch).
     normals : (n, 3) float
         Unit outward normals of the points' faces.
     areas : (n,) float, m^2
@@ -67,6 +75,8 @@ class Surface:
     below_floor : dict
         What reached below the floor: ``faces`` (faces cut or removed), ``area_m2`` (area removed),
         ``cap_faces`` (floor-cap triangles appended to ``mesh``).
+    point_spacing : float or None, metres
+        The patch side of one inspection point per patch (None: one per face).
     """
 
     mesh: object
@@ -82,6 +92,7 @@ class Surface:
     n_source_faces: int = 0
     ground: dict = field(default_factory=lambda: {"dropped": False, "faces": 0, "area_m2": 0.0})
     below_floor: dict = field(default_factory=lambda: {"faces": 0, "area_m2": 0.0, "cap_faces": 0})
+    point_spacing: float | None = None
 
     @property
     def n_faces_loaded(self) -> int:
@@ -188,9 +199,38 @@ def inspection_points(mesh, max_edge: float | None = None):
     return points, parent_normals if max_edge is not None else normals, areas, face_index
 
 
+def patch_points(points, normals, areas, face_index, spacing: float):
+    """One inspection point per surface patch (see the module docstring).
+
+    Parameters
+    ----------
+    points, normals : (n, 3) float
+        Per-face points (metres) and unit normals.
+    areas : (n,) float, m^2
+    face_index : (n,) int
+    spacing : float, metres
+        Side of the patches' cells.
+
+    Returns
+    -------
+    The same four arrays, one row per patch (areas summed over the patch).
+    """
+    from .patches import surface_patches
+
+    labels, representative = surface_patches(points, normals, spacing)
+    patch_area = np.bincount(labels, weights=areas, minlength=len(representative))
+    return (points[representative], normals[representative], patch_area, face_index[representative])
+
+
+def auto_spacing(areas, max_points: int) -> float:
+    """The patch side, metres, at which the surface's area splits into about ``max_points``
+    squares (patches of several normal bins make somewhat more points)."""
+    return float(np.sqrt(float(np.sum(areas)) / max(1, int(max_points))))
+
+
 def load_surface(
     path: str | Path | None = None, *, mesh=None, scale: float = 1.0, max_edge=None,
-    ground: bool = True,
+    ground: bool = True, point_spacing: float | None = None, max_points: int | None = None,
 ):  # fmt: skip
     """Load, validate and sample a structure: its part above the floor, without its ground.
 
@@ -207,6 +247,11 @@ def load_surface(
     ground : bool
         Drop faces lying on the floor facing up (:func:`optcover.floor.ground_mask`); False keeps
         them as structure.
+    point_spacing : float or None, metres
+        One inspection point per surface patch of this side (None: one per face).
+    max_points : int or None
+        Without ``point_spacing``: above this many per-face points, one per patch of
+        :func:`auto_spacing` instead (None: never).
 
     Returns
     -------
@@ -249,6 +294,17 @@ def load_surface(
                 "mesh's units (--scale)"
             )
     points, normals, areas, face_index = inspection_points(clean, max_edge=max_edge)
+    spacing = point_spacing
+    if spacing is None and max_points is not None and len(points) > max_points:
+        spacing = auto_spacing(areas, max_points)
+        log.info(
+            "%s: %d faces, more than max_points %d: one inspection point per %.3g m patch",
+            label, len(points), max_points, spacing,
+        )  # fmt: skip
+    if spacing is not None:
+        points, normals, areas, face_index = patch_points(
+            points, normals, areas, face_index, float(spacing)
+        )
     log.info("%s: %d faces, %d inspection points", name or "mesh", len(clean.faces), len(points))
     return Surface(
         mesh=_with_cap(clean, cap),
@@ -264,6 +320,7 @@ def load_surface(
         n_source_faces=n_source,
         ground=ground_report,
         below_floor=below_report,
+        point_spacing=None if spacing is None else float(spacing),
     )
 
 

@@ -204,3 +204,39 @@ def test_flat_two_face_parts_are_not_inside_out(caplog):
     with caplog.at_level("WARNING", logger="optcover"):
         load_surface(mesh=trimesh.util.concatenate([box, pair, wall]))
     assert "1 closed part(s) with 12 faces are inside out" in caplog.text
+
+
+def _fine_box():
+    # a 1 m cube above the floor, each side subdivided into 2 * 16 * 16 triangles
+    box = trimesh.creation.box(extents=[1.0, 1.0, 1.0])
+    vertices, faces = trimesh.remesh.subdivide_to_size(box.vertices, box.faces, max_edge=0.07)
+    mesh = trimesh.Trimesh(vertices, faces, process=False)
+    mesh.apply_translation([0, 0, 1.0])
+    return mesh
+
+
+def test_patch_points_stand_for_their_patches():
+    mesh = _fine_box()
+    per_face = load_surface(mesh=mesh)
+    patched = load_surface(mesh=mesh, point_spacing=0.25)
+    assert per_face.point_spacing is None and patched.point_spacing == 0.25
+    # a 1 m face cut by 0.25 m cells: at most 5 x 5 patches per side (the grid is not aligned to
+    # the box), far fewer points than faces
+    assert 6 * 16 <= patched.n_points <= 6 * 25 < per_face.n_points
+    # the patches share out the whole area; each point is its face's centroid, with its normal
+    np.testing.assert_allclose(patched.areas.sum(), per_face.areas.sum())
+    tri = patched.mesh.triangles[patched.face_index]
+    np.testing.assert_allclose(patched.points, tri.mean(axis=1), atol=1e-12)
+    np.testing.assert_allclose(patched.normals, patched.mesh.face_normals[patched.face_index])
+    # a patch never mixes sides of the box (26 normal bins)
+    assert (np.abs(patched.normals).max(axis=1) > 0.999).all()
+
+
+def test_many_faces_switch_to_patch_points_automatically():
+    mesh = _fine_box()
+    n_faces = load_surface(mesh=mesh).n_points
+    small = load_surface(mesh=mesh, max_points=n_faces)  # not more than allowed: per face
+    large = load_surface(mesh=mesh, max_points=200)
+    assert small.point_spacing is None and small.n_points == n_faces
+    assert large.point_spacing == pytest.approx(np.sqrt(6.0 / 200))
+    assert 200 <= large.n_points < 2 * 200 < n_faces

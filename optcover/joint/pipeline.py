@@ -47,6 +47,25 @@ def arm_reach_limit(robot: cfg.RobotParams):
     return limit
 
 
+def pair_limit(options: cfg.PlannerOptions, caster):
+    """The limits on a (base, camera) pair beyond the capability map, as one
+    ``limit(base_xy, positions) -> bool mask``, or None: the user's ``arm_reach`` sphere, and with
+    ``pool.corridor`` a clear segment from the shoulder to the camera."""
+    sphere = arm_reach_limit(options.robot)
+    if not options.pool.corridor:
+        return sphere
+    height = float(options.robot.arm_base_height)
+
+    def limit(base_xy, positions):
+        shoulder = np.column_stack([base_xy, np.full(len(base_xy), height)])
+        ok = caster.unoccluded(shoulder, positions)
+        if sphere is not None:
+            ok &= sphere(base_xy, positions)
+        return ok
+
+    return limit
+
+
 def build_joint_pool(surface, footprint, roadmap, capmap, options, rng, caster, progress=None):
     """Candidate base poses and the dense pool.
 
@@ -83,7 +102,7 @@ def build_joint_pool(surface, footprint, roadmap, capmap, options, rng, caster, 
     )  # fmt: skip
     if not capmap.yaw_invariant:
         log.info("the robot's reach depends on the base yaw: %d yaws per base cell", n_yaws)
-    limit = arm_reach_limit(options.robot)
+    limit = pair_limit(options, caster)
     pool = build_dense_pool(surface, grid, capmap, options, rng, caster, limit, progress)
     return grid, pool
 

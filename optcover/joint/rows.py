@@ -7,7 +7,7 @@ similarly facing points are seen by nearly the same views, so covering one of th
 covers the others:
 
 1. The *active rows* start as one representative per surface patch (cells of ``row_cell`` metres
-   crossed with the 26 normal bins of :func:`optcover.dense.surface_patches`): the point of the
+   crossed with the 26 normal bins of :func:`optcover.patches.surface_patches`): the point of the
    patch that the fewest views see (the hardest to cover).
 2. The inner solver solves the model with only the active rows. Its lower bound holds for the whole
    model: dropping rows can only lower the optimum.
@@ -55,7 +55,7 @@ def representatives(points, normals, candidates, matrix, cell: float) -> np.ndar
     -------
     (p,) int, sorted: one point per patch.
     """
-    from ..dense import surface_patches
+    from ..patches import surface_patches
 
     candidates = np.asarray(candidates, dtype=int)
     if len(candidates) == 0:
