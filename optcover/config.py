@@ -426,9 +426,11 @@ class JointOptions:
         Nonzeros up to which the joint MIP gets its point-base rows (point i is covered by a
         chosen base that serves some view seeing it: valid, and they tighten the relaxation).
     alike : bool
-        When a pair fails verification for a reason that depends only on the camera pose
-        relative to the base (IK, the robot's own links, the floor), also forbid, unchecked, the
-        pairs in the same capability-map cell (:meth:`optcover.reach.CapabilityMap.cell_index`).
+        When a pair fails verification, also forbid, unchecked, the pairs likely to fail alike
+        (:func:`optcover.joint.pipeline.alike_pairs`): for a reason that depends only on the camera
+        pose relative to the base (IK, the robot's own links, the floor), the pairs in the same
+        capability-map cell (:meth:`optcover.reach.CapabilityMap.cell_index`); for a collision with
+        the structure, the same view from the base poses within one grid step.
     row_points : int
         Coverable points up to which every point is a row of the joint model; beyond, row
         generation over representative points (:mod:`optcover.joint.rows`).

@@ -399,3 +399,34 @@ def test_lazy_verification_sets_aside_pairs_alike_to_a_failed_one():
     # says so through the model it answers with
     assert 1 not in plan.assignment and 1 not in plan.problem.coverable
     assert plan.n_set_aside >= 1 and plan.n_forbidden == len(lazy.forbidden - lazy.set_aside)
+
+
+def test_alike_pairs_by_map_cell_and_by_neighbouring_base():
+    import types
+
+    from optcover.joint.pipeline import alike_pairs
+
+    # 3 views x 4 base poses on a line 0.15 m apart; every pair reached
+    reach = sparse.csr_matrix(np.ones((3, 4), dtype=bool))
+    grid = types.SimpleNamespace(xy=np.array([[0.15 * k, 0.0] for k in range(4)]), step=0.15)
+    pool = types.SimpleNamespace(
+        reach=reach, positions=np.zeros((3, 3)), directions=np.ones((3, 3))
+    )
+    # the stub map's cell of a pair: (view + base) % 3, so (0, 0), (1, 2), (2, 1) share cell 0
+    capmap = types.SimpleNamespace(
+        cell_index=lambda xy, yaw, p, d: np.array(
+            [(v + b) % 3 for v in range(3) for b in range(4)], dtype=np.int64
+        )
+    )
+    alike = alike_pairs(capmap, pool, grid, np.zeros(4))
+
+    def failed(kind):
+        return Answer(ok=False, failure=Reason(kind, "x"))
+
+    same_cell = {(0, 0), (0, 3), (1, 2), (2, 1)}
+    assert set(alike(0, 0, failed(PairFailure.SELF_COLLISION))) == same_cell
+    assert set(alike(0, 0, failed(PairFailure.NO_IK))) == same_cell
+    # a collision with the structure: the same view from the neighbouring base poses only
+    assert set(alike(1, 1, failed(PairFailure.COLLISION))) == {(1, 0), (1, 2)}
+    assert set(alike(1, 0, failed(PairFailure.COLLISION))) == {(1, 1)}
+    assert list(alike(1, 0, Answer(ok=False))) == []  # no kind: nothing alike

@@ -120,9 +120,13 @@ def base_yaws(grid: BaseGrid, surface) -> np.ndarray:
 
 
 def alike_pairs(capmap, pool, grid: BaseGrid, yaws):
-    """``alike(view, base, result)``: the pool's pairs in the capability-map cell of a pair that
-    failed for a reason relative to the base (:attr:`optcover.reasons.PairFailure.relative`);
-    none for other failures (a collision with the structure depends on where the pair stands).
+    """``alike(view, base, result)``: pairs likely to fail as a failed one did.
+
+    - A failure relative to the base (:attr:`optcover.reasons.PairFailure.relative`: IK, the
+      robot's own links, the floor): the pool's pairs in the same capability-map cell.
+    - A collision with the structure (it depends on where the pair stands): the same view from
+      the base poses within one grid step of the failed one (the arm takes nearly the same
+      configuration there).
 
     Parameters
     ----------
@@ -132,7 +136,7 @@ def alike_pairs(capmap, pool, grid: BaseGrid, yaws):
     yaws : (len(grid),) float, radians
         The yaw each base pose is planned with.
     """
-    from ..reasons import Reason
+    from ..reasons import PairFailure, Reason
 
     reach = pool.reach.tocsr().astype(bool)
     reach.sort_indices()
@@ -146,11 +150,19 @@ def alike_pairs(capmap, pool, grid: BaseGrid, yaws):
     # (view, base) -> its cell, by binary search within the view's sorted row
     indptr = np.searchsorted(views, np.arange(pool.reach.shape[0] + 1))
 
+    near = 1.01 * float(grid.step)
+
     def alike(view, base, result):
         failure = getattr(result, "failure", None)
-        if not isinstance(failure, Reason) or not getattr(failure.kind, "relative", False):
+        if not isinstance(failure, Reason):
             return ()
         lo, hi = indptr[view], indptr[view + 1]
+        if failure.kind is PairFailure.COLLISION:
+            row = bases[lo:hi]
+            close = np.linalg.norm(grid.xy[row] - grid.xy[base], axis=1) <= near
+            return [(view, int(b)) for b in row[close] if b != base]
+        if not getattr(failure.kind, "relative", False):
+            return ()
         k = lo + np.searchsorted(bases[lo:hi], base)
         if k >= hi or bases[k] != base or cells[k] < 0:
             return ()
