@@ -430,3 +430,31 @@ def test_alike_pairs_by_map_cell_and_by_neighbouring_base():
     assert set(alike(1, 1, failed(PairFailure.COLLISION))) == {(1, 0), (1, 2)}
     assert set(alike(1, 0, failed(PairFailure.COLLISION))) == {(1, 1)}
     assert list(alike(1, 0, Answer(ok=False))) == []  # no kind: nothing alike
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_restricted_solver_widens_when_forbidden_pairs_leave_points_uncovered(seed):
+    from optcover.joint.solver import JointSolver
+
+    rng = np.random.default_rng(seed)
+    matrix, reach = random_instance(rng, n_views=10, n_points=8, n_bases=6, density=0.3,
+                                    reach_density=0.5)  # fmt: skip
+    xy = np.column_stack([np.arange(6) * 1.0, np.zeros(6)])  # 1 m apart: no neighbours at 0.35 m
+    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
+    solver = JointSolver("ilp", "time", xy, None, 0, JointOptions(exact_pairs=0, mip_rel_gap=0.0))
+    first = solver(problem)
+    problem.verify(first.views, first.bases)
+    assert solver.method == "restricted"
+    # forbid every pair of the first answer's bases: the restriction cannot serve its points now
+    cut = reach.copy()
+    cut[:, first.bases] = False
+    if not cut.any():
+        return
+    second_problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(cut), 4.0, 20.0)
+    second = solver(second_problem, (first.views, first.bases))
+    second_problem.verify(second.views, second.bases)  # every point it can cover, covered
+    assert not set(second.bases.tolist()) & set(first.bases.tolist())
+    optimum = brute_force(matrix, cut, 4.0, 20.0)
+    assert second.lower_bound <= optimum + 1e-9 <= second.objective + 1e-9
+    if len(second_problem.coverable):
+        assert solver.widenings >= 1

@@ -237,6 +237,9 @@ def solve_joint_plan(problem) -> Plan:
         repair_checks=options.joint.repair_checks, alike=alike,
     )  # fmt: skip
     result = lazy.run()
+    result = dataclasses.replace(
+        result, solution=_bound_for_final(result, solver)
+    )  # the bound of the model the plan answers for
     timings["solve_verify"] = time.perf_counter() - t0
     before = (len(result.views), len(result.bases))
     # polish re-solves min-cost covers with the bases fixed: quick where stops dominate the cost
@@ -340,6 +343,23 @@ def _refine(problem, result: VerifiedPlan, yaws, verifier):
         inputs, reach_model(problem), check, problem.footprint, problem.roadmap,
         problem.options.robot.radius, options,
     )  # fmt: skip
+
+
+def _bound_for_final(result: VerifiedPlan, solver: JointSolver):
+    """The last solve with a lower bound that holds for the model the lazy verification ends
+    with. Its own bound holds while that model must still cover every point the solve covered;
+    when the round's failed pairs left some of them uncoverable (fewer points to cover can lower
+    the optimum), the whole-model bound is computed again for the points that remain."""
+    sol = result.solution
+    solved = np.setdiff1d(np.arange(result.problem.n_points), sol.uncoverable)
+    if np.isin(solved, result.problem.coverable).all():
+        return sol
+    bound = min(float(solver.whole_bound(result.problem)), float(sol.lower_bound))
+    log.info(
+        "%d points the last solve covered lost every verified pair: lower bound %.6g for the rest",
+        int((~np.isin(solved, result.problem.coverable)).sum()), bound,
+    )  # fmt: skip
+    return dataclasses.replace(sol, lower_bound=bound)
 
 
 def _route(problem, positions) -> dict:

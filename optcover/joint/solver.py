@@ -11,7 +11,9 @@
 
 The lower bound always holds for the whole model: ``base_cost * (fewest bases) + view_cost * (fewest
 views)``, each a proven bound of its own set cover (the base cover by HiGHS, the view cover by its LP
-relaxation), computed on the first round (forbidding pairs only raises the optimum).
+relaxation). It is computed on the first round and kept while the model still has to cover every
+point it was computed for (forbidding pairs then only raises the optimum); when forbidden pairs
+leave one of them uncoverable, it is computed again.
 """
 
 from __future__ import annotations
@@ -64,8 +66,10 @@ class JointSolver:
         self.exact_pairs, self.restricted_pairs = options.exact_pairs, options.restricted_pairs
         self._allowed = None  # (b,) bool: the restriction
         self._bound = None
+        self._bound_for = None  # the coverable points of the model the bound was computed on
         self._first_cover = None
         self.restrictions = 0
+        self.widenings = 0
         self.time_limited = 0  # solves stopped by the wall-clock safety net
 
     @property
@@ -93,8 +97,12 @@ class JointSolver:
         if self._allowed is None and problem.reach.nnz <= self.exact_pairs:
             return self._solve(problem, "ilp", warm)
         start = time.perf_counter()
-        if self._bound is None:
-            self._bound = self._whole_bound(problem)
+        # the bound holds while every point it was computed for must still be covered: fewer
+        # pairs or more points only raise the optimum; a point lost (all its pairs forbidden) can
+        # lower it, and the bound is computed again for the points that remain
+        if self._bound is None or not np.isin(self._bound_for, problem.coverable).all():
+            self._bound = self.whole_bound(problem)
+            self._bound_for = problem.coverable.copy()
         sub = self._restricted(problem, warm)
         if warm is None or not _feasible(sub, warm):
             # a quick two-stage greedy answer: HiGHS then always has an incumbent to improve
@@ -115,6 +123,7 @@ class JointSolver:
             "method": "restricted",
             "restricted_base_poses": int(self._allowed.sum()),
             "restrictions": self.restrictions,
+            "widenings": self.widenings,
             "restricted_bound": solution.lower_bound,
             "whole_bound": self._bound,
         }
@@ -124,12 +133,42 @@ class JointSolver:
         )  # fmt: skip
 
     def _restricted(self, problem: JointProblem, warm) -> JointProblem:
-        sub = self._apply(problem) if self._allowed is not None else None
-        if sub is None or not np.array_equal(sub.coverable, problem.coverable):
+        if self._allowed is None:
             self._allowed = self._restriction(problem, warm)
             self.restrictions += 1
+        sub = self._apply(problem)
+        missing = np.setdiff1d(problem.coverable, sub.coverable)
+        if len(missing):
+            # forbidden pairs (or new rows) left points the restriction cannot cover: widen it by
+            # the base poses that cover them (greedy), keeping the rest, so the previous answer
+            # stays feasible and the next solve starts from it
+            self._allowed = self._widened(problem, missing)
+            self.widenings += 1
             sub = self._apply(problem)
         return sub
+
+    def _widened(self, problem: JointProblem, missing) -> np.ndarray:
+        """The restriction plus, greedily, base poses whose views see the ``missing`` points."""
+        usable = problem.usable
+        a = problem.matrix.tocsc()[:, missing].tocsr()[usable].astype(np.int32)
+        r = problem.reach.tocsr()[usable].astype(np.int32)
+        pb = (r.T @ a).tocsr()  # (bases, missing points): some view of the base sees the point
+        pb.data[:] = 1
+        allowed = self._allowed.copy()
+        left = np.ones(len(missing), dtype=bool)
+        while left.any():
+            gain = pb @ left.astype(np.float64)
+            gain[allowed] = 0.0
+            best = int(np.argmax(gain))
+            if gain[best] <= 0:
+                raise InternalError("a coverable point has no base pose whose views see it")
+            allowed[best] = True
+            left[pb.indices[pb.indptr[best] : pb.indptr[best + 1]]] = False
+        log.info(
+            "joint model restriction widened by %d base poses for %d points it could no longer "
+            "cover", int(allowed.sum() - self._allowed.sum()), len(missing),
+        )  # fmt: skip
+        return allowed
 
     def _apply(self, problem: JointProblem) -> JointProblem:
         from ..dense import undominated
@@ -199,8 +238,9 @@ class JointSolver:
             self.time_limited += 1
         return result
 
-    def _whole_bound(self, problem: JointProblem) -> float:
-        """``base_cost * (fewest bases) + view_cost * (fewest views)``, both proven bounds."""
+    def whole_bound(self, problem: JointProblem) -> float:
+        """``base_cost * (fewest bases) + view_cost * (fewest views)``, both proven bounds, for
+        covering ``problem.coverable``."""
         from ..cover.bounds import disjoint_bound, dual_bound
         from ..cover.highs import solve_lp
         from ..cover.problem import make_problem
