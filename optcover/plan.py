@@ -71,7 +71,8 @@ says radians):
   ``dropped_reasons``; the joint pipeline's ``pairs_checked``, ``pairs_forbidden`` (failed pairs
   the model may no longer use), ``pairs_set_aside`` (pairs never checked but no longer used either:
   in the capability-map cell of a pair that failed on IK or on the robot's own links or the floor,
-  option ``joint.alike``), ``failure_reasons`` (counts by kind, the words of
+  or the same view from a neighbouring base pose at the same yaw of a pair that collided with the
+  structure; option ``joint.alike``), ``failure_reasons`` (counts by kind, the words of
   ``optcover.reasons.PairFailure``), ``stopped_after_rounds`` (null unless
   the lazy verification hit ``joint.max_rounds``), ``before_polish`` (views and bases before it).
 - ``timings_s``: seconds per stage; ``options``: the full effective configuration; ``stats``: pool

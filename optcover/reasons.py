@@ -36,7 +36,7 @@ class PairFailure(enum.Enum):
 class Uncoverable(enum.Enum):
     """Why an inspection point is left unseen.
 
-    The first four are the filters a sampled camera position meets, in that order
+    The first three are the filters a sampled camera position meets, in that order
     (:data:`SAMPLE_STAGES`); a point keeps the furthest filter any of its samples got past.
     """
 
@@ -47,6 +47,10 @@ class Uncoverable(enum.Enum):
     )
     OCCLUDED = "occluded from every camera position sampled in its view cone"
     ROBOT = "the robot reaches no camera position sampled in its view cone without collision"
+    SET_ASIDE = (
+        "every camera position that sees it failed the robot's checks or was set aside, "
+        "unchecked, as alike to one that failed"
+    )
     ALL_UNREACHABLE = "every camera position that sees it was unreachable"
     ALL_FAILED = "every camera position that sees it failed robot checks"
     REPAIR_STOPPED = "the repair loop stopped before covering it again"

@@ -408,7 +408,9 @@ def test_alike_pairs_by_map_cell_and_by_neighbouring_base():
 
     # 3 views x 4 base poses on a line 0.15 m apart; every pair reached
     reach = sparse.csr_matrix(np.ones((3, 4), dtype=bool))
-    grid = types.SimpleNamespace(xy=np.array([[0.15 * k, 0.0] for k in range(4)]), step=0.15)
+    grid = types.SimpleNamespace(
+        xy=np.array([[0.15 * k, 0.0] for k in range(4)]), step=0.15, yaw_dependent=False
+    )
     pool = types.SimpleNamespace(
         reach=reach, positions=np.zeros((3, 3)), directions=np.ones((3, 3))
     )
@@ -458,3 +460,52 @@ def test_restricted_solver_widens_when_forbidden_pairs_leave_points_uncovered(se
     assert second.lower_bound <= optimum + 1e-9 <= second.objective + 1e-9
     if len(second_problem.coverable):
         assert solver.widenings >= 1
+
+
+def test_collision_alike_keeps_to_the_same_yaw_on_a_yaw_dependent_grid():
+    import types
+
+    from optcover.joint.pipeline import alike_pairs
+
+    reach = sparse.csr_matrix(np.ones((2, 4), dtype=bool))
+    # two cells 0.15 m apart, two yaws each: poses 0, 1 at the first cell, 2, 3 at the second
+    grid = types.SimpleNamespace(
+        xy=np.array([[0.0, 0.0], [0.0, 0.0], [0.15, 0.0], [0.15, 0.0]]), step=0.15,
+        yaw=np.array([0.0, 1.0, 0.0, 1.0]), yaw_dependent=True,
+    )  # fmt: skip
+    pool = types.SimpleNamespace(
+        reach=reach, positions=np.zeros((2, 3)), directions=np.ones((2, 3))
+    )
+    capmap = types.SimpleNamespace(cell_index=lambda xy, yaw, p, d: np.arange(8, dtype=np.int64))
+    alike = alike_pairs(capmap, pool, grid, grid.yaw)
+    collided = Answer(ok=False, failure=Reason(PairFailure.COLLISION, "x"))
+    assert set(alike(1, 0, collided)) == {(1, 2)}  # not the other yaw of its own cell, nor (1, 3)
+
+
+@pytest.mark.parametrize("repair_checks, max_rounds", [(0, 1), (20, 1), (20, 100)])
+def test_the_plans_bound_holds_for_what_it_covers_even_when_verification_stops(
+    repair_checks, max_rounds
+):
+    from optcover.joint.pipeline import _bound_for_final, _claim
+    from optcover.joint.solver import JointSolver
+
+    # view 1 is reached from bases 0 and 1; (1, 0) fails. Stopped after one round, the plan
+    # leaves view 1 out: it covers point 0 alone, which costs 24 (one base, one view), below the
+    # first solve's bound of 28 for both points; the bound it claims must be for what it covers
+    problem = JointProblem(
+        sparse.csr_matrix(np.eye(2, dtype=bool)),
+        sparse.csr_matrix(np.array([[1, 0], [1, 1]], dtype=bool)), 4.0, 20.0,
+    )  # fmt: skip
+    checker = ScriptedChecker(bad={(1, 0)})
+    solver = JointSolver("ilp", "time", np.array([[0.0, 0.0], [1.0, 0.0]]), None, 0, EXACT)
+    plan = LazyVerification(
+        problem, checker, solver, max_rounds=max_rounds, repair_checks=repair_checks
+    ).run()
+    solution = _bound_for_final(plan, solver)
+    value = plan.problem.objective(plan.views, plan.bases)
+    claim = _claim(value, solution.lower_bound, solution.status)  # no InternalError
+    covered = plan.problem.matrix.tocsr()[plan.views].indices
+    # the least cost of covering those points without the failed pair
+    optimum = brute_force(np.eye(2, dtype=bool)[:, np.unique(covered)],
+                          np.array([[1, 0], [0, 1]], dtype=bool), 4.0, 20.0)  # fmt: skip
+    assert claim["lower_bound"] <= optimum + 1e-9 <= value + 1e-9

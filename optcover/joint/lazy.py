@@ -47,6 +47,8 @@ class VerifiedPlan:
         Pairs forbidden after failing.
     n_set_aside : int
         Pairs never checked but forbidden too, as alike to one that failed (``alike``).
+    set_aside : frozenset
+        Those pairs, ``(view, base)``.
     n_checks : int
         Pairs checked (each at most once).
     failures : dict
@@ -65,6 +67,7 @@ class VerifiedPlan:
     n_forbidden: int
     n_checks: int
     n_set_aside: int = 0
+    set_aside: frozenset = frozenset()
     failures: dict = field(default_factory=dict)
     stopped: bool = False
 
@@ -322,6 +325,7 @@ class LazyVerification:
             n_forbidden=len(self.forbidden - self.set_aside),
             n_checks=len(self.results),
             n_set_aside=len(self.set_aside),
+            set_aside=frozenset(self.set_aside),
             failures=dict(failures.most_common()),
             stopped=stopped,
         )

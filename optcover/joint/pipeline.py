@@ -125,8 +125,8 @@ def alike_pairs(capmap, pool, grid: BaseGrid, yaws):
     - A failure relative to the base (:attr:`optcover.reasons.PairFailure.relative`: IK, the
       robot's own links, the floor): the pool's pairs in the same capability-map cell.
     - A collision with the structure (it depends on where the pair stands): the same view from
-      the base poses within one grid step of the failed one (the arm takes nearly the same
-      configuration there).
+      the base poses within one grid step of the failed one, at the same yaw (the arm takes
+      nearly the same configuration there).
 
     Parameters
     ----------
@@ -160,6 +160,8 @@ def alike_pairs(capmap, pool, grid: BaseGrid, yaws):
         if failure.kind is PairFailure.COLLISION:
             row = bases[lo:hi]
             close = np.linalg.norm(grid.xy[row] - grid.xy[base], axis=1) <= near
+            if grid.yaw_dependent:  # another yaw of a yaw-dependent robot turns the arm elsewhere
+                close &= grid.yaw[row] == grid.yaw[base]
             return [(view, int(b)) for b in row[close] if b != base]
         if not getattr(failure.kind, "relative", False):
             return ()
@@ -346,18 +348,29 @@ def _refine(problem, result: VerifiedPlan, yaws, verifier):
 
 
 def _bound_for_final(result: VerifiedPlan, solver: JointSolver):
-    """The last solve with a lower bound that holds for the model the lazy verification ends
-    with. Its own bound holds while that model must still cover every point the solve covered;
-    when the round's failed pairs left some of them uncoverable (fewer points to cover can lower
-    the optimum), the whole-model bound is computed again for the points that remain."""
+    """The last solve with a lower bound on the cost of covering what the plan covers, in the
+    model the lazy verification ends with.
+
+    The solve's own bound holds while the plan covers every point the solve had to cover (fewer
+    pairs and more points only raise the optimum). When some are left out (their pairs failed in
+    the last round, or the loop stopped at ``max_rounds`` with views unserved), fewer points to
+    cover can cost less: the whole-model bound is computed again for the points the plan covers.
+    """
+    from .rows import with_rows
+
     sol = result.solution
     solved = np.setdiff1d(np.arange(result.problem.n_points), sol.uncoverable)
-    if np.isin(solved, result.problem.coverable).all():
+    covered = np.zeros(result.problem.n_points, dtype=bool)
+    if len(result.views):
+        covered[result.problem.matrix.tocsr()[result.views].indices] = True
+    lost = ~covered[solved]
+    if not lost.any():
         return sol
-    bound = min(float(solver.whole_bound(result.problem)), float(sol.lower_bound))
+    target = with_rows(result.problem, np.flatnonzero(covered))
+    bound = min(float(solver.whole_bound(target)), float(sol.lower_bound))
     log.info(
-        "%d points the last solve covered lost every verified pair: lower bound %.6g for the rest",
-        int((~np.isin(solved, result.problem.coverable)).sum()), bound,
+        "the plan leaves out %d points the last solve covered: lower bound %.6g for those it "
+        "covers", int(lost.sum()), bound,
     )  # fmt: skip
     return dataclasses.replace(sol, lower_bound=bound)
 
@@ -450,7 +463,8 @@ def _assemble(
             "pairs_forbidden": result.n_forbidden,
             "pairs_set_aside": result.n_set_aside,
             "failure_reasons": {
-                getattr(kind, "value", str(kind)): n for kind, n in result.failures.items()
+                getattr(kind, "value", "unknown" if kind is None else str(kind)): n
+                for kind, n in result.failures.items()
             },
             "stopped_after_rounds": result.rounds if result.stopped else None,
             "before_polish": {"views": before[0], "bases": before[1]},
@@ -560,12 +574,17 @@ def _reasons(pool, result: VerifiedPlan):
 
     pool_reason = dict(zip(pool.uncoverable.tolist(), pool.reasons))
     coverable = set(result.problem.coverable.tolist())
+    # points some of whose views lost a pair unchecked (set aside as alike to a failed one)
+    aside = np.zeros(pool.matrix.shape[1], dtype=bool)
+    if result.set_aside:
+        views = np.unique(np.fromiter((v for v, _ in result.set_aside), dtype=np.int64))
+        aside[pool.matrix.tocsr()[views].indices] = True
 
     def reason(i: int) -> Uncoverable:
         if i in pool_reason:
             return pool_reason[i]
         if i not in coverable:
-            return Uncoverable.ROBOT
+            return Uncoverable.SET_ASIDE if aside[i] else Uncoverable.ROBOT
         return Uncoverable.LAZY_STOPPED
 
     return reason
