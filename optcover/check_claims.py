@@ -124,14 +124,18 @@ def _check_route(t: _Tally, route: dict, bases: list) -> float | None:
         t.check(False, "route: legs and order must be lists")
         return None
     try:
-        positions = np.array([b["position"] for b in bases], dtype=float).reshape(-1, 2)
+        positions = np.array([b["position"] for b in bases], dtype=float)
     except (KeyError, TypeError, ValueError):
+        positions = None
+    if positions is None or positions.shape != (len(bases), 2):
         t.check(False, "bases: every base needs a position [x, y]")
         return None
-    t.check(
-        sorted(order) == list(range(len(bases))),
+    integers = all(isinstance(k, int) and not isinstance(k, bool) for k in order)
+    if not t.check(
+        integers and sorted(order) == list(range(len(bases))),
         f"route.order {order} is not a permutation of the {len(bases)} bases",
-    )
+    ):
+        return None
     total = 0.0
     for k, leg in enumerate(legs):
         try:

@@ -50,7 +50,9 @@ says radians):
   (``stop_s``, ``view_s``, ``drive_speed``), ``route`` (how the route enters: a second pass, not in
   the model's objective), ``model_view_cost`` and ``model_base_cost`` (the joint model's costs),
   ``value`` (the model's objective of the plan's views and bases, recomputed), ``solve_objective``
-  (the last solve's, before repair and polish), ``lower_bound`` (proven), ``gap`` (``(value -
+  (the last solve's, before repair and polish), ``time_limited_solves`` (solves the wall-clock
+  ``time_limit`` stopped: above 0, the plan depends on the machine), ``lower_bound`` (proven, for
+  covering the points the plan covers), ``gap`` (``(value -
   lower_bound) / value``: of the plan's own value), ``status`` (``OPTIMAL`` when ``value`` meets
   the bound, else ``FEASIBLE``, or ``TIME_LIMIT`` when the last solve stopped on its time limit;
   ``cover`` repeats ``value`` as its ``objective`` with the same status, bound and gap), and the bound's scope: ``scope`` ("candidate pool"),

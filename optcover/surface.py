@@ -293,6 +293,8 @@ def load_surface(
                 f"points (at most {MAX_POINTS} allowed): pass a larger max_edge, or check the "
                 "mesh's units (--scale)"
             )
+    _check_positive("point_spacing", point_spacing, numbers.Real)
+    _check_positive("max_points", max_points, numbers.Integral)
     points, normals, areas, face_index = inspection_points(clean, max_edge=max_edge)
     spacing = point_spacing
     if spacing is None and max_points is not None and len(points) > max_points:
@@ -322,6 +324,16 @@ def load_surface(
         below_floor=below_report,
         point_spacing=None if spacing is None else float(spacing),
     )
+
+
+def _check_positive(name: str, value, kind) -> None:
+    """``value`` is None or a positive finite number of ``kind``, else :class:`MeshError`."""
+    if value is None:
+        return
+    if isinstance(value, (bool, str)) or not isinstance(value, kind) or not np.isfinite(value):
+        raise MeshError(f"{name} must be a positive number, got {value!r}")
+    if value <= 0:
+        raise MeshError(f"{name} must be a positive number, got {value!r}")
 
 
 def inside_closed_bodies(bodies, positions) -> np.ndarray:

@@ -80,3 +80,11 @@ def test_a_route_with_no_finite_path_is_infinite_not_a_failure():
     assert check_claims(plan).ok
     plan["mission"].update(drive_s=10.0)
     assert not check_claims(plan).ok
+
+
+@pytest.mark.parametrize("order", [[0, "a"], [0, True], [0, 1, 2]])
+def test_a_malformed_route_order_fails_without_a_traceback(order):
+    plan = copy.deepcopy(_plan())
+    plan["route"]["order"] = order
+    result = check_claims(plan)
+    assert not result.ok and any("not a permutation" in f for f in result.examples)

@@ -398,7 +398,9 @@ def test_lazy_verification_sets_aside_pairs_alike_to_a_failed_one():
     # view 1 is only served by bases 0 (failed) and 1 (set aside): the plan leaves it out, and
     # says so through the model it answers with
     assert 1 not in plan.assignment and 1 not in plan.problem.coverable
-    assert plan.n_set_aside >= 1 and plan.n_forbidden == len(lazy.forbidden - lazy.set_aside)
+    # (1, 0) and (1, 1) were set aside; only checked failures count as forbidden
+    assert plan.n_set_aside == 2 and plan.set_aside == {(1, 0), (1, 1)}
+    assert plan.n_forbidden == sum(1 for p in checker.calls if p in checker.bad)
 
 
 def test_alike_pairs_by_map_cell_and_by_neighbouring_base():
@@ -450,8 +452,7 @@ def test_restricted_solver_widens_when_forbidden_pairs_leave_points_uncovered(se
     # forbid every pair of the first answer's bases: the restriction cannot serve its points now
     cut = reach.copy()
     cut[:, first.bases] = False
-    if not cut.any():
-        return
+    assert cut.any()  # these seeds leave pairs to plan with
     second_problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(cut), 4.0, 20.0)
     second = solver(second_problem, (first.views, first.bases))
     second_problem.verify(second.views, second.bases)  # every point it can cover, covered
@@ -509,3 +510,34 @@ def test_the_plans_bound_holds_for_what_it_covers_even_when_verification_stops(
     optimum = brute_force(np.eye(2, dtype=bool)[:, np.unique(covered)],
                           np.array([[1, 0], [0, 1]], dtype=bool), 4.0, 20.0)  # fmt: skip
     assert claim["lower_bound"] <= optimum + 1e-9 <= value + 1e-9
+
+
+def _large_instance():
+    rng = np.random.default_rng(3)
+    matrix, reach = random_instance(rng, n_views=3000, n_points=400, n_bases=300, density=0.01,
+                                    reach_density=0.02)  # fmt: skip
+    return JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
+
+
+def test_a_solve_stopped_by_the_clock_is_counted_and_warned_about(caplog):
+    from optcover.joint.solver import JointSolver
+
+    problem = _large_instance()
+    solver = JointSolver("ilp", "time", np.zeros((300, 2)), 1e-3, 0, JointOptions())
+    with caplog.at_level("WARNING", logger="optcover.joint.solver"):
+        solution = solver(problem)
+    problem.verify(solution.views, solution.bases)
+    assert solution.status == "TIME_LIMIT" and solver.time_limited == 1
+    assert "depends on this machine" in caplog.text
+
+
+def test_the_joint_mip_node_limit_is_a_work_limit_not_a_clock():
+    problem = _large_instance()
+    options = JointOptions(mip_max_nodes=0)
+    first = solve_joint(problem, "ilp", options=options)
+    again = solve_joint(problem, "ilp", options=options)
+    problem.verify(first.views, first.bases)
+    assert first.status in ("FEASIBLE", "OPTIMAL")  # never TIME_LIMIT: no clock involved
+    assert first.info["highs_nodes"] <= 1
+    assert np.array_equal(first.views, again.views) and np.array_equal(first.bases, again.bases)
+    assert first.lower_bound == again.lower_bound

@@ -240,3 +240,12 @@ def test_many_faces_switch_to_patch_points_automatically():
     assert small.point_spacing is None and small.n_points == n_faces
     assert large.point_spacing == pytest.approx(np.sqrt(6.0 / 200))
     assert 200 <= large.n_points < 2 * 200 < n_faces
+
+
+@pytest.mark.parametrize(
+    "key, value", [("point_spacing", 0), ("point_spacing", -0.5), ("point_spacing", float("nan")),
+                   ("point_spacing", "x"), ("max_points", 0), ("max_points", 2.5)],
+)  # fmt: skip
+def test_bad_point_spacing_or_max_points_is_refused(key, value):
+    with pytest.raises(MeshError, match=key):
+        load_surface(mesh=_fine_box(), **{key: value})

@@ -26,7 +26,7 @@ from ..errors import InternalError
 from ..plan import Base, Plan, Viewpoint
 from .lazy import LazyVerification, VerifiedPlan
 from .polish import polish
-from .problem import JointProblem, costs_for, solve_joint
+from .problem import JointProblem, costs_for
 from .rows import RowGeneration
 from .solver import JointSolver
 
@@ -255,10 +255,7 @@ def solve_joint_plan(problem) -> Plan:
     ):
         t0 = time.perf_counter()
 
-        def exact_all_rows(p, warm):
-            return solve_joint(p, "ilp", options.time_limit, options.seed, warm, options.joint)
-
-        exact = solve.fork(exact_all_rows)
+        exact = solve.fork(solver.exact)
         polished = polish(
             result, check, exact, options.joint.polish_rounds, order=nearest, alike=alike,
             max_drops=options.joint.polish_drops,
@@ -281,7 +278,9 @@ def solve_joint_plan(problem) -> Plan:
     route = _route(problem, positions)
     timings["route"] = time.perf_counter() - t0
     timings["total"] = sum(v for k, v in timings.items() if k not in ("total", "verify"))
-    return _assemble(problem, result, yaws, route, timings, verifier, before, refined)
+    return _assemble(
+        problem, result, yaws, route, timings, verifier, before, refined, solver.time_limited
+    )
 
 
 def reach_model(problem):
@@ -382,7 +381,15 @@ def _route(problem, positions) -> dict:
 
 
 def _assemble(
-    problem, result: VerifiedPlan, yaws, route, timings, verifier, before, refined=None
+    problem,
+    result: VerifiedPlan,
+    yaws,
+    route,
+    timings,
+    verifier,
+    before,
+    refined=None,
+    time_limited: int = 0,
 ) -> Plan:
     from ..assembly import coverage_record, mesh_record, points_record
     from ..bases import route as routing
@@ -495,6 +502,7 @@ def _assemble(
         "model_base_cost": float(result.problem.base_cost),
         "value": value,
         "solve_objective": float(sol.objective),
+        "time_limited_solves": int(time_limited),
         **claim,
         **scope,
     }

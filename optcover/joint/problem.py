@@ -335,7 +335,11 @@ def _solve_two_stage(problem: JointProblem, strategy, time_limit, seed, options)
     """The fewest views by ``strategy``, then the fewest bases serving them by ``strategy``."""
     from .. import cover
 
-    extra = {"mip_max_nodes": options.mip_max_nodes} if strategy == "ilp" else {}
+    extra = (
+        {"mip_max_nodes": options.mip_max_nodes, "mip_rel_gap": options.mip_rel_gap}
+        if strategy == "ilp"
+        else {}
+    )
     usable = problem.usable
     matrix = problem.matrix.tocsr()[usable]
     first = cover.solve(matrix, strategy=strategy, time_limit=time_limit, seed=seed, **extra)

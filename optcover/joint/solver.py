@@ -83,13 +83,21 @@ class JointSolver:
             problem, strategy, self.time_limit, self.seed, warm, self.options, two_stage
         )
         if solution.status == TIME_LIMIT:
-            self.time_limited += 1
-            log.warning(
-                "a joint solve stopped on its wall-clock time limit (%g s): the plan depends on "
-                "this machine's speed and load; raise time_limit for a plan the options alone "
-                "decide (joint.mip_max_nodes is the work limit)", self.time_limit,
-            )  # fmt: skip
+            self._stopped_on_time("a joint solve")
         return solution
+
+    def exact(self, problem: JointProblem, warm=None) -> JointSolution:
+        """The exact joint MIP of ``problem`` (the polish's small fixed-base models), counted
+        and warned about like every solve when the safety net stops it."""
+        return self._solve(problem, "ilp", warm)
+
+    def _stopped_on_time(self, what: str) -> None:
+        self.time_limited += 1
+        log.warning(
+            "%s stopped on its wall-clock time limit (%g s): the plan depends on this machine's "
+            "speed and load; raise time_limit for a plan the options alone decide "
+            "(joint.mip_max_nodes is the work limit)", what, self.time_limit,
+        )  # fmt: skip
 
     def __call__(self, problem: JointProblem, warm=None) -> JointSolution:
         if self.objective == "views" or self.strategy != "ilp":
@@ -232,10 +240,10 @@ class JointSolver:
 
         result = cover.solve(
             point_bases, strategy="ilp", time_limit=self.time_limit, seed=self.seed,
-            mip_max_nodes=self.options.mip_max_nodes,
+            mip_max_nodes=self.options.mip_max_nodes, mip_rel_gap=self.options.mip_rel_gap,
         )  # fmt: skip
         if result.status == TIME_LIMIT:
-            self.time_limited += 1
+            self._stopped_on_time("the base cover")
         return result
 
     def whole_bound(self, problem: JointProblem) -> float:
@@ -253,6 +261,8 @@ class JointSolver:
         view_bound = disjoint_bound(views)  # cheap; the LP's is better where it is affordable
         if views.csr.nnz <= self.options.lp_bound_nnz:  # a huge pool's LP takes minutes (IPM)
             lp = solve_lp(views, time_limit=self.time_limit)
+            if lp.time_limited:
+                self._stopped_on_time("the views' LP bound")
             if lp.duals is not None:
                 view_bound = max(view_bound, dual_bound(views, lp.duals))
         view_bound = views.round_bound(view_bound)
