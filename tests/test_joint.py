@@ -541,3 +541,21 @@ def test_the_joint_mip_node_limit_is_a_work_limit_not_a_clock():
     assert first.info["highs_nodes"] <= 1
     assert np.array_equal(first.views, again.views) and np.array_equal(first.bases, again.bases)
     assert first.lower_bound == again.lower_bound
+
+
+def test_pair_limit_corridor_refuses_an_arm_through_the_structure():
+    import trimesh
+
+    from optcover.config import PlannerOptions, PoolOptions
+    from optcover.joint.pipeline import pair_limit
+    from optcover.visibility import RayCaster
+
+    wall = trimesh.creation.box(extents=[0.1, 2.0, 2.0])
+    wall.apply_translation([1.0, 0.0, 1.0])
+    caster = RayCaster(wall)
+    base_xy = np.zeros((2, 2))
+    h = PlannerOptions().robot.arm_base_height
+    cameras = np.array([[2.0, 0.0, h], [0.5, 0.0, h]])  # behind the wall; on this side
+    assert pair_limit(PlannerOptions(), caster) is None  # off by default, no arm_reach
+    limit = pair_limit(PlannerOptions(pool=PoolOptions(corridor=True)), caster)
+    assert limit(base_xy, cameras).tolist() == [False, True]

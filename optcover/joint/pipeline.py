@@ -289,10 +289,14 @@ def reach_model(problem):
 
     The capability map is asked as :func:`optcover.dense.reach_matrix` asks it: at the base pose's
     yaw where the map depends on it, else at yaw 0 (the plan's yaw then only turns the base towards
-    the work); and the user's ``arm_reach`` limit, if set, applies too.
+    the work); and the pool's other limits on a pair (:func:`pair_limit`: the user's ``arm_reach``,
+    the shoulder-camera corridor) apply too.
     """
+    from ..visibility import RayCaster
+
     capmap, dependent = problem.capmap, problem.grid.yaw_dependent
-    limit = arm_reach_limit(problem.options.robot)
+    caster = RayCaster(problem.surface.mesh) if problem.options.pool.corridor else None
+    limit = pair_limit(problem.options, caster)
 
     def reach(base_xy, base_yaw, positions, directions):
         yaw = np.asarray(base_yaw, dtype=float) if dependent else np.zeros(len(base_xy))
