@@ -205,14 +205,15 @@ def lower_bound(
     * ``"lp"``: the LP relaxation (within ``time_limit``; an interrupted LP still gives a
       valid, weaker bound);
     * ``"auto"``: ``"lp"`` capped at :data:`AUTO_TIME` seconds if the matrix has at most
-      :data:`AUTO_LP_MAX_NNZ` nonzeros, else ``"lagrangian"`` capped at :data:`AUTO_TIME`.
+      :data:`AUTO_LP_MAX_NNZ` nonzeros, else ``"lagrangian"`` at its fixed iteration count.
 
     The combinatorial bound is always computed too and the larger one kept. ``upper`` (the cost
     of a known cover) guides the Lagrangian steps. For integral costs the bound is rounded up.
     """
     if problem.n_points == 0:
         return 0.0, "empty"
-    if kind == "auto":
+    auto = kind == "auto"
+    if auto:
         kind = "lp" if problem.csr.nnz <= AUTO_LP_MAX_NNZ else "lagrangian"
         time_limit = AUTO_TIME if time_limit is None else min(time_limit, AUTO_TIME)
     best, used = disjoint_bound(problem), "disjoint"
@@ -225,7 +226,10 @@ def lower_bound(
         elif bound >= best:
             best, used = bound, "lp (time limit)" if lp.time_limited else "lp"
     elif kind == "lagrangian":
-        bound = lagrangian_bound(problem, upper=upper, time_budget=time_limit)
+        # the automatic choice runs its fixed iteration count (the same bound on any machine);
+        # asked for by name, it also honours the caller's time limit
+        budget = None if auto else time_limit
+        bound = lagrangian_bound(problem, upper=upper, time_budget=budget)
         if bound >= best:
             best, used = bound, "lagrangian"
     return problem.round_bound(best), used

@@ -87,8 +87,8 @@ def solve_lp_rounding(problem: CoverProblem, options: LpOptions, time_limit, rng
     else:
         logger.warning("LP relaxation gave no duals (status %r)", lp.model_status)
     if lp.duals is None or lp.time_limited:
-        # An interrupted LP: the subgradient bound may be stronger (1 s at most).
-        lagrangian = lagrangian_bound(problem, time_budget=1.0)
+        # An interrupted LP: the subgradient bound may be stronger (its fixed iteration count).
+        lagrangian = lagrangian_bound(problem)
         if lagrangian > bound:
             bound, details["bound"] = lagrangian, "lagrangian"
     bound = problem.round_bound(bound)
