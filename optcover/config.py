@@ -585,7 +585,7 @@ class PlannerOptions:
     seed: int = option(0, Integer(0))
     max_edge: float | None = option(None, Number(low=0, low_open=True, optional=True))
     point_spacing: float | None = option(None, Number(low=0, low_open=True, optional=True))
-    max_points: int | None = option(20_000, Integer(1, optional=True))
+    max_points: int | None = option(10_000, Integer(1, optional=True))
     clearance: float = option(0.05, Number(low=0))
     roadmap_samples: int = option(3000, Integer(1, MAX_COUNT))
     roadmap_neighbors: int = option(10, Integer(1, 1_000))
