@@ -124,10 +124,12 @@ def _check_route(t: _Tally, route: dict, bases: list) -> float | None:
         t.check(False, "route: legs and order must be lists")
         return None
     try:
-        positions = np.array([b["position"] for b in bases], dtype=float)
+        positions = np.array([b["position"] for b in bases], dtype=float).reshape(-1, 2)
+        if len(positions) != len(bases):
+            positions = None
     except (KeyError, TypeError, ValueError):
         positions = None
-    if positions is None or positions.shape != (len(bases), 2):
+    if positions is None:
         t.check(False, "bases: every base needs a position [x, y]")
         return None
     integers = all(isinstance(k, int) and not isinstance(k, bool) for k in order)

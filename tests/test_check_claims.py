@@ -88,3 +88,14 @@ def test_a_malformed_route_order_fails_without_a_traceback(order):
     plan["route"]["order"] = order
     result = check_claims(plan)
     assert not result.ok and any("not a permutation" in f for f in result.examples)
+
+
+def test_a_plan_without_bases_has_an_empty_route():
+    plan = copy.deepcopy(_plan())
+    plan.update(viewpoints=[], bases=[])
+    plan["route"] = {"order": [], "length_m": 0.0, "legs": [], "complete": True}
+    plan["objective"].update(value=0.0, lower_bound=0.0, gap=0.0, status="OPTIMAL")
+    plan["cover"].update(objective=0.0, lower_bound=0.0, gap=0.0, status="OPTIMAL")
+    plan["mission"] = {"stops_s": 0.0, "views_s": 0.0, "drive_s": 0.0, "time_s": 0.0}
+    result = check_claims(plan)
+    assert result.ok, result.examples
