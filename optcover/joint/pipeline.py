@@ -367,13 +367,17 @@ def _bound_for_final(result: VerifiedPlan, solver: JointSolver):
     if len(result.views):
         covered[result.problem.matrix.tocsr()[result.views].indices] = True
     lost = ~covered[solved]
-    if not lost.any():
+    stale = bool(sol.info.get("whole_bound_stale", False))
+    if not lost.any() and not stale:
         return sol
     target = with_rows(result.problem, np.flatnonzero(covered))
-    bound = min(float(solver.whole_bound(target)), float(sol.lower_bound))
+    bound = float(solver.whole_bound(target))
+    if not stale:  # the solve's own bound held for a superset of points: the better of the two
+        bound = min(bound, float(sol.lower_bound))
     log.info(
-        "the plan leaves out %d points the last solve covered: lower bound %.6g for those it "
-        "covers", int(lost.sum()), bound,
+        "lower bound %.6g for the %d points the plan covers (%d the last solve covered left out; "
+        "the solve's bound %s)", bound, int(covered.sum()), int(lost.sum()),
+        "stale" if stale else "kept as a cap",
     )  # fmt: skip
     return dataclasses.replace(sol, lower_bound=bound)
 

@@ -11,9 +11,10 @@
 
 The lower bound always holds for the whole model: ``base_cost * (fewest bases) + view_cost * (fewest
 views)``, each a proven bound of its own set cover (the base cover by HiGHS, the view cover by its LP
-relaxation). It is computed on the first round and kept while the model still has to cover every
-point it was computed for (forbidding pairs then only raises the optimum); when forbidden pairs
-leave one of them uncoverable, it is computed again.
+relaxation). It is computed on the first round and holds while the model still has to cover every
+point it was computed for (forbidding pairs then only raises the optimum); once forbidden pairs
+leave one of them uncoverable, an answer claims no bound (``info["whole_bound_stale"]``) and the
+planner computes one for the points its final answer covers.
 """
 
 from __future__ import annotations
@@ -106,19 +107,22 @@ class JointSolver:
             return self._solve(problem, "ilp", warm)
         start = time.perf_counter()
         # the bound holds while every point it was computed for must still be covered: fewer
-        # pairs or more points only raise the optimum; a point lost (all its pairs forbidden) can
-        # lower it, and the bound is computed again for the points that remain
-        if self._bound is None or not np.isin(self._bound_for, problem.coverable).all():
+        # pairs or more points only raise the optimum. Once a point is lost (all its pairs
+        # forbidden) it is stale: this answer then claims no bound (0), and the planner computes
+        # one for its final answer (computing it again every round cost 7 s a round on the bunny)
+        if self._bound is None:
             self._bound = self.whole_bound(problem)
             self._bound_for = problem.coverable.copy()
+        stale = not np.isin(self._bound_for, problem.coverable).all()
         sub = self._restricted(problem, warm)
-        if warm is None or not _feasible(sub, warm):
-            # a quick two-stage greedy answer: HiGHS then always has an incumbent to improve
+        if warm is None:
+            # a quick two-stage greedy answer: HiGHS then always has an incumbent to improve (a
+            # previous answer is completed greedily into one by the MIP's own feasible start)
             greedy = solve_joint(sub, "greedy", self.time_limit, self.seed)
             warm = (greedy.views, greedy.bases)
         solution = self._solve(sub, "ilp", warm)
         problem.verify(solution.views, solution.bases)
-        bound = min(self._bound, solution.objective)
+        bound = 0.0 if stale else min(self._bound, solution.objective)
         if bound > solution.objective + 1e-9:
             raise InternalError(f"joint bound {bound} exceeds the objective {solution.objective}")
         status = (
@@ -134,6 +138,7 @@ class JointSolver:
             "widenings": self.widenings,
             "restricted_bound": solution.lower_bound,
             "whole_bound": self._bound,
+            "whole_bound_stale": bool(stale),
         }
         return dataclasses.replace(
             solution, lower_bound=float(bound), status=status, info=info,
@@ -272,12 +277,3 @@ class JointSolver:
             bases.lower_bound, view_bound, bound,
         )  # fmt: skip
         return float(bound) if math.isfinite(bound) else 0.0
-
-
-def _feasible(problem: JointProblem, warm) -> bool:
-    """Whether ``warm`` = (views, bases) is an answer of ``problem``."""
-    try:
-        problem.verify(np.asarray(warm[0], dtype=int), np.asarray(warm[1], dtype=int))
-    except InternalError:
-        return False
-    return True
