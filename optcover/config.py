@@ -442,7 +442,8 @@ class JointOptions:
     polish : bool
         With ``ilp`` and the ``time`` or ``bases`` objective: fix the verified bases (and each one
         left out in turn) and choose the fewest views again, exactly, keeping what lowers the
-        objective (:mod:`optcover.joint.polish`).
+        objective (:mod:`optcover.joint.polish`). Not on a model solved by row generation (more
+        than ``row_points`` coverable points), where it would be neither exact nor cheap.
     exact_pairs : int
         Base-view pairs up to which the whole joint MIP is solved (beyond: restricted).
     restricted_pairs : int

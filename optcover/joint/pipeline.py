@@ -244,20 +244,20 @@ def solve_joint_plan(problem) -> Plan:
     )  # the bound of the model the plan answers for
     timings["solve_verify"] = time.perf_counter() - t0
     before = (len(result.views), len(result.bases))
-    # polish re-solves min-cost covers with the bases fixed: quick where stops dominate the cost
-    # (time, bases); for the views order it is the hard set cover itself (measured: 410 s on the
-    # bundled tank), so it is not run there
+    # polish re-solves min-cost covers with the bases fixed, exactly: quick where stops dominate
+    # the cost (time, bases); for the views order it is the hard set cover itself (measured: 410 s
+    # on the bundled tank), and on a model with row generation it is neither exact nor cheap
+    # (the bunny: 32-77 s for under 2 % of its objective), so it is not run there
     if (
         options.strategy == "ilp"
         and options.objective != "views"
         and options.joint.polish
+        and solve.active is None
         and len(result.bases)
     ):
         t0 = time.perf_counter()
-
-        exact = solve.fork(solver.exact)
         polished = polish(
-            result, check, exact, options.joint.polish_rounds, order=nearest, alike=alike,
+            result, check, solver.exact, options.joint.polish_rounds, order=nearest, alike=alike,
             max_drops=options.joint.polish_drops,
         )  # fmt: skip
         # the main solve's bound and record stay; the plan uses the polished assignment

@@ -87,26 +87,18 @@ class RowGeneration:
         The model's points (metres) and unit normals.
     options : optcover.config.JointOptions
         ``row_points``, ``row_cell`` and ``row_rounds``.
-    active : (k,) int, optional
-        Active rows to start from (default: the representatives, chosen on the first call).
     """
 
-    def __init__(self, inner: Callable, points, normals, options, active=None):
+    def __init__(self, inner: Callable, points, normals, options):
         self.inner = inner
         self.points = np.asarray(points, dtype=float)
         self.normals = np.asarray(normals, dtype=float)
-        self.options = options
         self.row_points, self.row_rounds = int(options.row_points), int(options.row_rounds)
         self.cell = float(options.row_cell)
-        # the active rows, kept between calls
-        self.active = None if active is None else np.array(active, dtype=int)
+        # the active rows, kept between calls (None: every row, or no call yet)
+        self.active: np.ndarray | None = None
         self.solves = 0
         self.rows_added = 0
-
-    def fork(self, inner: Callable) -> RowGeneration:
-        """The same loop around another inner solver, starting from this one's active rows (the
-        polish solves models with the same points)."""
-        return RowGeneration(inner, self.points, self.normals, self.options, self.active)
 
     def __call__(self, problem: JointProblem, warm=None) -> JointSolution:
         coverable = problem.coverable
