@@ -115,9 +115,10 @@ class JointSolver:
             self._bound_for = problem.coverable.copy()
         stale = not np.isin(self._bound_for, problem.coverable).all()
         sub = self._restricted(problem, warm)
-        if warm is None:
-            # a quick two-stage greedy answer: HiGHS then always has an incumbent to improve (a
-            # previous answer is completed greedily into one by the MIP's own feasible start)
+        if warm is None or not _feasible(sub, warm):
+            # a fresh two-stage greedy answer: HiGHS then starts from an incumbent. Measured on
+            # the bunny, it prunes far better than the previous answer completed greedily (the
+            # restricted MIPs closed in 5 s from it, against a 10 % gap at the node limit)
             greedy = solve_joint(sub, "greedy", self.time_limit, self.seed)
             warm = (greedy.views, greedy.bases)
         solution = self._solve(sub, "ilp", warm)
@@ -277,3 +278,12 @@ class JointSolver:
             bases.lower_bound, view_bound, bound,
         )  # fmt: skip
         return float(bound) if math.isfinite(bound) else 0.0
+
+
+def _feasible(problem: JointProblem, warm) -> bool:
+    """Whether ``warm`` = (views, bases) is an answer of ``problem``."""
+    try:
+        problem.verify(np.asarray(warm[0], dtype=int), np.asarray(warm[1], dtype=int))
+    except InternalError:
+        return False
+    return True
