@@ -11,9 +11,11 @@ covers the others:
    patch that the fewest views see (the hardest to cover).
 2. The inner solver solves the model with only the active rows. Its lower bound holds for the whole
    model: dropping rows can only lower the optimum.
-3. Coverable points the answer leaves unseen join the active rows and the model is solved again,
+3. Coverable points the answer leaves unseen join the active rows, and the model is solved again,
    warm started, at most ``row_rounds`` times. Then what is still unseen is covered greedily
-   (:func:`~optcover.joint.problem.greedy_completion`: views the chosen bases serve first).
+   (:func:`~optcover.joint.problem.greedy_completion`: views the chosen bases serve first); those
+   points stay active rows, so the next call (the lazy verification's next round) solves for
+   them.
 
 The answer covers every coverable point of the whole model and is re-checked on it; its objective
 is recomputed there. The loop is one object (:class:`RowGeneration`) that owns its state: the active
@@ -47,7 +49,7 @@ def representatives(points, normals, candidates, matrix, cell: float) -> np.ndar
     candidates : (c,) int
         The points to choose among (the coverable ones).
     matrix : (n_views, n) sparse bool
-        Visibility.
+        Visibility (of the views that count: those some base serves).
     cell : float, metres
         Side of the patches' cells.
 
@@ -106,9 +108,8 @@ class RowGeneration:
             return self.inner(problem, warm)
         start = time.perf_counter()
         if self.active is None:
-            self.active = representatives(
-                self.points, self.normals, coverable, problem.matrix, self.cell
-            )
+            usable = problem.matrix.tocsr()[problem.usable]  # views some base serves
+            self.active = representatives(self.points, self.normals, coverable, usable, self.cell)
             log.info(
                 "row generation: %d representative points of %d coverable (%.2f m patches)",
                 len(self.active), len(coverable), self.cell,
@@ -119,14 +120,17 @@ class RowGeneration:
             self.solves += 1
             solution = self.inner(with_rows(problem, self.active), warm)
             missing = np.setdiff1d(coverable, _seen(problem, solution.views))
-            if len(missing) == 0 or rounds > self.row_rounds:
+            if len(missing) == 0:
                 break
+            # the points left unseen join the active rows (kept for the next call too)
             self.active = np.union1d(self.active, missing)
             self.rows_added += len(missing)
             log.info(
                 "row generation: %d points the answer leaves unseen join the %d active rows",
                 len(missing), len(self.active),
             )  # fmt: skip
+            if rounds > self.row_rounds:
+                break
             warm = (solution.views, solution.bases)
         views, bases = solution.views, solution.bases
         if len(missing):
