@@ -437,8 +437,10 @@ class JointOptions:
     row_cell : float, metres
         Side of the patches whose hardest point is a representative row.
     row_rounds : int
-        Solves again with the points an answer left unseen added as rows, before the rest is
-        covered greedily.
+        Solves again, within one call, with the points an answer left unseen added as rows,
+        before the rest is covered greedily (those points stay rows for the next round of the
+        lazy verification either way). Measured on the bunny (2 m): 0 plans in 100 s with a
+        1310 s mission, 1 in 126 s with 1276 s.
     polish : bool
         With ``ilp`` and the ``time`` or ``bases`` objective: fix the verified bases (and each one
         left out in turn) and choose the fewest views again, exactly, keeping what lowers the
@@ -479,7 +481,7 @@ class JointOptions:
     alike: bool = option(True, Boolean())
     row_points: int = option(4000, Integer(0, 1_000_000_000))
     row_cell: float = option(0.15, Number(low=0, low_open=True))
-    row_rounds: int = option(1, Integer(0, 1000))
+    row_rounds: int = option(0, Integer(0, 1000))
     refine: bool = option(True, Boolean())
     refine_radius: float = option(0.15, Number(low=0, low_open=True))
 
