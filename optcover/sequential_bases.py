@@ -131,7 +131,10 @@ def _fewest_bases(problem, options, chosen, layout, checks, verifier):
         for c, i in bad:
             allowed[c, i] = False
         result = cover.solve(
-            sparse.csr_matrix(allowed[:, alive]), strategy="ilp", costs=costs, time_limit=10.0
+            sparse.csr_matrix(allowed[:, alive]),
+            strategy="ilp",
+            costs=costs,
+            time_limit=options.time_limit,
         )
         picked = np.asarray(result.chosen, dtype=int)
         if len(result.uncoverable):
