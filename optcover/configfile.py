@@ -50,6 +50,8 @@ HELP = {
     "point_spacing": "one inspection point per surface patch of this side (m); default: one per face",
     "max_points": "above this many faces, one inspection point per patch sized for about this many",
     "patch_size": "side of the cells that cut the surface into patches (m)",
+    "oversample": "cone samples drawn per candidate wanted",
+    "dominance_work": "word operations the removal of dominated candidates may spend (a work limit)",
     "corridor": "a base reaches a camera only if its shoulder-camera segment misses the structure",
     "stop_s": "time of one base stop: drive in, settle, localise, unfold (s)",
     "view_s": "time of one view: move the arm, settle, capture (s)",

@@ -47,13 +47,6 @@ REASON_AFTER = {
     4: Uncoverable.OCCLUDED,
 }
 
-#: Cone samples drawn per candidate wanted (most fail a filter near the structure's top or floor).
-OVERSAMPLE = 4
-
-#: Word operations the dominance test may spend in all (fixed, so the same pool gives the same
-#: answer on any machine): on huge pools fewer supersets are tried per candidate.
-DOMINANCE_WORK = 400_000_000
-
 #: Reach-matrix pairs evaluated at once (bounds memory).
 PAIR_BLOCK = 2_000_000
 
@@ -254,7 +247,7 @@ def build_dense_pool(
     reach = sparse.vstack(reach, format="csr") if reach else sparse.csr_matrix((0, len(grid)))
     matrix = to_csr(rows, cols, (len(positions), n))
     before = len(positions)
-    keep = undominated(matrix, reach)
+    keep = undominated(matrix, reach, options.pool.dominance_work)
     matrix, reach = matrix[keep], reach[keep]
     positions, directions, seeds = positions[keep], directions[keep], seeds[keep]
     covered = np.zeros(n, dtype=bool)
@@ -299,7 +292,7 @@ def _sample(surface, grid, capmap, options, rng, caster, seeds, k, limit) -> _Sa
     """
     points, normals = surface.points, surface.normals
     seeds = np.asarray(seeds, dtype=int)
-    draws = OVERSAMPLE * k
+    draws = options.pool.oversample * k
     samples = sample_cones(points[seeds], normals[seeds], draws, options.sensor, rng)
     owner = np.repeat(np.arange(len(seeds)), draws)
     flat = samples.reshape(-1, 3)
@@ -413,7 +406,7 @@ def _visibility(surface, sampled: _Sampled, caster, options, progress, lo, hi):
     return np.concatenate(rows_out), np.concatenate(cols_out)
 
 
-def undominated(matrix, reach, max_checks: int = 256) -> np.ndarray:
+def undominated(matrix, reach, work: int, max_checks: int = 256) -> np.ndarray:
     """Mask of candidates no other candidate dominates.
 
     Candidate ``j`` is dominated by ``k`` when ``k`` sees every point ``j`` sees and is reached by
@@ -426,6 +419,8 @@ def undominated(matrix, reach, max_checks: int = 256) -> np.ndarray:
     ----------
     matrix : (m, n) csr bool
     reach : (m, b) csr bool
+    work : int
+        Word operations the test may spend in all (``PoolOptions.dominance_work``).
 
     Returns
     -------
@@ -439,8 +434,8 @@ def undominated(matrix, reach, max_checks: int = 256) -> np.ndarray:
     reach = reach.tocsr().astype(bool)
     reach.sort_indices()
     words_p, words_r = (matrix.shape[1] + 63) // 64, (reach.shape[1] + 63) // 64
-    # at most DOMINANCE_WORK word operations in all: fewer supersets tried on huge pools
-    max_checks = int(np.clip(DOMINANCE_WORK // max(1, m * (words_p + words_r)), 8, max_checks))
+    # at most ``work`` word operations in all: fewer supersets tried on huge pools
+    max_checks = int(np.clip(int(work) // max(1, m * (words_p + words_r)), 8, max_checks))
     if m * (words_p + words_r) * 8 > 2_000_000_000:  # bitsets too large to hold: keep them all
         log.info(
             "dominance test skipped: %d candidates x %d columns",

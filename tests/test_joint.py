@@ -559,3 +559,17 @@ def test_pair_limit_corridor_refuses_an_arm_through_the_structure():
     assert pair_limit(PlannerOptions(), caster) is None  # off by default, no arm_reach
     limit = pair_limit(PlannerOptions(pool=PoolOptions(corridor=True)), caster)
     assert limit(base_xy, cameras).tolist() == [False, True]
+
+
+def test_dominated_candidates_are_removed_and_ties_keep_the_first():
+    from optcover.dense import undominated
+
+    # 0 sees {0, 1} from base 0; 1 sees {0} from base 0 (dominated by 0); 2 sees {0, 1, 2} from
+    # base 1 only (not comparable: other base); 3 is a copy of 0 (a tie: the first stays);
+    # 4 sees {2} from bases 0 and 1 (only 2 sees point 2 too, and it lacks base 0)
+    matrix = sparse.csr_matrix(np.array(
+        [[1, 1, 0], [1, 0, 0], [1, 1, 1], [1, 1, 0], [0, 0, 1]], dtype=bool
+    ))  # fmt: skip
+    reach = sparse.csr_matrix(np.array([[1, 0], [1, 0], [0, 1], [1, 0], [1, 1]], dtype=bool))
+    keep = undominated(matrix, reach, work=10**9)
+    assert keep.tolist() == [True, False, True, False, True]

@@ -209,7 +209,7 @@ def solve_joint_plan(problem) -> Plan:
 
     solver = JointSolver(
         options.strategy, options.objective, grid.xy, options.time_limit, options.seed,
-        options.joint,
+        options.joint, options.pool.dominance_work,
     )  # fmt: skip
     # large meshes: the model over representative points, the rest covered after
     solve = RowGeneration(solver, surface.points, surface.normals, options.joint)

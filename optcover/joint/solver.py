@@ -52,14 +52,21 @@ class JointSolver:
     options : optcover.config.JointOptions
         ``mip_rel_gap``, ``mip_max_nodes``, ``neighborhood``, ``exact_pairs``,
         ``restricted_pairs``, ``lp_bound_nnz`` and ``point_base_nnz``.
+    dominance_work : int, optional
+        Work limit of the dominance test within a restriction (``PoolOptions.dominance_work``;
+        None: its default).
     """
 
     def __init__(
-        self, strategy: str, objective: str, base_xy, time_limit=None, seed: int = 0, options=None
-    ):
-        from ..config import JointOptions
+        self, strategy: str, objective: str, base_xy, time_limit=None, seed: int = 0, options=None,
+        dominance_work: int | None = None,
+    ):  # fmt: skip
+        from ..config import JointOptions, PoolOptions
 
         options = options or JointOptions()
+        self.dominance_work = (
+            PoolOptions().dominance_work if dominance_work is None else int(dominance_work)
+        )
         self.strategy, self.objective = strategy, objective
         self.base_xy = np.asarray(base_xy, dtype=float).reshape(-1, 2)
         self.time_limit, self.seed, self.options = time_limit, int(seed), options
@@ -195,7 +202,9 @@ class JointSolver:
         served = np.diff(reach.indptr) > 0
         keep = np.zeros(problem.n_views, dtype=bool)
         rows = np.flatnonzero(served)
-        keep[rows[undominated(problem.matrix.tocsr()[rows], reach[rows])]] = True
+        keep[rows[undominated(problem.matrix.tocsr()[rows], reach[rows], self.dominance_work)]] = (
+            True
+        )
         reach = sparse.diags(keep.astype(np.float64)) @ reach
         reach = reach.astype(bool).tocsr()
         reach.eliminate_zeros()
