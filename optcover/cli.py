@@ -236,10 +236,12 @@ def cmd_plan(args) -> int:
         )
     if ver.get("ik"):
         rounds = ver.get("rounds")
+        failed = ver.get("pairs_forbidden", ver.get("dropped_candidates", 0))
+        aside = ver.get("pairs_set_aside")
+        alike = f", {aside} alike to them set aside unchecked" if aside else ""
         print(
             f"  verified: all {ver['verified']} viewpoints reached by IK without collision "
-            f"({ver.get('pairs_forbidden', ver.get('dropped_candidates', 0))} failures set aside in "
-            f"{rounds} rounds)"
+            f"({failed} failed checks{alike}; {rounds} round{'s' if rounds != 1 else ''})"
         )
     else:
         print("  not verified: viewpoints were not checked by IK or collision (--no-verify)")
