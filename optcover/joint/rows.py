@@ -148,6 +148,8 @@ class RowGeneration:
                 "active_rows": int(len(self.active)),
                 "coverable_points": int(len(coverable)),
                 "rounds": rounds,
+                "solves_in_all": self.solves,
+                "rows_added_in_all": self.rows_added,
                 "completed_points": int(len(missing)),
                 "completed_views": int(len(np.setdiff1d(views, solution.views))),
             },
