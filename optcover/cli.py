@@ -236,12 +236,16 @@ def cmd_plan(args) -> int:
         )
     if ver.get("ik"):
         rounds = ver.get("rounds")
-        failed = ver.get("pairs_forbidden", ver.get("dropped_candidates", 0))
-        aside = ver.get("pairs_set_aside")
-        alike = f", {aside} alike to them set aside unchecked" if aside else ""
+        if "pairs_forbidden" in ver:
+            aside = ver.get("pairs_set_aside")
+            what = f"{ver['pairs_forbidden']} failed checks" + (
+                f", {aside} alike to them set aside unchecked" if aside else ""
+            )
+        else:
+            what = f"{ver.get('dropped_candidates', 0)} dropped candidates"
         print(
             f"  verified: all {ver['verified']} viewpoints reached by IK without collision "
-            f"({failed} failed checks{alike}; {rounds} round{'s' if rounds != 1 else ''})"
+            f"({what}; {rounds} round{'s' if rounds != 1 else ''})"
         )
     else:
         print("  not verified: viewpoints were not checked by IK or collision (--no-verify)")

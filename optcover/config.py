@@ -362,9 +362,10 @@ class PoolOptions:
         Cone samples drawn per candidate wanted (most fail a filter near the structure's top or
         the floor).
     dominance_work : int
-        Word operations the removal of dominated candidates may spend in all (a work limit, so the
-        same pool gives the same answer on any machine): on huge pools fewer supersets are tried
-        per candidate, and some dominated candidates stay.
+        About how many word operations the removal of dominated candidates may spend in all (a
+        work limit, so the same pool gives the same answer on any machine): on huge pools fewer
+        supersets are tried per candidate (never fewer than 8), and some dominated candidates
+        stay.
     corridor : bool
         A base pose reaches a camera only if the straight segment from its shoulder (the base
         centre, ``arm_base_height`` up) to the camera misses the structure: the arm does not reach

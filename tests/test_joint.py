@@ -573,3 +573,27 @@ def test_dominated_candidates_are_removed_and_ties_keep_the_first():
     reach = sparse.csr_matrix(np.array([[1, 0], [1, 0], [0, 1], [1, 0], [1, 1]], dtype=bool))
     keep = undominated(matrix, reach, work=10**9)
     assert keep.tolist() == [True, False, True, False, True]
+
+
+def test_points_lost_to_set_aside_pairs_say_so():
+    import types
+
+    from optcover.joint.pipeline import _reasons
+    from optcover.reasons import Uncoverable
+
+    # point 0: uncoverable in the pool; point 1: lost, its only view's pair set aside; point 2:
+    # lost, its view's pair failed; point 3: coverable, left out when the loop stopped
+    matrix = sparse.csr_matrix(np.array([[0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=bool))
+    pool = types.SimpleNamespace(
+        uncoverable=np.array([0]), reasons=(Uncoverable.HEIGHT,), matrix=matrix
+    )
+    result = types.SimpleNamespace(
+        problem=types.SimpleNamespace(coverable=np.array([3])), set_aside=frozenset({(0, 5)})
+    )
+    reason = _reasons(pool, result)
+    assert [reason(i) for i in range(4)] == [
+        Uncoverable.HEIGHT,
+        Uncoverable.SET_ASIDE,
+        Uncoverable.ROBOT,
+        Uncoverable.LAZY_STOPPED,
+    ]

@@ -371,13 +371,10 @@ def _bound_for_final(result: VerifiedPlan, solver: JointSolver):
     if not lost.any() and not stale:
         return sol
     target = with_rows(result.problem, np.flatnonzero(covered))
-    bound = float(solver.whole_bound(target))
-    if not stale:  # the solve's own bound held for a superset of points: the better of the two
-        bound = min(bound, float(sol.lower_bound))
+    bound = float(solver.whole_bound(target))  # the solve's own was for other points
     log.info(
-        "lower bound %.6g for the %d points the plan covers (%d the last solve covered left out; "
-        "the solve's bound %s)", bound, int(covered.sum()), int(lost.sum()),
-        "stale" if stale else "kept as a cap",
+        "lower bound %.6g for the %d points the plan covers (%d the last solve covered left out%s)",
+        bound, int(covered.sum()), int(lost.sum()), "; the solve's bound was stale" if stale else "",
     )  # fmt: skip
     return dataclasses.replace(sol, lower_bound=bound)
 

@@ -195,6 +195,7 @@ def solve_joint(
     warm: tuple | None = None,
     options=None,
     two_stage: bool = False,
+    quick_bound: bool = False,
 ) -> JointSolution:
     """Choose views and bases (see the module docstring).
 
@@ -215,6 +216,9 @@ def solve_joint(
     two_stage : bool
         ``ilp`` in two stages (the fewest views, then the fewest bases serving them); the other
         strategies always are.
+    quick_bound : bool
+        The greedy strategies report only their cheap combinatorial bound (a warm start, whose
+        bound nobody reads: the Lagrangian one cost 0.6 s of a 0.8 s start, measured).
 
     Returns
     -------
@@ -233,7 +237,7 @@ def solve_joint(
         )
     else:
         views, bases, bound, status, solver, info = _solve_two_stage(
-            problem, strategy, time_limit, seed, options
+            problem, strategy, time_limit, seed, options, quick_bound
         )
     views, bases = _prune(problem, np.unique(views), np.unique(bases))
     problem.verify(views, bases)
@@ -331,8 +335,10 @@ def greedy_completion(problem: JointProblem, views=(), bases=()) -> tuple[np.nda
     return _prune(problem, np.unique(np.asarray(views, dtype=int)), np.flatnonzero(chosen))
 
 
-def _solve_two_stage(problem: JointProblem, strategy, time_limit, seed, options):
+def _solve_two_stage(problem: JointProblem, strategy, time_limit, seed, options, quick=False):
     """The fewest views by ``strategy``, then the fewest bases serving them by ``strategy``."""
+    import dataclasses
+
     from .. import cover
 
     extra = (
@@ -340,6 +346,9 @@ def _solve_two_stage(problem: JointProblem, strategy, time_limit, seed, options)
         if strategy == "ilp"
         else {}
     )
+    fields = {f.name for f in dataclasses.fields(cover.strategy_options(strategy))}
+    if quick and "bound" in fields:
+        extra["bound"] = "disjoint"
     usable = problem.usable
     matrix = problem.matrix.tocsr()[usable]
     first = cover.solve(matrix, strategy=strategy, time_limit=time_limit, seed=seed, **extra)

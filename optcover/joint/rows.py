@@ -145,7 +145,7 @@ class RowGeneration:
         info = {
             **solution.info,
             "row_generation": {
-                "active_rows": int(len(self.active)),
+                "active_rows": int(len(self.active)),  # with the points left unseen
                 "coverable_points": int(len(coverable)),
                 "rounds": rounds,
                 "solves_in_all": self.solves,

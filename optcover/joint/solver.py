@@ -126,7 +126,7 @@ class JointSolver:
             # a fresh two-stage greedy answer: HiGHS then starts from an incumbent. Measured on
             # the bunny, it prunes far better than the previous answer completed greedily (the
             # restricted MIPs closed in 5 s from it, against a 10 % gap at the node limit)
-            greedy = solve_joint(sub, "greedy", self.time_limit, self.seed)
+            greedy = solve_joint(sub, "greedy", self.time_limit, self.seed, quick_bound=True)
             warm = (greedy.views, greedy.bases)
         solution = self._solve(sub, "ilp", warm)
         problem.verify(solution.views, solution.bases)
@@ -161,8 +161,7 @@ class JointSolver:
         missing = np.setdiff1d(problem.coverable, sub.coverable)
         if len(missing):
             # forbidden pairs (or new rows) left points the restriction cannot cover: widen it by
-            # the base poses that cover them (greedy), keeping the rest, so the previous answer
-            # stays feasible and the next solve starts from it
+            # the base poses that cover them (greedy), keeping the rest of the restriction
             self._allowed = self._widened(problem, missing)
             self.widenings += 1
             sub = self._apply(problem)
