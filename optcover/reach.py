@@ -256,10 +256,7 @@ class CapabilityMap:
             False also for a camera inside the base body.
         """
         xy, p, d = self._pairs(base_xy, positions, directions)
-        n = len(xy)
-        yaw = np.asarray(base_yaw, dtype=float).reshape(-1)
-        if yaw.shape != (n,) or not np.all(np.isfinite(yaw)):
-            raise ConfigError(f"base_yaw must be {n} finite numbers, got shape {yaw.shape}")
+        yaw = _yaws(base_yaw, len(xy))
         return self._reach_table(xy, yaw[:, None], p, d)[:, 0]
 
     def reaches_yaws(self, base_xy, yaws, positions, directions) -> np.ndarray:
@@ -306,12 +303,8 @@ class CapabilityMap:
             Flat index into :attr:`occupancy`'s cells; -1 for a pose outside the grid.
         """
         xy, p, d = self._pairs(base_xy, positions, directions)
-        yaw = np.asarray(base_yaw, dtype=float).reshape(-1)
-        if yaw.shape != (len(xy),) or not np.all(np.isfinite(yaw)):
-            raise ConfigError(f"base_yaw must be {len(xy)} finite numbers, got shape {yaw.shape}")
-        rel = p[:, :2] - xy
-        phi = np.arctan2(rel[:, 1], rel[:, 0])
-        inside, index = self._grid.frame_cells(np.hypot(rel[:, 0], rel[:, 1]), p[:, 2], phi, d)
+        yaw = _yaws(base_yaw, len(xy))
+        _, _, phi, inside, index = self._frame(xy, p, d)
         if not self.yaw_invariant:
             index = (self._grid.bearing_bins(phi[inside] - yaw[inside]),) + index
         out = np.full(len(xy), -1, dtype=np.int64)
@@ -334,15 +327,21 @@ class CapabilityMap:
             raise ConfigError("directions must be non-zero")
         return xy, p, d / norm[:, None]
 
+    def _frame(self, xy, p, d):
+        """Each pair's offset ``rel`` (n, 2), horizontal distance ``r``, world bearing ``phi`` and
+        its cell but the bearing's (:meth:`Grid.frame_cells`: ``inside``, ``index``)."""
+        rel = p[:, :2] - xy
+        r = np.hypot(rel[:, 0], rel[:, 1])
+        phi = np.arctan2(rel[:, 1], rel[:, 0])
+        inside, index = self._grid.frame_cells(r, p[:, 2], phi, d)
+        return rel, r, phi, inside, index
+
     def _reach_table(self, xy, yaws, p, d) -> np.ndarray:
         """``(n, k)`` bool: pair i reached from yaw ``yaws[i, t]``. The horizontal distance, height
         and optical axis in the bearing frame do not depend on the yaw: only the bearing's bin and
         the base body's test are computed per yaw."""
         n, k = yaws.shape
-        rel = p[:, :2] - xy
-        r = np.hypot(rel[:, 0], rel[:, 1])
-        phi = np.arctan2(rel[:, 1], rel[:, 0])  # bearing in the world
-        inside, index = self._grid.frame_cells(r, p[:, 2], phi, d)
+        rel, r, phi, inside, index = self._frame(xy, p, d)
         out = np.zeros((n, k), dtype=bool)
         if self.yaw_invariant:
             out[inside] = self.occupancy[index][:, None]
@@ -464,6 +463,14 @@ class CapabilityMap:
             f"yaw_invariant={self.yaw_invariant}, max_radius={self.max_radius:.2f} m, "
             f"erode={self.options.erode}, key={self.key[:12]})"
         )
+
+
+def _yaws(base_yaw, n: int) -> np.ndarray:
+    """``base_yaw`` as ``n`` finite radians, else :class:`ConfigError`."""
+    yaw = np.asarray(base_yaw, dtype=float).reshape(-1)
+    if yaw.shape != (n,) or not np.all(np.isfinite(yaw)):
+        raise ConfigError(f"base_yaw must be {n} finite numbers, got shape {yaw.shape}")
+    return yaw
 
 
 def _array(name: str, value, cols: int) -> np.ndarray:

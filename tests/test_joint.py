@@ -205,12 +205,17 @@ def _solver(strategy="ilp"):
     return solve, rounds
 
 
-def test_lazy_verification_forbids_failures_and_re_solves():
-    # base 0 reaches everything on the map but fails every pair; base 1 and 2 split the work
+def _base_zero_fails():
+    """Four views of one point each; base 0 reaches all of them on the map but fails every pair,
+    base 1 serves views 0 and 1, base 2 views 2 and 3."""
     matrix = np.eye(4, dtype=bool)
     reach = np.array([[1, 1, 0], [1, 1, 0], [1, 0, 1], [1, 0, 1]], dtype=bool)
     problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
-    checker = ScriptedChecker(bad={(v, 0) for v in range(4)})
+    return problem, ScriptedChecker(bad={(v, 0) for v in range(4)})
+
+
+def test_lazy_verification_forbids_failures_and_re_solves():
+    problem, checker = _base_zero_fails()
     solve, rounds = _solver()
     plan = LazyVerification(problem, checker, solve, max_rounds=10, repair_checks=0).run()
     assert plan.rounds == 2  # base 0 alone first, then bases 1 and 2
@@ -312,10 +317,7 @@ def test_polish_drops_a_base_that_is_not_needed():
 
 
 def test_repair_replaces_failed_views_from_other_bases_without_solving_again():
-    matrix = np.eye(4, dtype=bool)
-    reach = np.array([[1, 1, 0], [1, 1, 0], [1, 0, 1], [1, 0, 1]], dtype=bool)
-    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
-    checker = ScriptedChecker(bad={(v, 0) for v in range(4)})
+    problem, checker = _base_zero_fails()
     solve, rounds = _solver()
     plan = LazyVerification(problem, checker, solve, max_rounds=10, repair_checks=5).run()
     assert plan.rounds == 1 and len(rounds) == 1  # repaired, not solved again
@@ -379,10 +381,7 @@ def test_lazy_verification_sets_aside_pairs_alike_to_a_failed_one():
     # views 0..3; base 0 serves all, base 1 serves 0 and 1, base 2 serves 2 and 3. Every pair of
     # base 0 fails, and its failure says the pairs of "its cell" (here: view 0 at base 0 and view
     # 1 at base 1) are alike; (1, 1) then must never be checked nor used, even though it would pass
-    matrix = np.eye(4, dtype=bool)
-    reach = np.array([[1, 1, 0], [1, 1, 0], [1, 0, 1], [1, 0, 1]], dtype=bool)
-    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
-    checker = ScriptedChecker(bad={(v, 0) for v in range(4)})
+    problem, checker = _base_zero_fails()
     cells = {(0, 0): [(1, 0), (1, 1)], (1, 0): [(0, 1)]}
 
     def alike(view, base, result):
