@@ -145,10 +145,10 @@ class LazyVerification:
 
     def _set_aside(self, pairs) -> None:
         """Forbid unchecked pairs alike to a failed one (never one that passed)."""
+        pairs = [(int(v), int(b)) for v, b in pairs]
         fresh = [
-            (int(v), int(b)) for v, b in pairs
-            if (int(v), int(b)) not in self.forbidden
-            and getattr(self.results.get((int(v), int(b))), "ok", None) is not True
+            p for p in pairs
+            if p not in self.forbidden and getattr(self.results.get(p), "ok", None) is not True
         ]  # fmt: skip
         if fresh:
             self.set_aside.update(p for p in fresh if p not in self.results)
@@ -306,13 +306,7 @@ class LazyVerification:
     def _answer(self, solution, problem, assignment, checks, stopped) -> VerifiedPlan:
         from collections import Counter
 
-        from ..reasons import Reason
-
-        def kind(result):
-            failure = getattr(result, "failure", None)
-            return failure.kind if isinstance(failure, Reason) else failure
-
-        failures = Counter(kind(r) for r in self.results.values() if not r.ok)
+        failures = Counter(_kind(r) for r in self.results.values() if not r.ok)
         for view, base in assignment.items():  # the invariant the planner relies on
             if not self.results[(view, base)].ok:
                 raise InternalError(f"lazy verification would return the failed pair {view, base}")
@@ -331,13 +325,18 @@ class LazyVerification:
         )
 
 
+def _kind(result):
+    """The failure kind of a check's answer: its ``failure``'s kind when that is a
+    :class:`~optcover.reasons.Reason`, else the ``failure`` itself (None when it gave none)."""
+    from ..reasons import Reason
+
+    failure = getattr(result, "failure", None)
+    return failure.kind if isinstance(failure, Reason) else failure
+
+
 def _kinds(results, pairs) -> str:
     """``"3 NO_IK, 1 COLLISION"``: the failure kinds of checked ``pairs``."""
     from collections import Counter
 
-    def kind(result):
-        failure = getattr(result, "failure", None)
-        return getattr(getattr(failure, "kind", failure), "name", str(failure))
-
-    counts = Counter(kind(results[p]) for p in pairs if p in results)
-    return ", ".join(f"{n} {k}" for k, n in counts.most_common()) or "none"
+    counts = Counter(_kind(results[p]) for p in pairs if p in results)
+    return ", ".join(f"{n} {getattr(k, 'name', k)}" for k, n in counts.most_common()) or "none"

@@ -169,11 +169,7 @@ class JointSolver:
 
     def _widened(self, problem: JointProblem, missing) -> np.ndarray:
         """The restriction plus, greedily, base poses whose views see the ``missing`` points."""
-        usable = problem.usable
-        a = problem.matrix.tocsc()[:, missing].tocsr()[usable].astype(np.int32)
-        r = problem.reach.tocsr()[usable].astype(np.int32)
-        pb = (r.T @ a).tocsr()  # (bases, missing points): some view of the base sees the point
-        pb.data[:] = 1
+        pb = self._point_bases(problem, missing)
         allowed = self._allowed.copy()
         left = np.ones(len(missing), dtype=bool)
         while left.any():
@@ -209,17 +205,18 @@ class JointSolver:
         reach.eliminate_zeros()
         return JointProblem(problem.matrix, reach, problem.view_cost, problem.base_cost)
 
-    def _point_bases(self, problem: JointProblem) -> sparse.csr_matrix:
-        """``(bases, points)``: base b can cover point i with some view it serves."""
+    def _point_bases(self, problem: JointProblem, points=None) -> sparse.csr_matrix:
+        """``(bases, points)``: base b can cover point i with some view it serves (only the
+        columns ``points``, in their order, when given)."""
         usable = problem.usable
-        a = problem.matrix.tocsr()[usable].astype(np.int32)
+        matrix = problem.matrix if points is None else problem.matrix.tocsc()[:, points]
+        a = matrix.tocsr()[usable].astype(np.int32)
         r = problem.reach.tocsr()[usable].astype(np.int32)
         pb = (r.T @ a).tocsr()
         pb.data[:] = 1
         return pb.astype(bool)
 
     def _restriction(self, problem: JointProblem, warm) -> np.ndarray:
-
         if self._first_cover is not None:  # the whole bound's base cover, on the same model
             centres, self._first_cover = self._first_cover, None
         else:
@@ -270,7 +267,8 @@ class JointSolver:
         pb = self._point_bases(problem)
         useful = np.flatnonzero(np.diff(pb.indptr) > 0)
         bases = self._base_cover(pb[useful])
-        self._first_cover = useful[bases.chosen]
+        if self._allowed is None:  # the restriction, still to choose, will start from it
+            self._first_cover = useful[bases.chosen]
         views = make_problem(problem.matrix.tocsr()[problem.usable])
         view_bound = disjoint_bound(views)  # cheap; the LP's is better where it is affordable
         if views.csr.nnz <= self.options.lp_bound_nnz:  # a huge pool's LP takes minutes (IPM)
