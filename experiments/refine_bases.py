@@ -39,7 +39,7 @@ from optcover.bases.grid import attached
 from optcover.bases.route import plan_route
 from optcover.check import check_plan
 from optcover.config import PlannerOptions, replace
-from optcover.joint.pipeline import reach_model
+from optcover.joint.pairs import reach_model
 from optcover.joint.refine import REFINED, BaseViews, RefineOptions, map_margin, refine_bases
 
 #: mesh name -> (file in ../shared/benchmarks/meshes or None for the bundled tank, options)

@@ -437,7 +437,7 @@ class JointOptions:
         chosen base that serves some view seeing it: valid, and they tighten the relaxation).
     alike : bool
         When a pair fails verification, also forbid, unchecked, the pairs likely to fail alike
-        (:func:`optcover.joint.pipeline.alike_pairs`): for a reason that depends only on the camera
+        (:func:`optcover.joint.pairs.alike_pairs`): for a reason that depends only on the camera
         pose relative to the base (IK, the robot's own links, the floor), the pairs in the same
         capability-map cell (:meth:`optcover.reach.CapabilityMap.cell_index`); for a collision with
         the structure, the same view from the base poses within one grid step.

@@ -405,7 +405,7 @@ def test_lazy_verification_sets_aside_pairs_alike_to_a_failed_one():
 def test_alike_pairs_by_map_cell_and_by_neighbouring_base():
     import types
 
-    from optcover.joint.pipeline import alike_pairs
+    from optcover.joint.pairs import alike_pairs
 
     # 3 views x 4 base poses on a line 0.15 m apart; every pair reached
     reach = sparse.csr_matrix(np.ones((3, 4), dtype=bool))
@@ -465,7 +465,7 @@ def test_restricted_solver_widens_when_forbidden_pairs_leave_points_uncovered(se
 def test_collision_alike_keeps_to_the_same_yaw_on_a_yaw_dependent_grid():
     import types
 
-    from optcover.joint.pipeline import alike_pairs
+    from optcover.joint.pairs import alike_pairs
 
     reach = sparse.csr_matrix(np.ones((2, 4), dtype=bool))
     # two cells 0.15 m apart, two yaws each: poses 0, 1 at the first cell, 2, 3 at the second
@@ -546,7 +546,7 @@ def test_pair_limit_corridor_refuses_an_arm_through_the_structure():
     import trimesh
 
     from optcover.config import PlannerOptions, PoolOptions
-    from optcover.joint.pipeline import pair_limit
+    from optcover.joint.pairs import pair_limit
     from optcover.visibility import RayCaster
 
     wall = trimesh.creation.box(extents=[0.1, 2.0, 2.0])
