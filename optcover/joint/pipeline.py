@@ -22,12 +22,11 @@ import numpy as np
 
 from .. import config as cfg
 from ..bases.grid import BaseGrid, base_grid
-from ..errors import InternalError
 from ..plan import Base, Plan, Viewpoint
 from .lazy import LazyVerification, VerifiedPlan
 from .pairs import alike_pairs, pair_limit, reach_model
 from .polish import polish
-from .problem import JointProblem, costs_for
+from .problem import JointProblem, bound_status, costs_for
 from .rows import RowGeneration
 from .solver import JointSolver
 
@@ -247,9 +246,7 @@ def _bound_for_final(result: VerifiedPlan, solver: JointSolver):
 
     sol = result.solution
     solved = np.setdiff1d(np.arange(result.problem.n_points), sol.uncoverable)
-    covered = np.zeros(result.problem.n_points, dtype=bool)
-    if len(result.views):
-        covered[result.problem.matrix.tocsr()[result.views].indices] = True
+    covered = result.problem.seen(result.views)
     lost = ~covered[solved]
     stale = bool(sol.info.get("whole_bound_stale", False))
     if not lost.any() and not stale:
@@ -442,15 +439,8 @@ def _assemble(
 def _claim(value: float, bound: float, solve_status: str) -> dict:
     """Status, bound and gap of the plan's own objective ``value`` (not of a solve before lazy
     verification, repair or polish changed the answer): ``OPTIMAL`` only when it meets the bound."""
-    from ..cover.problem import FEASIBLE, OPTIMAL, TIME_LIMIT
-
-    if bound > value * (1 + 1e-9) + 1e-9:
-        raise InternalError(f"joint bound {bound} exceeds the plan's objective {value}")
+    status = bound_status(value, bound, solve_status, "the plan")
     gap = 0.0 if value <= 0 else max(0.0, (value - bound) / value)
-    if gap <= 1e-6:
-        status = OPTIMAL
-    else:
-        status = TIME_LIMIT if solve_status == TIME_LIMIT else FEASIBLE
     return {"status": status, "lower_bound": bound, "gap": gap}
 
 

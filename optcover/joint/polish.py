@@ -26,13 +26,6 @@ def _cost(plan: VerifiedPlan) -> float:
     return plan.problem.objective(plan.views, plan.bases)
 
 
-def _seen(problem: JointProblem, views) -> np.ndarray:
-    seen = np.zeros(problem.n_points, dtype=bool)
-    if len(views):
-        seen[problem.matrix.tocsr()[np.asarray(views, dtype=int)].indices] = True
-    return seen
-
-
 def polish(
     plan: VerifiedPlan,
     check: Callable,
@@ -65,7 +58,7 @@ def polish(
     VerifiedPlan
     """
     best = plan
-    target = _seen(plan.problem, plan.views)
+    target = plan.problem.seen(plan.views)
     reach = plan.problem.reach.tocsr()
     tried: set = set()
 
@@ -81,13 +74,13 @@ def polish(
         sub = JointProblem(
             plan.problem.matrix, sub_reach, plan.problem.view_cost, plan.problem.base_cost
         )
-        if (_seen(sub, sub.usable) < target).any():
+        if (sub.seen(sub.usable) < target).any():
             return None  # these bases cannot see all the original saw
         # exact solves are cheap here: solve again rather than patch failed views
         result = LazyVerification(
             sub, check, solve, max_rounds, order=order, repair_checks=0, alike=alike
         ).run()
-        if result.stopped or (_seen(sub, result.views) < target).any():
+        if result.stopped or (sub.seen(result.views) < target).any():
             return None
         return result
 

@@ -124,6 +124,14 @@ class JointProblem:
     def objective(self, views, bases) -> float:
         return float(self.view_cost * len(views) + self.base_cost * len(bases))
 
+    def seen(self, views) -> np.ndarray:
+        """``(n_points,)`` bool: the points some of ``views`` see."""
+        seen = np.zeros(self.n_points, dtype=bool)
+        views = np.asarray(views, dtype=int)
+        if len(views):
+            seen[self.matrix.tocsr()[views].indices] = True
+        return seen
+
     def serving(self, view: int, bases) -> np.ndarray:
         """The bases among ``bases`` that may serve ``view``."""
         reach = self.reach.tocsr()
@@ -242,12 +250,7 @@ def solve_joint(
     views, bases = _prune(problem, np.unique(views), np.unique(bases))
     problem.verify(views, bases)
     objective = problem.objective(views, bases)
-    if bound > objective * (1 + 1e-9) + 1e-9:
-        raise InternalError(f"joint {strategy}: bound {bound} exceeds its objective {objective}")
-    if objective - bound <= 1e-6 * max(1.0, objective):
-        status = OPTIMAL
-    elif status == OPTIMAL:
-        status = FEASIBLE
+    status = bound_status(objective, bound, status, f"joint {strategy}")
     elapsed = time.perf_counter() - start
     log.info(
         "joint %s: %d views, %d bases, objective %.6g, bound %.6g, %s in %.2f s",
@@ -264,6 +267,23 @@ def solve_joint(
         uncoverable=np.setdiff1d(np.arange(problem.n_points), problem.coverable),
         info=info,
     )
+
+
+def bound_status(objective: float, bound: float, solve_status: str, what: str) -> str:
+    """The status an answer of cost ``objective`` claims with the lower ``bound``: ``OPTIMAL``
+    only when it meets the bound (relative 1e-6), else ``TIME_LIMIT`` when the solve behind it
+    stopped on the clock, else ``FEASIBLE``.
+
+    Raises
+    ------
+    InternalError
+        The bound exceeds the objective (``what`` names whose).
+    """
+    if bound > objective * (1 + 1e-9) + 1e-9:
+        raise InternalError(f"{what}: bound {bound} exceeds its objective {objective}")
+    if objective - bound <= 1e-6 * max(1.0, objective):
+        return OPTIMAL
+    return TIME_LIMIT if solve_status == TIME_LIMIT else FEASIBLE
 
 
 def _prune(problem: JointProblem, views, bases):

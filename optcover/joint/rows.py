@@ -33,8 +33,7 @@ from collections.abc import Callable
 import numpy as np
 from scipy import sparse
 
-from ..cover.problem import FEASIBLE, OPTIMAL, TIME_LIMIT
-from .problem import JointProblem, JointSolution, greedy_completion
+from .problem import JointProblem, JointSolution, bound_status, greedy_completion
 
 log = logging.getLogger(__name__)
 
@@ -119,7 +118,7 @@ class RowGeneration:
             rounds += 1
             self.solves += 1
             solution = self.inner(with_rows(problem, self.active), warm)
-            missing = np.setdiff1d(coverable, _seen(problem, solution.views))
+            missing = coverable[~problem.seen(solution.views)[coverable]]
             if len(missing) == 0:
                 break
             # the points left unseen join the active rows (kept for the next call too)
@@ -138,10 +137,7 @@ class RowGeneration:
         problem.verify(views, bases)  # every coverable point of the whole model
         objective = problem.objective(views, bases)
         bound = min(float(solution.lower_bound), objective)  # a relaxation's bound
-        if objective - bound <= 1e-6 * max(1.0, objective):
-            status = OPTIMAL
-        else:
-            status = TIME_LIMIT if solution.status == TIME_LIMIT else FEASIBLE
+        status = bound_status(objective, bound, solution.status, "row generation")
         info = {
             **solution.info,
             "row_generation": {
@@ -159,10 +155,3 @@ class RowGeneration:
             status=status, info=info, time_s=time.perf_counter() - start,
             uncoverable=np.setdiff1d(np.arange(problem.n_points), coverable),
         )  # fmt: skip
-
-
-def _seen(problem: JointProblem, views) -> np.ndarray:
-    views = np.asarray(views, dtype=int)
-    if len(views) == 0:
-        return np.zeros(0, dtype=int)
-    return np.unique(problem.matrix.tocsr()[views].indices)

@@ -30,7 +30,7 @@ from scipy.spatial import cKDTree
 
 from ..cover.problem import TIME_LIMIT
 from ..errors import InternalError
-from .problem import JointProblem, JointSolution, solve_joint
+from .problem import JointProblem, JointSolution, bound_status, solve_joint
 
 log = logging.getLogger(__name__)
 
@@ -131,13 +131,7 @@ class JointSolver:
         solution = self._solve(sub, "ilp", warm)
         problem.verify(solution.views, solution.bases)
         bound = 0.0 if stale else min(self._bound, solution.objective)
-        if bound > solution.objective + 1e-9:
-            raise InternalError(f"joint bound {bound} exceeds the objective {solution.objective}")
-        status = (
-            "OPTIMAL"
-            if solution.objective - bound <= 1e-6 * max(1.0, bound)
-            else ("TIME_LIMIT" if solution.status == "TIME_LIMIT" else "FEASIBLE")
-        )
+        status = bound_status(solution.objective, bound, solution.status, "restricted joint MIP")
         info = {
             **solution.info,
             "method": "restricted",
