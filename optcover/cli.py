@@ -142,6 +142,8 @@ def _options(args) -> tuple[cfg.PlannerOptions, str | None, float]:
         options = cfg.replace(options, ground=False)
     if args.no_mission:
         options = cfg.replace(options, mission=cfg.replace(options.mission, enabled=False))
+    if getattr(args, "calibrate", False):
+        options = cfg.replace(options, time_model=cfg.replace(options.time_model, calibrate=True))
     mesh = args.mesh if args.mesh is not None else run.get("mesh")
     scale = run.get("scale", 1.0)
     top, tables = {}, {}
@@ -281,6 +283,10 @@ def cmd_plan(args) -> int:
             f"{100 * c['gap']:.1f} % over the candidate pool ({c['n_candidates']} candidates); "
             f"route {route.get('length_m', 0):.1f} m"
         )
+    from .joint.calibrate import calibration_line
+
+    if calibration_line(plan):
+        print(calibration_line(plan))
     if ver.get("ik"):
         rounds = ver.get("rounds")
         if "pairs_forbidden" in ver:
@@ -560,6 +566,11 @@ def build_parser() -> argparse.ArgumentParser:
     _add_plan_options(p)
     p.add_argument("--out", default="optcover-out", help="output folder (plan.json and pictures)")
     p.add_argument("--no-pictures", action="store_true", help="write plan.json only")
+    p.add_argument(
+        "--calibrate", action="store_true",
+        help="solve, fit --stop-s and --view-s to the measured mission, solve again, keep the "
+        "shorter measured mission (time_model.calibrate)",
+    )  # fmt: skip
     _add_ros2_targets(p)
     p.set_defaults(func=cmd_plan)
     p = sub.add_parser("compare", help="solve one visibility matrix with every set-cover strategy")

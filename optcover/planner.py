@@ -273,7 +273,10 @@ def solve_problem(problem: Problem, strategy: str | None = None, *, time_limit=N
 
     ``options.pipeline`` picks the joint planner (:func:`optcover.joint.pipeline.solve_joint_plan`,
     the default) or the report's sequential path (:func:`optcover.sequential.solve_sequential`).
-    ``strategy`` and ``time_limit`` override the options'.
+    With ``options.time_model.calibrate`` the joint planner solves twice, the second time with
+    ``stop_s`` and ``view_s`` fitted to the first plan's measured mission, and keeps the shorter
+    measured mission (:func:`optcover.joint.calibrate.solve_calibrated`). ``strategy`` and
+    ``time_limit`` override the options'.
     """
     options = problem.options
     changes = {}
@@ -289,6 +292,10 @@ def solve_problem(problem: Problem, strategy: str | None = None, *, time_limit=N
         from .sequential.pipeline import solve_sequential
 
         return solve_sequential(problem)
+    if options.time_model.calibrate:
+        from .joint.calibrate import solve_calibrated
+
+        return solve_calibrated(problem)
     from .joint.pipeline import solve_joint_plan
 
     return solve_joint_plan(problem)

@@ -14,6 +14,10 @@ sides are recorded:
 - joint pipeline: ``objective.name`` = ``options.objective``, ``objective.time_model`` =
   ``options.time_model``, ``objective.base_step_m`` = ``options.joint.base_step``,
   ``objective.candidates_per_patch`` = ``options.pool.candidates_per_patch``.
+- a plan made with ``time_model.calibrate`` (``mission.calibration``): its
+  ``objective.time_model.{stop_s, view_s}`` are the kept solve's costs
+  (``mission.calibration.solves[kept]``), the options' are the initial solve's; the kept solve's
+  ``measured_s`` is ``mission.measured.total_s``, and it is the shorter of the two.
 """
 
 from __future__ import annotations
@@ -67,9 +71,24 @@ def check_options(plan: dict) -> CheckResult:
     if not isinstance(options, dict) or not options:
         return skip_result("options", "the plan records no options")
     t = Tally("options")
+    calibration = _get(plan, ("mission", "calibration"))
+    calibrated = isinstance(calibration, dict)
+    if calibrated:
+        _check_calibration(t, plan, calibration)
     for where, key in PAIRS:
         stated, option = _get(plan, where), _get(options, key)
         if stated is _MISSING or option is _MISSING:
+            continue
+        if calibrated and where[:2] == ("objective", "time_model") and key[1] != "drive_speed":
+            solves = calibration.get("solves") if isinstance(calibration.get("solves"), dict) else {}
+            used = _get(solves, (calibration.get("kept"), key[1]))
+            initial = _get(solves, ("initial", key[1]))
+            t.check(
+                _same(stated, used) and _same(initial, option),
+                f"objective.time_model.{key[1]} is {stated!r} and options.time_model.{key[1]} "
+                f"{option!r}; the calibration's kept solve used {used!r}, its initial one "
+                f"{initial!r}",
+            )
             continue
         t.check(
             _same(stated, option),
@@ -82,3 +101,33 @@ def check_options(plan: dict) -> CheckResult:
             f"robot.arm_reach is {reach!r}, options.robot.arm_reach is {option!r}",
         )
     return t.result()
+
+
+def _check_calibration(t: Tally, plan: dict, calibration: dict) -> None:
+    """The kept solve is the plan's mission, and the shorter measured one."""
+    solves, kept = calibration.get("solves"), calibration.get("kept")
+    if not isinstance(solves, dict) or not isinstance(solves.get(kept), dict):
+        t.check(False, f"mission.calibration.kept {kept!r} names none of its solves")
+        return
+    measured = _get(plan, ("mission", "measured", "total_s"))
+    t.check(
+        _same(solves[kept].get("measured_s"), measured),
+        f"mission.calibration.solves.{kept}.measured_s is {solves[kept].get('measured_s')!r}, "
+        f"mission.measured.total_s {measured!r}",
+    )
+    other = solves.get("initial" if kept == "calibrated" else "calibrated")
+    if not isinstance(other, dict):
+        return
+    try:
+        better = (  # the calibrated solve is kept iff shorter and covering as much
+            float(solves.get("calibrated", {})["measured_s"]) < float(solves["initial"]["measured_s"])
+            and int(solves["calibrated"]["covered"]) >= int(solves["initial"]["covered"])
+        )
+    except (KeyError, TypeError, ValueError):
+        t.check(False, "mission.calibration: a solve lacks its measured_s or covered")
+        return
+    t.check(
+        better == (kept == "calibrated"),
+        f"mission.calibration kept the {kept} solve: not the shorter measured mission of those "
+        "covering the most points",
+    )

@@ -60,6 +60,7 @@ HELP = {
     "stop_s": "time of one base stop: drive in, settle, localise, unfold (s)",
     "view_s": "time of one view: move the arm, settle, capture (s)",
     "drive_speed": "base speed along the roadmap (m/s)",
+    "calibrate": "solve, fit stop_s and view_s to the measured mission, solve again, keep the shorter",
     "base_step": "spacing of the grid of candidate base cells (m)",
     "yaw_bins": "base yaws per cell when the reach depends on the base yaw",
     "max_rounds": "most solves of the lazy verification loop",

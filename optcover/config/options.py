@@ -56,6 +56,28 @@ class _JointStrategy:
             )
 
 
+@dataclass(frozen=True)
+class _Calibration:
+    """A relation of PlannerOptions: ``time_model.calibrate`` fits the time model to the measured
+    mission of the joint pipeline's ``time`` objective, so it needs all four."""
+
+    def check(self, obj, prefix: str = "") -> None:
+        if not obj.time_model.calibrate:
+            return
+        needs = [
+            (obj.pipeline == "joint", f"the joint pipeline (not --pipeline {obj.pipeline})"),
+            (obj.objective == "time", f"--objective time (not {obj.objective})"),
+            (obj.verify, "the robot model (not --no-verify)"),
+            (obj.mission.enabled, "the executable mission (not --no-mission)"),
+        ]
+        missing = [what for ok, what in needs if not ok]
+        if missing:
+            raise ConfigError(
+                "--calibrate (time_model.calibrate) fits the time model to the measured mission: "
+                f"it needs {' and '.join(missing)}"
+            )
+
+
 #: Largest accepted value of the count options (samples, roadmap samples, kept candidates):
 #: beyond it a run exhausts memory or never ends.
 MAX_COUNT = 1_000_000
@@ -201,11 +223,18 @@ class TimeModel:
         One view: move the arm there, settle, capture.
     drive_speed : float, m/s
         Base speed along the roadmap.
+    calibrate : bool
+        Solve, measure the executable mission, fit ``stop_s`` and ``view_s`` to its stops
+        (:mod:`optcover.mission.calibrate`), solve again with the fitted costs and keep the plan
+        whose measured mission is shorter (:mod:`optcover.joint.calibrate`; the plan records both
+        under ``mission.calibration``). Needs the joint pipeline, the ``time`` objective, ``verify``
+        and ``mission.enabled``. Recorded in a plan only when on.
     """
 
     stop_s: float = option(20.0, Number(low=0, low_open=True))
     view_s: float = option(4.0, Number(low=0, low_open=True))
     drive_speed: float = option(0.5, Number(low=0, low_open=True))
+    calibrate: bool = option(False, Boolean(), omit_default=True)
 
 
 @dataclass(frozen=True)
@@ -438,7 +467,11 @@ class PlannerOptions:
         check=Nested(MissionOptions, qualify=True), factory=MissionOptions
     )
 
-    _relations: ClassVar[tuple] = (Smaller("min_height", "max_height"), _JointStrategy())
+    _relations: ClassVar[tuple] = (
+        Smaller("min_height", "max_height"),
+        _JointStrategy(),
+        _Calibration(),
+    )
 
 
 def validate_sensor(sensor: SensorModel) -> None:
