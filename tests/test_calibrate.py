@@ -111,7 +111,9 @@ def _trajectory(duration: float) -> Trajectory:
 
 def _stop(base, durations, capture=1.0, settle=3.0, turn=2.0, drive=4.0, leg=2.0) -> Stop:
     k = len(durations) - 1 if durations else 0
-    motions = tuple(Motion("drive", 0, np.zeros((2, 1)), "straight", _trajectory(d)) for d in durations)
+    motions = tuple(
+        Motion("drive", 0, np.zeros((2, 1)), "straight", _trajectory(d)) for d in durations
+    )
     return Stop(
         base=base, pose=np.zeros(3), views=tuple(range(k)), q=np.zeros((k, 1)), motions=motions,
         leg_m=leg, drive_s=drive, turn_s=turn, arm_s=float(sum(durations)),
@@ -129,7 +131,9 @@ def test_a_stop_splits_into_its_fixed_and_per_view_parts():
     assert st.n_views == 3
     assert st.fixed_s == pytest.approx(3.0 + 2.0 + 2.5 + 3.0)  # settle, turn, out and back
     assert st.views_s == pytest.approx(1.5 + 0.5 + 3 * 1.0)  # between views, captures
-    assert st.total_s == pytest.approx(_mission([_stop(0, [2.5, 1.5, 0.5, 3.0])]).totals()["total_s"] - 4.0)
+    assert st.total_s == pytest.approx(
+        _mission([_stop(0, [2.5, 1.5, 0.5, 3.0])]).totals()["total_s"] - 4.0
+    )
     (bare,) = stop_times(_mission([_stop(0, [])]))  # a stop without views: settle and turn
     assert (bare.n_views, bare.fixed_s, bare.views_s) == (0, 5.0, 0.0)
 
@@ -292,7 +296,10 @@ def test_calibrate_on_a_box_keeps_the_shorter_measured_mission(box_plan, capsys)
         )
     # objective and estimate are the kept solve's; the options are those given
     used = (solves[kept]["stop_s"], solves[kept]["view_s"])
-    assert (plan["objective"]["time_model"]["stop_s"], plan["objective"]["time_model"]["view_s"]) == used
+    assert (
+        plan["objective"]["time_model"]["stop_s"],
+        plan["objective"]["time_model"]["view_s"],
+    ) == used
     assert mission["stops_s"] == pytest.approx(used[0] * len(plan["bases"]))
     assert plan["options"]["time_model"]["calibrate"] is True
     assert plan["options"]["time_model"]["stop_s"] == 20.0

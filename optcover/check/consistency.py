@@ -80,7 +80,9 @@ def check_options(plan: dict) -> CheckResult:
         if stated is _MISSING or option is _MISSING:
             continue
         if calibrated and where[:2] == ("objective", "time_model") and key[1] != "drive_speed":
-            solves = calibration.get("solves") if isinstance(calibration.get("solves"), dict) else {}
+            solves = (
+                calibration.get("solves") if isinstance(calibration.get("solves"), dict) else {}
+            )
             used = _get(solves, (calibration.get("kept"), key[1]))
             initial = _get(solves, ("initial", key[1]))
             t.check(
@@ -115,18 +117,17 @@ def _check_calibration(t: Tally, plan: dict, calibration: dict) -> None:
         f"mission.calibration.solves.{kept}.measured_s is {solves[kept].get('measured_s')!r}, "
         f"mission.measured.total_s {measured!r}",
     )
-    other = solves.get("initial" if kept == "calibrated" else "calibrated")
-    if not isinstance(other, dict):
+    if "calibrated" not in solves:  # the fit gave the options' own costs: one solve
         return
     try:
-        better = (  # the calibrated solve is kept iff shorter and covering as much
-            float(solves.get("calibrated", {})["measured_s"]) < float(solves["initial"]["measured_s"])
-            and int(solves["calibrated"]["covered"]) >= int(solves["initial"]["covered"])
-        )
+        first, second = solves["initial"], solves["calibrated"]
+        better = float(second["measured_s"]) < float(first["measured_s"]) and int(
+            second["covered"]
+        ) >= int(first["covered"])
     except (KeyError, TypeError, ValueError):
         t.check(False, "mission.calibration: a solve lacks its measured_s or covered")
         return
-    t.check(
+    t.check(  # the calibrated solve is kept iff its measured mission is shorter, covering as much
         better == (kept == "calibrated"),
         f"mission.calibration kept the {kept} solve: not the shorter measured mission of those "
         "covering the most points",

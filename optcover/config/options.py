@@ -27,6 +27,7 @@ from .constraints import (
     Text,
     option,
 )
+from .relations import Calibration
 from .stages import (
     IKOptions,
     MissionOptions,
@@ -53,28 +54,6 @@ class _JointStrategy:
             raise ConfigError(
                 f"strategy {obj.strategy!r} solves --objective views only (fewest views, then "
                 f"fewest bases); --objective {obj.objective} needs --strategy ilp"
-            )
-
-
-@dataclass(frozen=True)
-class _Calibration:
-    """A relation of PlannerOptions: ``time_model.calibrate`` fits the time model to the measured
-    mission of the joint pipeline's ``time`` objective, so it needs all four."""
-
-    def check(self, obj, prefix: str = "") -> None:
-        if not obj.time_model.calibrate:
-            return
-        needs = [
-            (obj.pipeline == "joint", f"the joint pipeline (not --pipeline {obj.pipeline})"),
-            (obj.objective == "time", f"--objective time (not {obj.objective})"),
-            (obj.verify, "the robot model (not --no-verify)"),
-            (obj.mission.enabled, "the executable mission (not --no-mission)"),
-        ]
-        missing = [what for ok, what in needs if not ok]
-        if missing:
-            raise ConfigError(
-                "--calibrate (time_model.calibrate) fits the time model to the measured mission: "
-                f"it needs {' and '.join(missing)}"
             )
 
 
@@ -224,11 +203,8 @@ class TimeModel:
     drive_speed : float, m/s
         Base speed along the roadmap.
     calibrate : bool
-        Solve, measure the executable mission, fit ``stop_s`` and ``view_s`` to its stops
-        (:mod:`optcover.mission.calibrate`), solve again with the fitted costs and keep the plan
-        whose measured mission is shorter (:mod:`optcover.joint.calibrate`; the plan records both
-        under ``mission.calibration``). Needs the joint pipeline, the ``time`` objective, ``verify``
-        and ``mission.enabled``. Recorded in a plan only when on.
+        Solve, fit ``stop_s`` and ``view_s`` to the measured mission, solve again with them, keep
+        the shorter measured mission (:mod:`optcover.joint.calibrate`; recorded only when on).
     """
 
     stop_s: float = option(20.0, Number(low=0, low_open=True))
@@ -470,7 +446,7 @@ class PlannerOptions:
     _relations: ClassVar[tuple] = (
         Smaller("min_height", "max_height"),
         _JointStrategy(),
-        _Calibration(),
+        Calibration(),
     )
 
 

@@ -77,7 +77,9 @@ def solve_calibrated(problem, solve=None) -> Plan:
     plan, other = (first, second) if kept == INITIAL else (second, first)
     timings = dict(plan.timings_s)
     if other is not None:  # the seconds of the solve not kept
-        timings["calibration"] = round(solves[CALIBRATED if kept == INITIAL else INITIAL]["solve_s"], 4)
+        timings["calibration"] = round(
+            solves[CALIBRATED if kept == INITIAL else INITIAL]["solve_s"], 4
+        )
         timings["total"] = round(timings.get("total", 0.0) + timings["calibration"], 4)
     extra = dict(plan.extra)
     extra["mission"] = {**extra["mission"], "calibration": record}

@@ -102,6 +102,18 @@ says radians):
   from every pose of the tolerance at ``resolution_m``) and ``trajectory`` (``t`` (s, from 0),
   ``q``, ``qd`` (rad/s), ``qdd`` (rad/s^2), packed, on the path, within the URDF's velocity limits
   and the robot's ``max_acceleration``; ``duration_s``). Each base then records ``tolerance``.
+  With ``time_model.calibrate`` (``--calibrate``, :mod:`optcover.joint.calibrate`) also
+  ``calibration``: ``fit`` (``stop_s``, ``view_s`` fitted by non-negative least squares to the
+  initial solve's stops, each stop's seconds less its drive against its view count;
+  ``residual_s`` (RMS per stop), ``max_residual_s``, ``n_stops``, ``n_views``, ``method``
+  (``least_squares``, or ``components`` when every stop holds as many views), ``drive_speed``
+  (measured, informational); :mod:`optcover.mission.calibrate`), ``solves`` (``initial``, with the
+  options' costs, and ``calibrated``, with the fit's (rounded to 1 ms, at least 0.01 s; absent
+  when they equal the options'): each ``stop_s``, ``view_s``, ``measured_s``, ``estimate_s``,
+  ``views``, ``bases``, ``covered``, ``solve_s``), ``kept`` (the solve the plan is: the shorter
+  measured mission of those covering the most points) and ``saved_s``. ``objective.time_model``
+  and the estimate are the kept solve's; ``options`` the options given (``--config plan.json``
+  calibrates again); ``timings_s.calibration`` the seconds of the solve not kept.
 - ``route``: ``order`` (base indices), ``path`` (floor polyline through the bases), ``length_m``,
   ``legs`` (``from``, ``to``, ``length_m``, ``path`` between consecutive bases), ``complete``.
 - ``coverage``: ``n_points``, ``covered`` (points seen by at least one viewpoint), ``uncoverable``
