@@ -7,7 +7,7 @@ ElevatedTank (the report's parameters); the bunny (2 m, defaults) on request. Pe
 is built and solved twice (:func:`optcover.joint.calibrate.solve_calibrated`); the fit is also made
 again on the calibrated solve's mission (does it move?) and on both missions' stops together.
 
-    PYTHONPATH=$PWD python experiments/calibrate.py [--cases tank,tiago-tank,elevated]
+    PYTHONPATH=$PWD python experiments/calibrate.py [--cases tank,tiago-tank,elevated] [--csv PATH]
 
 Prints a table; writes experiments/out/calibrate.csv.
 """
@@ -106,6 +106,9 @@ def run(name: str, mesh_thunk, options_thunk) -> dict:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", default="tank,tiago-tank,elevated")
+    parser.add_argument(
+        "--csv", default=str(OUT / "calibrate.csv"), help="where to write the table"
+    )
     args = parser.parse_args(argv)
     table = cases()
     rows = []
@@ -117,14 +120,14 @@ def main(argv=None) -> int:
             print(f"{name}: skipped ({exc})")
             continue
         print(json.dumps(rows[-1]), flush=True)
-        write_csv(rows, OUT / "calibrate.csv")  # after each case: a long run keeps what it has
+        write_csv(rows, args.csv)  # after each case: a long run keeps what it has
     if rows:
         keys = ["case", "fit_stop_s", "fit_view_s", "residual_s", "measured_before_s",
                 "measured_after_s", "kept", "saved_pct"]  # fmt: skip
         print(" | ".join(keys))
         for r in rows:
             print(" | ".join(str(r.get(k, "")) for k in keys))
-        print("wrote", OUT / "calibrate.csv")
+        print("wrote", args.csv)
     return 0
 
 
