@@ -8,6 +8,10 @@ is built and solved twice (:func:`optcover.joint.calibrate.solve_calibrated`); t
 again on the calibrated solve's mission (does it move?) and on both missions' stops together.
 
     PYTHONPATH=$PWD python experiments/calibrate.py [--cases tank,tiago-tank,elevated] [--csv PATH]
+        [--with-drive]
+
+``--with-drive`` also solves a third time with each stop's drive leg counted in its seconds (so in
+``stop_s``): the joint model prices bases and views only, the route comes after it.
 
 Prints a table; writes experiments/out/calibrate.csv.
 """
@@ -26,7 +30,7 @@ from optcover import planner
 from optcover.config.options import replace
 from optcover.joint.calibrate import CALIBRATED, INITIAL, solve_calibrated
 from optcover.joint.pipeline import solve_joint_plan
-from optcover.mission.calibrate import fit_time_model, stop_times
+from optcover.mission.calibrate import fit_stop_times, fit_time_model, stop_times
 from optcover.mission.record import mission_from_json
 
 
@@ -47,7 +51,28 @@ def _components(missions) -> dict:
     }
 
 
-def run(name: str, mesh_thunk, options_thunk) -> dict:
+def _with_drive(problem, mission, row: dict) -> None:
+    """The variant that prices each stop's drive leg into ``stop_s`` (the joint model does not see
+    the route): fitted on the initial mission, solved once more, its measured mission in ``row``."""
+    import dataclasses
+
+    stops = [dataclasses.replace(s, fixed_s=s.fixed_s + s.drive_s) for s in stop_times(mission)]
+    fit = fit_stop_times(stops)
+    stop_s, view_s = fit.costs()
+    tm = replace(problem.options.time_model, calibrate=False, stop_s=stop_s, view_s=view_s)
+    options = replace(problem.options, time_model=tm)
+    t0 = time.perf_counter()
+    plan = solve_joint_plan(dataclasses.replace(problem, options=options))
+    row["drive_fit_stop_s"] = round(fit.stop_s, 2)
+    row["drive_fit_view_s"] = round(fit.view_s, 2)
+    row["drive_fit_residual_s"] = round(fit.residual_s, 2)
+    row["measured_drive_fit_s"] = round(plan.extra["mission"]["measured"]["total_s"], 1)
+    row["views_bases_drive_fit"] = f"{plan.n_viewpoints}/{plan.n_bases}"
+    row["covered_drive_fit"] = plan.coverage["covered"]
+    row["solve_drive_fit_s"] = round(time.perf_counter() - t0, 1)
+
+
+def run(name: str, mesh_thunk, options_thunk, with_drive: bool = False) -> dict:
     options = options_thunk()
     options = replace(options, time_model=replace(options.time_model, calibrate=True))
     t0 = time.perf_counter()
@@ -100,12 +125,18 @@ def run(name: str, mesh_thunk, options_thunk) -> dict:
         "solve_after_s": round(after.get("solve_s", float("nan")), 1),
         "solves_s": round(solve_s, 1),
     }
+    if with_drive:
+        _with_drive(problem, missions[0], row)
     return row
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", default="tank,tiago-tank,elevated")
+    parser.add_argument(
+        "--with-drive", action="store_true",
+        help="also solve with each stop's drive leg priced into stop_s (a third solve)",
+    )  # fmt: skip
     parser.add_argument(
         "--csv", default=str(OUT / "calibrate.csv"), help="where to write the table"
     )
@@ -115,7 +146,7 @@ def main(argv=None) -> int:
     for name in args.cases.split(","):
         mesh_thunk, options_thunk = table[name]
         try:
-            rows.append(run(name, mesh_thunk, options_thunk))
+            rows.append(run(name, mesh_thunk, options_thunk, args.with_drive))
         except (FileNotFoundError, SystemExit) as exc:  # a benchmark mesh not on this machine
             print(f"{name}: skipped ({exc})")
             continue
