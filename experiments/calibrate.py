@@ -13,7 +13,10 @@ again on the calibrated solve's mission (does it move?) and on both missions' st
 ``--with-drive`` also solves a third time with each stop's drive leg counted in its seconds (so in
 ``stop_s``): the joint model prices bases and views only, the route comes after it.
 
-Prints a table; writes experiments/out/calibrate.csv.
+Prints a table; writes experiments/out/calibrate.csv and each solve's plan to
+experiments/out/calibrate/CASE_STOP_VIEW.json (read back instead of solving again when present: a
+run killed half way resumes; the resumed solve's verifier then starts without the earlier one's
+cached answers).
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ from optcover.joint.calibrate import CALIBRATED, INITIAL, solve_calibrated
 from optcover.joint.pipeline import solve_joint_plan
 from optcover.mission.calibrate import fit_stop_times, fit_time_model, stop_times
 from optcover.mission.record import mission_from_json
+from optcover.plan.record import Plan
 
 
 def _components(missions) -> dict:
@@ -80,8 +84,15 @@ def run(name: str, mesh_thunk, options_thunk, with_drive: bool = False) -> dict:
     build_s = time.perf_counter() - t0
     plans = []
 
-    def solve(p):
-        plans.append(solve_joint_plan(p))
+    def solve(p):  # each solve's plan kept on disk: a run killed half way resumes from it
+        tm = p.options.time_model
+        path = OUT / "calibrate" / f"{name}_{tm.stop_s:g}_{tm.view_s:g}.json"
+        if path.exists():
+            plans.append(Plan.load(path))
+        else:
+            plans.append(solve_joint_plan(p))
+            path.parent.mkdir(parents=True, exist_ok=True)
+            plans[-1].save(path)
         return plans[-1]
 
     t0 = time.perf_counter()
