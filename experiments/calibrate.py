@@ -8,10 +8,12 @@ is built and solved twice (:func:`optcover.joint.calibrate.solve_calibrated`); t
 again on the calibrated solve's mission (does it move?) and on both missions' stops together.
 
     PYTHONPATH=$PWD python experiments/calibrate.py [--cases tank,tiago-tank,elevated] [--csv PATH]
-        [--with-drive]
+        [--variants components,drive]
 
-``--with-drive`` also solves a third time with each stop's drive leg counted in its seconds (so in
-``stop_s``): the joint model prices bases and views only, the route comes after it.
+``--variants`` solves again with other fits of the initial mission: ``components`` (the mean
+per-stop part, the per-view parts per view: ``fit_stop_times(..., method="components")``) and
+``drive`` (least squares with each stop's drive leg counted in its seconds, so in ``stop_s``: the
+joint model prices bases and views only, the route comes after it).
 
 Prints a table; writes experiments/out/calibrate.csv and each solve's plan to
 experiments/out/calibrate/CASE_STOP_VIEW.json (read back instead of solving again when present: a
@@ -55,28 +57,32 @@ def _components(missions) -> dict:
     }
 
 
-def _with_drive(problem, mission, row: dict) -> None:
-    """The variant that prices each stop's drive leg into ``stop_s`` (the joint model does not see
-    the route): fitted on the initial mission, solved once more, its measured mission in ``row``."""
+def _variant(problem, mission, row: dict, kind: str) -> None:
+    """A third solve with other fitted costs, both fitted on the initial mission: ``components``
+    (the mean per-stop part, the per-view parts per view) or ``drive`` (least squares with each
+    stop's drive leg counted in its seconds: the joint model does not see the route)."""
     import dataclasses
 
-    stops = [dataclasses.replace(s, fixed_s=s.fixed_s + s.drive_s) for s in stop_times(mission)]
-    fit = fit_stop_times(stops)
+    stops = stop_times(mission)
+    if kind == "drive":
+        stops = [dataclasses.replace(s, fixed_s=s.fixed_s + s.drive_s) for s in stops]
+    fit = fit_stop_times(stops, "components" if kind == "components" else "least_squares")
     stop_s, view_s = fit.costs()
     tm = replace(problem.options.time_model, calibrate=False, stop_s=stop_s, view_s=view_s)
     options = replace(problem.options, time_model=tm)
     t0 = time.perf_counter()
     plan = solve_joint_plan(dataclasses.replace(problem, options=options))
-    row["drive_fit_stop_s"] = round(fit.stop_s, 2)
-    row["drive_fit_view_s"] = round(fit.view_s, 2)
-    row["drive_fit_residual_s"] = round(fit.residual_s, 2)
-    row["measured_drive_fit_s"] = round(plan.extra["mission"]["measured"]["total_s"], 1)
-    row["views_bases_drive_fit"] = f"{plan.n_viewpoints}/{plan.n_bases}"
-    row["covered_drive_fit"] = plan.coverage["covered"]
-    row["solve_drive_fit_s"] = round(time.perf_counter() - t0, 1)
+    row[f"{kind}_stop_s"] = round(fit.stop_s, 2)
+    row[f"{kind}_view_s"] = round(fit.view_s, 2)
+    row[f"{kind}_residual_s"] = round(fit.residual_s, 2)
+    row[f"measured_{kind}_s"] = round(plan.extra["mission"]["measured"]["total_s"], 1)
+    row[f"estimate_{kind}_s"] = round(plan.extra["mission"]["time_s"], 1)
+    row[f"views_bases_{kind}"] = f"{plan.n_viewpoints}/{plan.n_bases}"
+    row[f"covered_{kind}"] = plan.coverage["covered"]
+    row[f"solve_{kind}_s"] = round(time.perf_counter() - t0, 1)
 
 
-def run(name: str, mesh_thunk, options_thunk, with_drive: bool = False) -> dict:
+def run(name: str, mesh_thunk, options_thunk, variants=()) -> dict:
     options = options_thunk()
     options = replace(options, time_model=replace(options.time_model, calibrate=True))
     t0 = time.perf_counter()
@@ -136,8 +142,8 @@ def run(name: str, mesh_thunk, options_thunk, with_drive: bool = False) -> dict:
         "solve_after_s": round(after.get("solve_s", float("nan")), 1),
         "solves_s": round(solve_s, 1),
     }
-    if with_drive:
-        _with_drive(problem, missions[0], row)
+    for kind in variants:
+        _variant(problem, missions[0], row, kind)
     return row
 
 
@@ -145,8 +151,9 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", default="tank,tiago-tank,elevated")
     parser.add_argument(
-        "--with-drive", action="store_true",
-        help="also solve with each stop's drive leg priced into stop_s (a third solve)",
+        "--variants", default="",
+        help="comma-separated extra solves with other fits of the initial mission: components "
+        "(mean per-stop part, per-view parts per view), drive (least squares, drive in the stops)",
     )  # fmt: skip
     parser.add_argument(
         "--csv", default=str(OUT / "calibrate.csv"), help="where to write the table"
@@ -157,7 +164,8 @@ def main(argv=None) -> int:
     for name in args.cases.split(","):
         mesh_thunk, options_thunk = table[name]
         try:
-            rows.append(run(name, mesh_thunk, options_thunk, args.with_drive))
+            variants = [v for v in args.variants.split(",") if v]
+            rows.append(run(name, mesh_thunk, options_thunk, variants))
         except (FileNotFoundError, SystemExit) as exc:  # a benchmark mesh not on this machine
             print(f"{name}: skipped ({exc})")
             continue

@@ -93,6 +93,17 @@ def test_one_view_count_splits_by_the_components():
     assert fit.residual_s == pytest.approx(2.0)
 
 
+def test_the_components_fit_reads_the_split_and_sums_to_the_total():
+    stops = [StopTime(1, 12.0, 3.0), StopTime(2, 14.0, 5.0), StopTime(4, 16.0, 13.0)]
+    fit = fit_stop_times(stops, method="components")
+    assert fit.method == "components"
+    assert fit.stop_s == pytest.approx(14.0) and fit.view_s == pytest.approx(3.0)
+    total = sum(s.total_s for s in stops)
+    assert fit.stop_s * len(stops) + fit.view_s * 7 == pytest.approx(total)
+    with pytest.raises(ConfigError, match="unknown method"):
+        fit_stop_times(stops, method="median")
+
+
 def test_no_stop_is_refused_with_a_config_error():
     for empty in ([], Mission((), np.zeros(0), 0.01, (0.0, 0.0), ())):
         with pytest.raises(ConfigError, match="no measured stop"):

@@ -15,9 +15,15 @@ non-negative unknowns (:func:`scipy.optimize.nnls`)::
     stop time_i = settle_i + turn_i + arm_i + capture_i  ~  stop_s + view_s * n_views_i
 
 When every stop holds the same number of views the two unknowns cannot be told apart from the
-stops' totals (any point of a line fits them equally well): ``view_s`` is then the per-view part's
-seconds per view and ``stop_s`` the rest of the mean stop (``method = "components"``; still a
-least-squares answer, with the same residual).
+stops' totals (any point of a line fits them equally well): the fit is then the ``components``
+one, still a least-squares answer with the same residual.
+
+``method="components"`` reads the split instead of regressing the totals: ``stop_s`` is the mean
+per-stop part, ``view_s`` the per-view parts' seconds per view. Its estimate of a mission's total
+is exact (the sums agree), and a stop's turns and its motions out and back count per stop whatever
+views the stops hold; least squares attributes to ``view_s`` whatever grows with a stop's views
+(stops with more views tend to lie farther round the structure: longer turns and reaches), the
+per-stop seconds then look cheaper than a new stop costs.
 """
 
 from __future__ import annotations
@@ -81,9 +87,9 @@ class TimeFit:
     n_stops, n_views : int
         Stops fitted and the views they hold.
     method : {"least_squares", "components"}
-        ``least_squares``: the non-negative least-squares fit of both; ``components``: the stops
-        all hold the same number of views, ``view_s`` is their per-view part per view (see the
-        module docstring).
+        ``least_squares``: the non-negative least-squares fit of both; ``components``: the mean
+        per-stop part and the per-view parts per view (asked for, or the stops all hold the same
+        number of views; see the module docstring).
     drive_speed : float or None, m/s
         The drive's measured speed (legs' metres over their drive seconds; None without a leg):
         informational, the fit keeps the options' ``drive_speed``.
@@ -136,14 +142,25 @@ def stop_times(mission: Mission) -> list[StopTime]:
     return out
 
 
-def fit_stop_times(stops: Sequence[StopTime]) -> TimeFit:
+#: The fits :func:`fit_stop_times` knows (see the module docstring).
+METHODS = ("least_squares", "components")
+
+
+def fit_stop_times(stops: Sequence[StopTime], method: str = "least_squares") -> TimeFit:
     """Fit ``stop_s`` and ``view_s`` to measured stops (see the module docstring).
+
+    Parameters
+    ----------
+    stops : sequence of StopTime
+    method : {"least_squares", "components"}
 
     Raises
     ------
     ConfigError
-        No stop to fit, or a stop's seconds are not finite and non-negative.
+        No stop to fit, a stop's seconds are not finite and non-negative, or an unknown method.
     """
+    if method not in METHODS:
+        raise ConfigError(f"calibration: unknown method {method!r}; valid: {', '.join(METHODS)}")
     stops = list(stops)
     if not stops:
         raise ConfigError("calibration: no measured stop to fit the time model to")
@@ -152,15 +169,15 @@ def fit_stop_times(stops: Sequence[StopTime]) -> TimeFit:
     parts = np.array([(s.fixed_s, s.views_s) for s in stops], dtype=float)
     if not (np.all(np.isfinite(parts)) and np.all(parts >= 0) and np.all(n >= 0)):
         raise ConfigError("calibration: a stop's measured seconds are not finite and non-negative")
-    if len(np.unique(n)) >= 2:
+    if method == "least_squares" and len(np.unique(n)) >= 2:
         from scipy.optimize import nnls
 
         (stop_s, view_s), _ = nnls(np.column_stack([np.ones_like(n), n]), total)
         method = "least_squares"
-    else:  # one view count: the totals fix stop_s + view_s * n only (see the module docstring)
+    else:  # the split read directly (with one view count, also the least-squares answer)
         views = float(n.sum())
         view_s = float(parts[:, 1].sum() / views) if views else 0.0
-        stop_s = max(float(total.mean() - view_s * n[0]), 0.0)
+        stop_s = float(parts[:, 0].mean())
         method = "components"
     residual = total - (stop_s + view_s * n)
     legs = sum(s.leg_m for s in stops)
@@ -177,13 +194,15 @@ def fit_stop_times(stops: Sequence[StopTime]) -> TimeFit:
     )
 
 
-def fit_time_model(missions: Mission | Sequence[Mission]) -> TimeFit:
+def fit_time_model(missions: Mission | Sequence[Mission], method: str = "least_squares") -> TimeFit:
     """Fit ``stop_s`` and ``view_s`` to the stops of one or more measured missions.
 
     Parameters
     ----------
     missions : Mission or sequence of Mission
         E.g. :func:`optcover.mission.record.mission_from_json` of a plan's ``mission`` section.
+    method : {"least_squares", "components"}
+        See the module docstring.
 
     Returns
     -------
@@ -196,4 +215,4 @@ def fit_time_model(missions: Mission | Sequence[Mission]) -> TimeFit:
     """
     if isinstance(missions, Mission):
         missions = [missions]
-    return fit_stop_times([s for m in missions for s in stop_times(m)])
+    return fit_stop_times([s for m in missions for s in stop_times(m)], method)
