@@ -427,7 +427,7 @@ def cmd_robot_check(args) -> int:
     spec = load_robot_spec(args.robot)
     options = RobotCheckOptions(
         fast=args.fast, survey_samples=args.survey_samples, ik_samples=args.ik_samples,
-        seed=args.seed,
+        capability_map=not args.no_map, seed=args.seed,
     )  # fmt: skip
     report = check(spec, options)
     print(report.format())
@@ -486,6 +486,9 @@ def _add_robot_parser(sub) -> None:
     c.add_argument("--out", help="folder for the picture robot.png")
     c.add_argument("--write-toml", metavar="OUT", help="write the full TOML derived from it")
     c.add_argument("--fast", action="store_true", help="body and optical axis only")
+    c.add_argument(
+        "--no-map", action="store_true", help="no capability map (its convergence is not reported)"
+    )
     c.add_argument("--survey-samples", type=int, default=1000, help="self-collision survey size")
     c.add_argument("--ik-samples", type=int, default=200, help="IK targets and map poses")
     c.add_argument("--seed", type=int, default=0)

@@ -15,6 +15,10 @@ from optcover.robot import RobotModel, structure_bvh
 from optcover.robot.collision import in_collision_at_poses
 from optcover.robot.verifier import tolerance_corners
 
+#: The base pose the checks are made from (off the origin and turned: the base frame is not the
+#: world's)
+CENTRE = (-0.15, 0.1, 0.35)
+
 
 @pytest.fixture(scope="module")
 def setup():
@@ -46,7 +50,7 @@ def test_the_distance_field_is_a_lower_bound(setup):
 
 def test_no_colliding_configuration_is_called_free(setup):
     model, structure, field = setup
-    poses = tolerance_corners([0.0, 0.0], 0.0, 0.05, 3.0)
+    poses = tolerance_corners(CENTRE[:2], CENTRE[2], 0.05, 3.0)
     checker = ToleranceChecker(model, structure, poses, 0.0, field)
     lo, hi, _ = joint_bounds(model)
     rng = np.random.default_rng(1)
@@ -59,3 +63,43 @@ def test_no_colliding_configuration_is_called_free(setup):
     assert not np.any(fast & ~exact)
     assert fast.sum() > 0.5 * exact.sum()  # it decides most free configurations itself
     assert [checker.valid(v) for v in values] == exact.tolist()
+
+
+def test_segments_agree_with_the_exact_check_of_every_sample(setup):
+    """all_free's certificates (a sample level 2 proved free vouches for its neighbours) never
+    call a segment free that holds a colliding sample, and call free every segment whose samples
+    all are."""
+    from optcover.mission.sweep import segment_samples, sweep_radii
+
+    model, structure, field = setup
+    poses = tolerance_corners(CENTRE[:2], CENTRE[2], 0.05, 3.0)
+    checker = ToleranceChecker(model, structure, poses, 0.01, field)
+    lo, hi, _ = joint_bounds(model)
+    lo, hi = np.maximum(lo, -3.1), np.minimum(hi, 3.1)
+    radii = sweep_radii(model)
+    rng = np.random.default_rng(7)
+    from optcover.robot.collision import in_collision
+
+    # segments that start near the structure (within 15 cm, free at the centre)
+    starts = []
+    while len(starts) < 24:
+        q = rng.uniform(lo, hi)
+        report = in_collision(
+            model, model.configuration(q), CENTRE[:2], CENTRE[2], structure, 0.01, distance=True
+        )
+        if not report.collides and report.min_distance < 0.15:
+            starts.append(q)
+    agreed = {True: 0, False: 0}
+    for qa in starts:
+        qb = np.clip(qa + rng.normal(0, 0.25, model.nv), lo, hi)
+        samples = segment_samples(qa, qb, radii, 0.02)
+        exact = all(
+            not in_collision_at_poses(
+                model, model.configuration(v), poses, structure, 0.01
+            ).collides
+            for v in samples
+        )
+        assert checker.all_free(samples) == exact
+        agreed[exact] += 1
+    assert agreed[True] >= 3 and agreed[False] >= 3  # both kinds of segment were tried
+    assert checker.counts["certified"] > 0, (checker.counts, agreed)  # the certificates were used

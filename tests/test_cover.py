@@ -128,8 +128,8 @@ def test_ilp_matches_brute_force_on_fixed_instances():
 
 def test_ilp_node_limit_stops_with_a_verified_cover_and_its_bound():
     # a random instance HiGHS needs thousands of nodes to close: one node leaves a gap
-    rng = np.random.default_rng(1)
-    matrix = rng.random((400, 120)) < 0.04
+    rng = np.random.default_rng(2)
+    matrix = rng.random((300, 90)) < 0.05  # about 240 nodes, in seconds
     exact = solve(matrix, "ilp")
     limited = solve(matrix, "ilp", mip_max_nodes=1)
     assert exact.status == "OPTIMAL" and exact.info["highs_nodes"] > 1

@@ -108,7 +108,8 @@ def test_a_locked_arm_outside_the_radius_is_an_error_naming_its_links():
 @needs_erd
 def test_the_survey_finds_tiagos_column_pair():
     spec = load_robot_spec(ROBOTS_DIR / "tiago.toml")
-    report = check(spec, RobotCheckOptions(survey_samples=100, ik_samples=0, map_growth=10.0))
+    report = check(spec, RobotCheckOptions(survey_samples=100, ik_samples=0, capability_map=False))
+    assert report.capmap == {}  # not built
     pairs = {tuple(p["links"]): p for p in report.survey["pairs"]}
     column = pairs[("arm_1_link", "torso_fixed_column_link")]
     assert 0.15 < column["share"] < 0.5 and column["ignored"]

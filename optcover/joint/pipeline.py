@@ -62,6 +62,8 @@ def build_joint_pool(
     grid : BaseGrid
     pool : optcover.dense.DensePool
     """
+    from ..reach.tolerant import within_tolerance
+    from ..robot.verifier import parking_tolerance
     from ..views.dense_pool import build_dense_pool
 
     margin = options.sensor.d_max + float(capmap.max_radius)
@@ -79,7 +81,9 @@ def build_joint_pool(
     if not capmap.yaw_invariant:
         log.info("the robot's reach depends on the base yaw: %d yaws per base cell", n_yaws)
     limit = pair_limit(options, caster)
-    pool = build_dense_pool(surface, grid, capmap, options, rng, caster, limit, progress, executor)
+    # pairs the map reaches from every pose of the parking tolerance (the verifier's question)
+    reach = within_tolerance(capmap, parking_tolerance(options))
+    pool = build_dense_pool(surface, grid, reach, options, rng, caster, limit, progress, executor)
     return grid, pool
 
 

@@ -4,7 +4,8 @@ The exact check of one configuration from the 9 base poses of a tolerance
 (:func:`optcover.robot.collision.in_collision_at_poses`) costs tens of milliseconds in python-fcl;
 a motion checked every centimetre needs hundreds of them. :class:`ToleranceChecker` answers the
 same question in three levels, each conservative (it never calls a colliding configuration
-free), the exact check last:
+free, and calls a configuration colliding only when an exact check at one of the poses says
+so):
 
 1. **Capsules against a distance field** (vectorised over all samples of a segment). Every
    collision shape is enclosed in a capsule in its link frame (cylinder: its axis and radius;
@@ -16,16 +17,19 @@ free), the exact check last:
    horizontal distance from the base axis, plus its radius; the base turns about its own
    origin). The floor (a planar move of the base does not change heights) and self-collision
    (the arm relative to the base does not change either) are tested on the capsules too
-   (segment-segment distances; the exact shapes, python-fcl, for capsule pairs that may touch). A capsule that crosses no surface lies wholly inside or wholly
-   outside each closed body of the structure: its first end point decides
-   (``trimesh.Trimesh.contains``).
-2. **Inflated shapes** (robots whose collision shapes are all primitives): the exact
-   :func:`~optcover.robot.collision.in_collision` at the centre pose with every shape inflated
-   by ``margin`` plus the configuration's largest tolerance displacement. Before it (level 1b),
-   when only capsules near the structure failed level 1, just those shapes, each inflated by
-   its own displacement bound, are tested against the structure (python-fcl, and the
-   closed-body containment of their centres).
-3. **The exact check** at the 9 poses (:func:`~optcover.robot.collision.in_collision_at_poses`).
+   (segment-segment distances; the exact shapes, python-fcl, for capsule pairs that may touch).
+   The closed-body containment of a point of every shape is tested for every sample at once
+   (:class:`~optcover.structure.inside.InsideQuery`): a shape clear of every surface lies
+   wholly inside or wholly outside each closed body.
+2. **Exact distances of the shapes level 1 left near** (python-fcl, at the centre pose): a
+   shape farther than ``sqrt(3) margin`` plus its displacement bound is free from every pose;
+   a nearer one is checked exactly from each of the 9 poses (only that shape). A sample proved
+   free this way is a **certificate** for the other samples of the call: joint motion moves
+   each shape by at most its sweep bound (:func:`~optcover.mission.sweep.shape_sweep_radii`),
+   so a sample whose joint values are close enough to a certificate's is free without a check
+   of its own (:meth:`ToleranceChecker.all_free`).
+3. **The exact check** at the 9 poses (:func:`~optcover.robot.collision.in_collision_at_poses`),
+   for the samples whose capsules may touch the floor or the robot itself.
 
 A configuration is free when a level says so; it collides only when the exact check says so.
 Answers are remembered (the checks are pure functions of the joint values).
@@ -38,11 +42,14 @@ from __future__ import annotations
 
 import logging
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
-from ..robot.collision import Structure, in_collision, in_collision_at_poses
+from ..robot.collision import Structure, in_collision_at_poses
+from ..robot.frames import base_transform
 from ..robot.model import RobotModel
+from .sweep import shape_sweep_radii
 
 log = logging.getLogger(__name__)
 
@@ -50,6 +57,8 @@ __all__ = ["StructureDistance", "ToleranceChecker", "segment_distances"]
 
 #: Most answers a :class:`ToleranceChecker` remembers.
 MEMO_SIZE = 1_000_000
+
+SQRT3 = math.sqrt(3.0)
 
 
 class StructureDistance:
@@ -182,7 +191,10 @@ class ToleranceChecker:
     Attributes
     ----------
     counts : dict
-        ``level1``, ``level2``, ``exact``: configurations each level decided.
+        ``level1``, ``level2``, ``certified`` (by a level-2 certificate), ``exact``:
+        configurations each level decided.
+    shapes_checked_at_poses : int
+        Shapes level 2 checked exactly from every pose.
     """
 
     def __init__(
@@ -219,7 +231,6 @@ class ToleranceChecker:
             radius[i] = r
         self.ends, self.radius = ends, radius
         self.pairs = np.array(model.self_collision_pairs, dtype=np.int64).reshape(-1, 2)
-        self.primitives = all(s.kind != "mesh" for s in shapes)
         self.bodies = [] if structure is None else list(structure.closed_bodies)
         # fractions along each capsule's axis at which the distance field is read
         pitch = distance.pitch if distance is not None else 1.0
@@ -237,14 +248,25 @@ class ToleranceChecker:
         self.owner = np.concatenate([np.full(len(f), i) for i, f in enumerate(self.fractions)])
         self.along = np.concatenate(self.fractions)
         self._memo: dict[bytes, bool] = {}
-        self.counts = {"level1": 0, "level1b": 0, "level2": 0, "exact": 0}
-        self._inflated: dict = {}
-        self._last = None
+        self.counts = {"level1": 0, "level2": 0, "certified": 0, "exact": 0}
+        self.shapes_checked_at_poses = 0
+        self.origins = np.array([np.asarray(sh.origin, dtype=float) for sh in shapes])
+        self.anchor = np.array(
+            [
+                np.zeros(3) if sh.kind != "mesh" else np.asarray(sh.vertices[0], float)
+                for sh in shapes
+            ]
+        ).reshape(-1, 3)
+        self.shape_radii = shape_sweep_radii(model)  # (nv, k)
+        self._base = np.eye(4)
+        self._base[:3, :3], self._base[:3, 3] = self.R, self.t
+        self._pose_transforms = [base_transform(p[:2], p[2]) for p in self.poses]
 
     # ------------------------------------------------------------------ level 1
 
-    def _capsules(self, samples: np.ndarray) -> np.ndarray:
-        """Capsule end points in the base frame, ``(n, shapes, 2, 3)``."""
+    def _capsules(self, samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Capsule end points in the base frame ``(n, shapes, 2, 3)``, and each shape's link
+        frame in the base frame ``(n, shapes, 4, 4)``."""
         import pinocchio as pin
 
         pm, data = self.model.model, self.model.data
@@ -256,53 +278,53 @@ class ToleranceChecker:
             pin.framesForwardKinematics(pm, data, configuration(values))
             M[s] = [oMf[f].homogeneous for f in unique]
         M = M[:, inverse]
-        self._frames_of_last = M
         rot, trans = M[..., :3, :3], M[..., :3, 3]
-        return np.einsum("nkij,kej->nkei", rot, self.ends) + trans[:, :, None, :]
+        return np.einsum("nkij,kej->nkei", rot, self.ends) + trans[:, :, None, :], M
 
-    def level1(self, samples) -> np.ndarray:
-        """``(n,) bool``: the samples level 1 proves free at every pose of the tolerance."""
-        samples = np.asarray(samples, dtype=float).reshape(-1, self.model.nv)
-        if len(samples) == 0:
-            return np.zeros(0, dtype=bool)
-        local = self._capsules(samples)  # (n, k, 2, 3), base frame
+    def _level1(self, samples: np.ndarray) -> _Pass:
+        """Level 1 over ``samples (n, nv)``, with what the later levels need."""
+        local, frames = self._capsules(samples)  # (n, k, 2, 3), base frame
         r = self.radius
-        free = np.ones(len(samples), dtype=bool)
+        n, k = len(samples), len(r)
+        floor_self = np.ones(n, dtype=bool)
         # floor: heights do not depend on the base's planar pose
         low = local[..., 2].min(axis=2) - r[None] - self.margin  # (n, k)
-        free &= np.all((low >= 0) | ~self.moving[None], axis=1)
+        floor_self &= np.all((low >= 0) | ~self.moving[None], axis=1)
         if len(self.pairs):
             i, j = self.pairs[:, 0], self.pairs[:, 1]
             d = segment_distances(local[:, i, 0], local[:, i, 1], local[:, j, 0], local[:, j, 1])
             near = ~(d > r[i] + r[j])  # (n, pairs): capsules that may touch: the exact shapes
-            for s in np.flatnonzero(free & near.any(axis=1)):
-                free[s] = not self._self_contact(self._frames_of_last[s], np.flatnonzero(near[s]))
+            for s in np.flatnonzero(floor_self & near.any(axis=1)):
+                floor_self[s] = not self._self_contact(frames[s], np.flatnonzero(near[s]))
         if self.structure is None:
-            return free
-        if self.distance is None:
-            return np.zeros(len(samples), dtype=bool)
+            inf = np.full((n, k), np.inf)
+            return _Pass(floor_self, floor_self, inf, np.zeros((n, k)), frames)
         # the largest displacement any point of a capsule suffers at a corner of the tolerance
         rho = np.linalg.norm(local[..., :2], axis=3).max(axis=2) + r[None]  # (n, k)
-        grow = self.margin + self.shift + self.turn * rho
-        world = local @ self.R.T + self.t
-        pts = world[:, self.owner, 0] + self.along[None, :, None] * (
-            world[:, self.owner, 1] - world[:, self.owner, 0]
-        )  # (n, m, 3)
-        lb = self.distance.lower_bound(pts.reshape(-1, 3)).reshape(len(samples), -1)
-        per = np.full((len(samples), len(r)), np.inf)
-        np.minimum.at(per, (slice(None), self.owner), lb)
-        clear = per - self.spacing[None] / 2 > r[None] + grow
-        # the samples whose floor and self tests passed but a capsule came near the structure:
-        # the exact shapes of those capsules, inflated, are tried before the exact check
-        self._last = (free.copy(), ~clear, grow, self._frames_of_last)
-        free &= np.all(clear, axis=1)
-        if self.bodies and free.any():
-            ok = np.flatnonzero(free)
-            points = world[ok, :, 0].reshape(-1, 3)
-            inside = self.structure.inside(points)
-            bad = inside.reshape(len(ok), -1).any(axis=1)
-            free[ok[bad]] = False
-        return free
+        grow = self.shift + self.turn * rho
+        if self.distance is None:
+            lower = np.full((n, k), -np.inf)
+        else:
+            world = local @ self.R.T + self.t
+            pts = world[:, self.owner, 0] + self.along[None, :, None] * (
+                world[:, self.owner, 1] - world[:, self.owner, 0]
+            )  # (n, m, 3)
+            lb = self.distance.lower_bound(pts.reshape(-1, 3)).reshape(n, -1)
+            per = np.full((n, k), np.inf)
+            np.minimum.at(per, (slice(None), self.owner), lb)
+            lower = per - self.spacing[None] / 2 - r[None]  # of each shape's distance
+        clear = lower > self.margin + grow
+        free = floor_self & np.all(clear, axis=1)
+        return _Pass(free, floor_self, lower, grow, frames)
+
+    def level1(self, samples) -> np.ndarray:
+        """``(n,) bool``: the samples level 1 proves clear of the floor, the robot itself and
+        the structure's surface at every pose of the tolerance (the closed-body containment,
+        which every answer of :meth:`all_free` includes, aside)."""
+        samples = np.asarray(samples, dtype=float).reshape(-1, self.model.nv)
+        if len(samples) == 0:
+            return np.zeros(0, dtype=bool)
+        return self._level1(samples).free
 
     def _self_contact(self, frames: np.ndarray, pairs) -> bool:
         """Whether any of the self-collision ``pairs`` (indices into :attr:`pairs`) touch, the
@@ -325,68 +347,69 @@ class ToleranceChecker:
                 return True
         return False
 
-    def _near_shapes_clear(self, frames, shapes_near, grow) -> bool:
-        """Level 1b: whether the shapes ``shapes_near`` (indices), each inflated by its
-        ``grow`` (m, rounded up to 5 mm) and placed by ``frames (k, 4, 4)`` (base frame) at the
-        centre pose, cross no surface of the structure and lie in no closed body (python-fcl;
-        mesh shapes are not inflated: False)."""
-        import fcl
-
-        base = np.eye(4)
-        base[:3, :3], base[:3, 3] = self.R, self.t
-        request = fcl.CollisionRequest()
-        shapes = self.model.shapes
-        points = []
-        for k in shapes_near:
-            sh = shapes[k]
-            if sh.kind == "mesh":
-                return False
-            g = math.ceil(float(grow[k]) / 0.005) * 0.005
-            obj = self._inflated.get((k, g))
-            if obj is None:
-                if sh.kind == "box":
-                    geom = fcl.Box(*(v + 2 * g for v in sh.size))
-                elif sh.kind == "cylinder":
-                    geom = fcl.Cylinder(sh.size[0] + g, sh.size[1] + 2 * g)
-                else:
-                    geom = fcl.Sphere(sh.size[0] + g)
-                obj = self._inflated[(k, g)] = fcl.CollisionObject(geom, fcl.Transform())
-            T = base @ frames[k] @ sh.origin
-            obj.setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
-            if fcl.collide(obj, self.structure.object, request, fcl.CollisionResult()) > 0:
-                return False
-            points.append(T[:3, 3])
-        points = np.array(points).reshape(-1, 3)
-        return not (self.bodies and self.structure.inside(points).any())
-
-    def _decide(self, values, frames, near, grow, floor_self_ok) -> bool:
-        """Levels 1b, 2, 3 for one configuration that level 1 did not prove free."""
-        if floor_self_ok and self.structure is not None:
-            if self._near_shapes_clear(frames, np.flatnonzero(near), grow):
-                self.counts["level1b"] += 1
-                return True
-        return self.exact(values)
+    def _anchors(self, frames: np.ndarray) -> np.ndarray:
+        """A point of each shape (the centre of a primitive, a vertex of a mesh) at the centre
+        pose, world frame, ``(n, k, 3)``, from link frames ``(n, k, 4, 4)`` (base frame)."""
+        T = self._base @ frames @ self.origins  # (n, k, 4, 4), world frame
+        return np.einsum("nkij,kj->nki", T[..., :3, :3], self.anchor) + T[..., :3, 3]
 
     # ------------------------------------------------------------------ levels 2, 3
 
-    def largest_shift(self, values) -> float:
-        """The largest displacement (m) any point of the robot suffers at a tolerance pose, at
-        this configuration."""
-        local = self._capsules(np.asarray(values, dtype=float)[None])[0]
-        rho = float((np.linalg.norm(local[..., :2], axis=2).max(axis=1) + self.radius).max())
-        return self.shift + self.turn * rho
+    def _shapes_free(self, frames: np.ndarray, grow: np.ndarray, shapes) -> np.ndarray | None:
+        """Level 2 for one configuration: the exact distance at the centre pose of each of
+        ``shapes`` (indices; link frames ``frames (k, 4, 4)``, base frame; displacement bounds
+        ``grow (k,)``, metres) to the structure's surface, and the exact check from every pose of
+        the tolerance of those that come within the margin and their displacement of it.
+
+        Returns the distances ``(len(shapes),)`` (a lower bound of each shape's distance, for
+        :meth:`all_free`'s certificates) when every shape is free from every pose, else None."""
+        import fcl
+
+        objs = self.model.fcl_objects(0.0)
+        shapes_ = self.model.shapes
+        out = np.empty(len(shapes))
+        close = []
+        for n, k in enumerate(shapes):
+            T = self._base @ frames[k] @ shapes_[k].origin
+            objs[k].setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
+            d = float(
+                fcl.distance(
+                    objs[k], self.structure.object, fcl.DistanceRequest(), fcl.DistanceResult()
+                )
+            )
+            out[n] = d
+            if not d > SQRT3 * self.margin + grow[k]:
+                close.append(k)
+        if close:
+            self.shapes_checked_at_poses += len(close)
+            if not self._shapes_free_at_poses(frames, close):
+                return None
+        return out
+
+    def _shapes_free_at_poses(self, frames: np.ndarray, shapes) -> bool:
+        """The exact check of ``shapes`` (indices) from every pose of the tolerance: their
+        surfaces, inflated by the margin as :func:`in_collision` does, against the structure's
+        (python-fcl), and their anchor points against its closed bodies."""
+        import fcl
+
+        objs = self.model.fcl_objects(self.margin)
+        shapes_ = self.model.shapes
+        request = fcl.CollisionRequest()
+        points = []
+        for B in self._pose_transforms:
+            for k in shapes:
+                T = B @ frames[k] @ shapes_[k].origin
+                objs[k].setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
+                if fcl.collide(objs[k], self.structure.object, request, fcl.CollisionResult()) > 0:
+                    return False
+                points.append(T[:3, :3] @ self.anchor[k] + T[:3, 3])
+        return not (self.bodies and self.structure.inside(np.array(points)).any())
 
     def exact(self, values) -> bool:
-        """Levels 2 and 3 for one configuration: free from every pose?"""
-        q = self.model.configuration(values)
-        if len(self.poses) > 1 and self.primitives and self.structure is not None:
-            grow = self.margin + self.largest_shift(values)
-            if not in_collision(
-                self.model, q, self.poses[0, :2], self.poses[0, 2], self.structure, grow
-            ).collides:
-                self.counts["level2"] += 1
-                return True
+        """Level 3 for one configuration: free from every pose (the exact check at each,
+        :func:`~optcover.robot.collision.in_collision_at_poses`)?"""
         self.counts["exact"] += 1
+        q = self.model.configuration(values)
         report = in_collision_at_poses(self.model, q, self.poses, self.structure, self.margin)
         return not report.collides
 
@@ -398,54 +421,95 @@ class ToleranceChecker:
 
     def valid(self, values) -> bool:
         """Whether joint values ``(nv,)`` are free from every pose of the tolerance."""
-        values = np.asarray(values, dtype=float)
-        key = values.tobytes()
-        known = self._memo.get(key)
-        if known is not None:
-            return known
-        self._last = None
-        if self.level1(values[None])[0]:
-            self.counts["level1"] += 1
-            free = True
-        elif self._last is not None:
-            ok, near, grow, frames = self._last
-            free = self._decide(values, frames[0], near[0], grow[0], bool(ok[0]))
-        else:
-            free = self.exact(values)
-        self._remember(key, free)
-        return free
+        return self.all_free(np.asarray(values, dtype=float)[None])
 
     def all_free(self, samples) -> bool:
-        """Whether every configuration of ``samples (n, nv)`` is free (level 1 vectorised over
-        them; the others checked in bisection order, stopping at the first collision)."""
+        """Whether every configuration of ``samples (n, nv)`` is free from every pose of the
+        tolerance.
+
+        Level 1 is vectorised over them, and the closed-body containment of every shape tested
+        at once. The samples level 1 leaves open are taken in bisection order (a collision in a
+        long run is found early), each decided by level 2 (or 3, where the floor or the robot
+        itself may touch); a sample level 2 proves free is a **certificate** for the others: a
+        straight joint-space move from it to another sample ``j`` moves no point of shape ``s``
+        more than ``sum_v R[v, s] |q_j - q_i|_v`` (:func:`~optcover.mission.sweep.shape_sweep_radii`),
+        so shape ``s`` stays clear of the structure at ``j``, from every pose, when its distance at
+        the certificate exceeds that move plus the margin (times sqrt 3, as an inflated box's
+        corners reach) and its displacement bound at ``j``; and it stays on the side of every
+        closed body it was on. Stops at the first collision."""
         samples = np.asarray(samples, dtype=float).reshape(-1, self.model.nv)
         keys = [s.tobytes() for s in samples]
-        todo = [i for i, k in enumerate(keys) if k not in self._memo]
-        if any(not self._memo[k] for k in keys if k in self._memo):
+        known = [self._memo.get(k) for k in keys]
+        if any(v is False for v in known):
             return False
-        if todo:
-            self._last = None
-            passed = self.level1(samples[todo])
-            last = self._last
-            row = {i: r for r, i in enumerate(todo)}
-            for i, ok in zip(todo, passed):
-                if ok:
-                    self.counts["level1"] += 1
-                    self._remember(keys[i], True)
-            rest = {i for i, ok in zip(todo, passed) if not ok}
-            for i in _bisection(len(samples)):  # a collision in a long run is found early
-                if i not in rest:
-                    continue
-                if last is not None:
-                    ok, near, grow, frames = last
-                    r = row[i]
-                    free = self._decide(samples[i], frames[r], near[r], grow[r], bool(ok[r]))
-                else:
-                    free = self.exact(samples[i])
+        todo = np.array([i for i, v in enumerate(known) if v is None], dtype=np.int64)
+        if len(todo) == 0:
+            return True
+        S = samples[todo]
+        p = self._level1(S)
+        if self.structure is not None and self.bodies:
+            inside = self.structure.inside(self._anchors(p.frames).reshape(-1, 3))
+            inside = inside.reshape(len(todo), -1).any(axis=1)
+            if inside.any():
+                self.counts["level1"] += 1
+                self._remember(keys[todo[int(np.flatnonzero(inside)[0])]], False)
+                return False
+        self.counts["level1"] += int(p.free.sum())
+        for r in np.flatnonzero(p.free):
+            self._remember(keys[todo[r]], True)
+        open_ = ~p.free
+        if not open_.any():
+            return True
+        limit = SQRT3 * self.margin + p.grow  # (n, k): what each shape's distance must exceed
+        order = {int(i): r for r, i in enumerate(todo)}
+        for i in _bisection(len(samples)):
+            r = order.get(i)
+            if r is None or not open_[r]:
+                continue
+            open_[r] = False
+            if not p.floor_self[r]:
+                free = self.exact(S[r])
                 self._remember(keys[i], free)
                 if not free:
                     return False
+                continue
+            near = np.flatnonzero(~(p.lower[r] > self.margin + p.grow[r]))
+            self.counts["level2"] += 1
+            distances = self._shapes_free(p.frames[r], p.grow[r], near)
+            if distances is None:
+                self._remember(keys[i], False)
+                return False
+            self._remember(keys[i], True)
+            rest = np.flatnonzero(open_ & p.floor_self)
+            if len(rest) == 0:
+                continue
+            bound = p.lower[r].copy()
+            bound[near] = np.maximum(bound[near], distances)
+            moved = np.abs(S[rest] - S[r]) @ self.shape_radii  # (m, k)
+            ok = np.all(
+                (bound[None] - moved > limit[rest]) | (p.lower[rest] > self.margin + p.grow[rest]),
+                axis=1,
+            )
+            for c in rest[ok]:
+                open_[c] = False
+                self.counts["certified"] += 1
+                self._remember(keys[todo[c]], True)
         return True
+
+
+@dataclass(frozen=True)
+class _Pass:
+    """Level 1's answers for ``n`` samples of ``k`` shapes: ``free (n,)``; ``floor_self (n,)``
+    (clear of the floor and the robot itself); ``lower (n, k)``, a lower bound of each shape's
+    distance to the structure's surface at the centre pose (m); ``grow (n, k)``, the most any
+    of its points moves at a pose of the tolerance (m); ``frames (n, k, 4, 4)``, each shape's
+    link frame in the base frame."""
+
+    free: np.ndarray
+    floor_self: np.ndarray
+    lower: np.ndarray
+    grow: np.ndarray
+    frames: np.ndarray
 
 
 def _bisection(n: int) -> list[int]:

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..robot.model import RobotModel
 
-__all__ = ["joint_bounds", "segment_samples", "sweep_radii"]
+__all__ = ["joint_bounds", "segment_samples", "shape_sweep_radii", "sweep_radii"]
 
 
 def sweep_radii(model: RobotModel) -> np.ndarray:
@@ -51,6 +51,28 @@ def sweep_radii(model: RobotModel) -> np.ndarray:
     (nv,) float
         Metres per radian (revolute, continuous) or 1 (prismatic), indexed by velocity index.
     """
+    radii = shape_sweep_radii(model).max(axis=1, initial=0.0)
+    pm = model.model
+    for i in range(1, int(pm.njoints)):  # a prismatic joint moves what it carries at its rate
+        joint = pm.joints[i]
+        if joint.nq == 1 and model.prismatic[joint.idx_q]:
+            radii[joint.idx_v] = 1.0
+    return radii
+
+
+def shape_sweep_radii(model: RobotModel) -> np.ndarray:
+    """:func:`sweep_radii` per collision shape: ``R[j, s]`` bounds, over all configurations, how
+    fast any point of shape ``s`` (:attr:`RobotModel.shapes`) moves per unit of joint ``j``'s
+    motion (0 if ``j`` does not move it; 1 for a prismatic joint that does).
+
+    Moving the joints along a straight joint-space segment ``dq``, no point of shape ``s`` moves
+    more than ``sum_j R[j, s] |dq_j|``.
+
+    Returns
+    -------
+    (nv, len(model.shapes)) float
+        Metres per radian (revolute, continuous) or 1 (prismatic).
+    """
     pm = model.model
     njoints = int(pm.njoints)
     parents = [int(p) for p in pm.parents]
@@ -63,8 +85,8 @@ def sweep_radii(model: RobotModel) -> np.ndarray:
         if joint.nq == 1 and model.prismatic[joint.idx_q]:
             prismatic[i] = True
             travel[i] = max(abs(model.lower[joint.idx_q]), abs(model.upper[joint.idx_q]))
-    reach = np.zeros(njoints)  # largest |p - o_j| over shapes moved by joint j
-    for s in model.shapes:
+    out = np.zeros((model.nv, len(model.shapes)))
+    for n, s in enumerate(model.shapes):
         k = int(s.joint)
         if k == 0:
             continue
@@ -73,13 +95,10 @@ def sweep_radii(model: RobotModel) -> np.ndarray:
         along = float(np.linalg.norm(centre)) + s.bounding_radius
         i = k
         while i != 0:  # i runs from k up the chain; ``along`` bounds |p - o_i|
-            reach[i] = max(reach[i], along)
+            out[pm.joints[i].idx_v, n] = 1.0 if prismatic[i] else along
             along += step[i] + travel[i]
             i = parents[i]
-    radii = np.zeros(model.nv)
-    for i in range(1, njoints):
-        radii[pm.joints[i].idx_v] = 1.0 if prismatic[i] else reach[i]
-    return radii
+    return out
 
 
 def segment_samples(qa, qb, radii, resolution_m: float) -> np.ndarray:

@@ -71,6 +71,9 @@ class RobotCheckOptions:
         Share of map-positive poses IK must reach without collision; below it: a warning.
     d_max : float, metres
         Farthest viewing distance: the optical axis' ray is checked this far.
+    capability_map : bool
+        Build the capability map and report its convergence and IK agreement (the slow part;
+        off: body, axis, survey and IK only).
     seed : int
     """
 
@@ -82,6 +85,7 @@ class RobotCheckOptions:
     map_growth: float = option(0.25, Number(0))
     map_agreement: float = option(0.9, Number(0, 1))
     d_max: float = option(2.0, Number(0, low_open=True))
+    capability_map: bool = option(True, Boolean())
     seed: int = option(0, Integer(0))
 
 
@@ -169,7 +173,8 @@ def check(spec, options: RobotCheckOptions | None = None, capmap_cache=None) -> 
     if options.fast:
         return report
     _survey(report, spec, options)
-    _capmap(report, robot, options, capmap_cache)
+    if options.capability_map:
+        _capmap(report, robot, options, capmap_cache)
     _ik(report, robot, options)
     return report
 

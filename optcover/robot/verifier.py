@@ -144,6 +144,7 @@ class Verifier:
         # screening new candidates, and corners seeded from a nearby answer: fewer restarts
         self.quick_options = replace(self.ik_options, restarts=self.options.screening_restarts)
         self.corner_options = replace(self.ik_options, restarts=self.options.screening_restarts)
+        self.track_options = replace(self.ik_options, restarts=0)
         self.tolerance = (float(tolerance[0]), float(tolerance[1]))
         self.seed = int(seed)
         self._cache: dict = {}
@@ -265,8 +266,14 @@ class Verifier:
         return result
 
     def _corners(self, q, base_xy, yaw, position, direction):
-        """IK and collision from each corner of the parking tolerance, seeded with ``q``:
-        ``(corner configurations (8, nq), None)`` or ``(None, Reason)`` at the first failure."""
+        """IK and collision from each corner of the parking tolerance:
+        ``(corner configurations (8, nq), None)`` or ``(None, Reason)`` at the first failure.
+
+        Each corner's answer follows the centre's branch: the base is moved from the centre to
+        the corner in :data:`CORNER_STEPS` steps, IK seeded at each with the previous answer (a
+        base parked a few centimetres off moves the arm a little, not to another branch, which
+        may collide where the centre's does not). Where that fails, IK from the centre's answer
+        with random restarts, the first collision-free answer accepted."""
         import math
 
         robot, margin = self.robot, self.options.collision_margin
@@ -280,6 +287,10 @@ class Verifier:
                     self.model, qc, xy, a, self.structure, margin=margin
                 ).collides
 
+            tracked = self._track(q, base_xy, yaw, xy, a, position, direction)
+            if tracked is not None and clear(tracked):
+                out.append(tracked)
+                continue
             rng = np.random.default_rng([self.seed, 7919, k])
             ik = robot.solve_ik(
                 self.model, xy, a, position, direction, rng, self.corner_options,
@@ -298,6 +309,27 @@ class Verifier:
                 return None, Reason(PairFailure.TOLERANCE, f"{what} with the {where}")
             out.append(np.array(ik.q, dtype=float))
         return np.array(out), None
+
+    def _track(self, q, base_xy, yaw, xy, a, position, direction):
+        """The centre's answer ``q`` followed to the base pose ``(xy, a)`` in
+        :data:`CORNER_STEPS` IK solves (no random seed), or None if a step does not converge
+        within the IK tolerances."""
+        current = np.asarray(q, dtype=float)
+        start = np.asarray(base_xy, dtype=float)
+        for step in range(1, CORNER_STEPS + 1):
+            f = step / CORNER_STEPS
+            ik = self.robot.solve_ik(
+                self.model, start + f * (xy - start), yaw + f * (a - yaw), position, direction,
+                0, self.track_options, q_init=current,
+            )  # fmt: skip
+            if not (
+                ik.ok
+                and ik.position_error_m <= self.ik_options.position_tolerance
+                and ik.angle_error_deg <= self.ik_options.angle_tolerance_deg
+            ):
+                return None
+            current = np.array(ik.q, dtype=float)
+        return current
 
     def resource(self):
         """This verifier as an :class:`optcover.parallel.Resource`: a worker builds the same one
@@ -422,6 +454,9 @@ def parking_tolerance(options) -> tuple[float, float]:
         return (0.0, 0.0)
     return (float(mission.base_tolerance_xy_m), float(mission.base_tolerance_yaw_deg))
 
+
+#: IK solves that follow a view's answer from the centre of the parking tolerance to a corner.
+CORNER_STEPS = 4
 
 #: Checks per prefetch task (fixed: what a plan holds never depends on the workers).
 CHECK_BLOCK = 8

@@ -1,0 +1,93 @@
+"""A reach model asked from every pose of a parking tolerance.
+
+A real base parks within a tolerance of its goal, and the verifier (:mod:`optcover.robot.verifier`)
+accepts a (view, base) pair only if IK reaches the view from the centre and from each of the 8
+corners of the tolerance (:func:`optcover.robot.verifier.tolerance_corners`). A pool built on the
+map's answer at the centre alone holds pairs at the edge of the arm's reach that fail there: on the
+bundled tank, 20 of the 41 views of the first answer failed at a corner, and the lazy verification
+needed 8 solves to replace them. :class:`TolerantReach` asks the map the verifier's question: a
+camera pose is reached from a base pose when the map reaches it from the centre and from every
+corner. A map that does not depend on the yaw (:attr:`CapabilityMap.yaw_invariant`) is asked at
+the distinct planar offsets only.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["TolerantReach", "within_tolerance"]
+
+
+class TolerantReach:
+    """A reach model (``reaches``, ``reaches_yaws``, as :class:`~optcover.reach.capmap.CapabilityMap`)
+    that reaches a camera pose from a base pose only if ``reach`` does so from every pose of the
+    parking tolerance around it.
+
+    Parameters
+    ----------
+    reach : CapabilityMap
+    tolerance_xy : float, metres
+    tolerance_yaw_deg : float, degrees
+    """
+
+    def __init__(self, reach, tolerance_xy: float, tolerance_yaw_deg: float):
+        from ..robot.verifier import tolerance_corners
+
+        self.reach = reach
+        self.tolerance = (float(tolerance_xy), float(tolerance_yaw_deg))
+        offsets = tolerance_corners((0.0, 0.0), 0.0, *self.tolerance)
+        if reach.yaw_invariant:
+            offsets[:, 2] = 0.0
+            offsets = np.unique(offsets, axis=0)
+        self.offsets = offsets
+
+    @property
+    def max_radius(self) -> float:
+        return float(self.reach.max_radius)
+
+    @property
+    def z_range(self) -> tuple[float, float]:
+        return self.reach.z_range
+
+    @property
+    def yaw_invariant(self) -> bool:
+        return bool(self.reach.yaw_invariant)
+
+    def reaches(self, base_xy, base_yaw, positions, directions) -> np.ndarray:
+        """``(n,) bool``: elementwise pairs (as :meth:`CapabilityMap.reaches`), each reached from
+        every pose of the tolerance."""
+        xy = np.asarray(base_xy, dtype=float).reshape(-1, 2)
+        yaw = np.broadcast_to(np.asarray(base_yaw, dtype=float), (len(xy),))
+        ok = np.ones(len(xy), dtype=bool)
+        for dx, dy, da in self.offsets:
+            if not ok.any():
+                break
+            i = np.flatnonzero(ok)
+            ok[i] = self.reach.reaches(
+                xy[i] + (dx, dy), yaw[i] + da, np.asarray(positions)[i], np.asarray(directions)[i]
+            )
+        return ok
+
+    def reaches_yaws(self, base_xy, yaws, positions, directions) -> np.ndarray:
+        """``(n, k) bool``: as :meth:`CapabilityMap.reaches_yaws`, each reached from every pose of
+        the tolerance."""
+        xy = np.asarray(base_xy, dtype=float).reshape(-1, 2)
+        yaws = np.asarray(yaws, dtype=float).reshape(-1)
+        ok = np.ones((len(xy), len(yaws)), dtype=bool)
+        for dx, dy, da in self.offsets:
+            rows = np.flatnonzero(ok.any(axis=1))
+            if len(rows) == 0:
+                break
+            ok[rows] &= self.reach.reaches_yaws(
+                xy[rows] + (dx, dy), yaws + da, np.asarray(positions)[rows],
+                np.asarray(directions)[rows],
+            )  # fmt: skip
+        return ok
+
+
+def within_tolerance(reach, tolerance: tuple[float, float]):
+    """``reach`` asked from every pose of ``tolerance = (xy_m, yaw_deg)``: a
+    :class:`TolerantReach`, or ``reach`` itself when the tolerance is zero."""
+    if tolerance[0] <= 0 and tolerance[1] <= 0:
+        return reach
+    return TolerantReach(reach, *tolerance)
