@@ -63,3 +63,33 @@ def test_a_pose_inside_a_solid_is_refused(reachable):
     assert not check.ok and not check.collision_free
     assert check.failure.kind is PairFailure.COLLISION
     assert "collides" in check.reason
+
+
+def test_a_parking_tolerance_is_verified_at_every_corner_on_the_centres_branch(far):
+    from optcover.robot.verifier import tolerance_corners
+
+    tolerant = Verifier(None, _box([1.0, 1.0, 1.0], [8.0, 0.0, 0.5]), seed=0, tolerance=(0.05, 3.0))
+    model = tolerant.model
+    corners = tolerance_corners(BASE, YAW, 0.05, 3.0)
+    rng = np.random.default_rng(2)
+    poses = []  # camera poses of configurations free from every pose of the tolerance
+    while len(poses) < 6:
+        q = model.lower + rng.uniform(0.3, 0.7, model.nq) * (model.upper - model.lower)
+        if not any(in_collision(model, q, c[:2], c[2], far.structure).collides for c in corners):
+            poses.append(camera_pose(model, q, BASE, YAW))
+    verified = 0
+    for k, (position, direction) in enumerate(poses):
+        check = tolerant.check(k, BASE, YAW, position, direction)
+        if not check.ok:  # out of reach from a corner, say (random poses may be at full stretch)
+            assert check.failure.kind in (PairFailure.NO_IK, PairFailure.TOLERANCE)
+            continue
+        verified += 1
+        assert check.tolerance_q.shape == (8, tolerant.model.nq)
+        for (x, y, a), q in zip(corners[1:], check.tolerance_q):
+            # each corner's answer reaches the same camera pose from its own base pose, by FK
+            p, d = camera_pose(tolerant.model, q, [x, y], a)
+            assert np.linalg.norm(p - position) <= 1e-3
+            assert np.degrees(np.arccos(np.clip(d @ direction, -1, 1))) <= 1.0
+            # and stays on the centre's branch: a few centimetres of base move a joint little
+            assert np.max(np.abs(q - check.q)) < 0.5
+    assert verified >= 2
