@@ -223,7 +223,8 @@ def _robot(surface, options, progress, executor=None):
     """The capability map of the options' robot, and its verifier when ``options.verify``."""
     from .reach.build import capability_map
     from .robot import RobotModel
-    from .robot.verifier import Verifier, parking_tolerance, robot_spec
+    from .robot.tolerance import parking_tolerance
+    from .robot.verifier import Verifier, robot_spec
 
     spec = robot_spec(options.robot)
     report = None if progress is None else (lambda done, total: progress("reach map", done, total))

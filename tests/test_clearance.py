@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 import trimesh
 
-from optcover.mission.clearance import StructureDistance, ToleranceChecker, segment_distances
+from optcover.mission.clearance import ToleranceChecker
+from optcover.mission.distance import StructureDistance, segment_distances
 from optcover.mission.sweep import joint_bounds
 from optcover.robot import RobotModel, structure_bvh
 from optcover.robot.collision import in_collision_at_poses
-from optcover.robot.verifier import tolerance_corners
+from optcover.robot.tolerance import tolerance_corners
 
 #: The base pose the checks are made from (off the origin and turned: the base frame is not the
 #: world's)

@@ -66,7 +66,7 @@ def test_a_pose_inside_a_solid_is_refused(reachable):
 
 
 def test_a_parking_tolerance_is_verified_at_every_corner_on_the_centres_branch(far):
-    from optcover.robot.verifier import tolerance_corners
+    from optcover.robot.tolerance import tolerance_corners
 
     tolerant = Verifier(None, _box([1.0, 1.0, 1.0], [8.0, 0.0, 0.5]), seed=0, tolerance=(0.05, 3.0))
     model = tolerant.model

@@ -63,7 +63,7 @@ def build_joint_pool(
     pool : optcover.dense.DensePool
     """
     from ..reach.tolerant import within_tolerance
-    from ..robot.verifier import parking_tolerance
+    from ..robot.tolerance import parking_tolerance
     from ..views.dense_pool import build_dense_pool
 
     margin = options.sensor.d_max + float(capmap.max_radius)

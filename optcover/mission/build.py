@@ -6,7 +6,7 @@ Per stop (a base, in route order), :class:`MissionBuilder`:
 
 1. collects each view's IK branches (:func:`optcover.mission.branches.ik_branches`; the verified
    configuration first), each free of collision from every pose of the parking tolerance (the
-   centre and its 8 corners, :func:`optcover.robot.verifier.tolerance_corners`);
+   centre and its 8 corners, :func:`optcover.robot.tolerance.tolerance_corners`);
 2. orders the views and picks a branch each (:func:`optcover.mission.order.order_stop`, edge cost
    the straight segment's time under the velocity and acceleration limits);
 3. plans every motion drive pose -> view 1 -> ... -> drive pose: the straight segment when
@@ -45,7 +45,7 @@ from ..config.constraints import validate
 from ..config.stages import MissionOptions
 from ..errors import ConfigError
 from ..plan.reasons import PairFailure, Reason
-from ..robot.verifier import tolerance_corners
+from ..robot.tolerance import tolerance_corners
 from .record import DRIVE, Mission, Motion, Stop, Trajectory
 
 log = logging.getLogger(__name__)
@@ -200,7 +200,8 @@ class MissionBuilder:
     def checker(self, xy, yaw):
         """The :class:`~optcover.mission.clearance.ToleranceChecker` of a stop: collision-free
         from every pose of :meth:`poses` (the structure's distance field is built once)."""
-        from .clearance import StructureDistance, ToleranceChecker
+        from .clearance import ToleranceChecker
+        from .distance import StructureDistance
 
         if self._distance is None and self.structure is not None:
             self._distance = StructureDistance(self.structure)

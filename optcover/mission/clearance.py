@@ -49,110 +49,17 @@ import numpy as np
 from ..robot.collision import Structure, in_collision_at_poses
 from ..robot.frames import base_transform
 from ..robot.model import RobotModel
+from .distance import StructureDistance, segment_distances
 from .sweep import shape_sweep_radii
 
 log = logging.getLogger(__name__)
 
-__all__ = ["StructureDistance", "ToleranceChecker", "segment_distances"]
+__all__ = ["ToleranceChecker"]
 
 #: Most answers a :class:`ToleranceChecker` remembers.
 MEMO_SIZE = 1_000_000
 
 SQRT3 = math.sqrt(3.0)
-
-
-class StructureDistance:
-    """A lower bound of the distance from any point to the structure's surface.
-
-    A grid of spacing ``pitch`` over the structure's box grown by ``pad``: the surface is
-    subdivided until no edge is longer than ``pitch`` and every vertex marks its nearest grid
-    point; the Euclidean distance transform then gives, at each grid point ``g``, the distance
-    ``e(g)`` to the nearest marked point. Any surface point ``s`` is within ``pitch`` of a
-    vertex, itself within ``h = pitch sqrt(3) / 2`` of its marked point, and a query point ``x``
-    within ``h`` of its nearest grid point ``g``, so ``|x - s| >= e(g) - 2 h - pitch``. Outside
-    the grid (and wherever it is larger) the distance to the structure's bounding box is used.
-    The surface only: a point inside a closed body is far from it (see
-    :class:`ToleranceChecker` for the containment test).
-
-    Parameters
-    ----------
-    structure : Structure
-    pitch : float or None, metres
-        Grid spacing; None: the smallest of at least 2 cm that keeps ``max_points`` grid points.
-    pad : float, metres
-    max_points : int
-    """
-
-    def __init__(self, structure: Structure, pitch=None, pad: float = 0.3, max_points=3_000_000):
-        import trimesh
-        from scipy.ndimage import distance_transform_edt
-
-        lo, hi = np.asarray(structure.bounds, dtype=float)
-        self.box_lo, self.box_hi = lo.copy(), hi.copy()
-        lo, hi = lo - pad, hi + pad
-        if pitch is None:
-            pitch = max(0.02, (float(np.prod(hi - lo)) / max_points) ** (1 / 3))
-        self.pitch = float(pitch)
-        self.lo = lo
-        self.shape = tuple(int(math.ceil(v)) + 1 for v in (hi - lo) / self.pitch)
-        mesh = structure.mesh
-        vertices, _ = trimesh.remesh.subdivide_to_size(
-            np.asarray(mesh.vertices, dtype=float),
-            np.asarray(mesh.faces, dtype=np.int64),
-            max_edge=self.pitch,
-            max_iter=30,
-        )
-        occupied = np.zeros(self.shape, dtype=bool)
-        idx = np.rint((vertices - lo) / self.pitch).astype(np.int64)
-        idx = np.clip(idx, 0, np.array(self.shape) - 1)
-        occupied[idx[:, 0], idx[:, 1], idx[:, 2]] = True
-        edt = distance_transform_edt(~occupied, sampling=self.pitch)
-        slack = math.sqrt(3) * self.pitch + self.pitch
-        self.field = (edt - slack).astype(np.float32)
-        self.slack = slack
-        log.debug(
-            "distance field: %s points at %.3f m, %d surface vertices", self.shape, pitch, len(idx)
-        )
-
-    def lower_bound(self, points) -> np.ndarray:
-        """``(n,)`` lower bounds (m; may be negative) of the distance of ``points (n, 3)`` to the
-        structure's surface."""
-        points = np.asarray(points, dtype=float).reshape(-1, 3)
-        gap = np.maximum(self.box_lo - points, 0.0) + np.maximum(points - self.box_hi, 0.0)
-        out = np.linalg.norm(gap, axis=1)
-        idx = np.rint((points - self.lo) / self.pitch).astype(np.int64)
-        inside = np.all((idx >= 0) & (idx < np.array(self.shape)), axis=1)
-        if inside.any():
-            i = idx[inside]
-            out[inside] = np.maximum(out[inside], self.field[i[:, 0], i[:, 1], i[:, 2]])
-        return out
-
-
-def segment_distances(p0, p1, q0, q1) -> np.ndarray:
-    """Distances between segments ``p0-p1`` and ``q0-q1``, each ``(..., 3)``; ``(...)``.
-
-    The closest points of two segments (Ericson, Real-Time Collision Detection, 5.1.9),
-    vectorised; degenerate segments (points) included."""
-    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
-    a = np.einsum("...i,...i->...", d1, d1)
-    e = np.einsum("...i,...i->...", d2, d2)
-    f = np.einsum("...i,...i->...", d2, r)
-    c = np.einsum("...i,...i->...", d1, r)
-    b = np.einsum("...i,...i->...", d1, d2)
-    eps = 1e-12
-    denom = a * e - b * b
-    s = np.where(denom > eps, np.clip((b * f - c * e) / np.where(denom > eps, denom, 1), 0, 1), 0)
-    s = np.where(a <= eps, 0.0, s)
-    t = np.where(e > eps, (b * s + f) / np.where(e > eps, e, 1), 0.0)
-    # t outside [0, 1]: clamp it and recompute s
-    low, high = t < 0, t > 1
-    t = np.clip(t, 0, 1)
-    s_low = np.where(a > eps, np.clip(-c / np.where(a > eps, a, 1), 0, 1), 0.0)
-    s_high = np.where(a > eps, np.clip((b - c) / np.where(a > eps, a, 1), 0, 1), 0.0)
-    s = np.where(low, s_low, np.where(high, s_high, s))
-    cp = p0 + d1 * s[..., None]
-    cq = q0 + d2 * t[..., None]
-    return np.linalg.norm(cp - cq, axis=-1)
 
 
 def _capsule(shape) -> tuple[np.ndarray, np.ndarray, float]:
@@ -181,7 +88,7 @@ class ToleranceChecker:
     structure : Structure or None
     poses : (p, 3) float
         ``x, y`` (m), ``yaw`` (rad) of the base poses, the centre first
-        (:func:`optcover.robot.verifier.tolerance_corners`).
+        (:func:`optcover.robot.tolerance.tolerance_corners`).
     margin : float, metres
         Clearance from the structure and the floor (as :func:`in_collision`).
     distance : StructureDistance or None

@@ -2,7 +2,7 @@
 
 A real base parks within a tolerance of its goal, and the verifier (:mod:`optcover.robot.verifier`)
 accepts a (view, base) pair only if IK reaches the view from the centre and from each of the 8
-corners of the tolerance (:func:`optcover.robot.verifier.tolerance_corners`). A pool built on the
+corners of the tolerance (:func:`optcover.robot.tolerance.tolerance_corners`). A pool built on the
 map's answer at the centre alone holds pairs at the edge of the arm's reach that fail there: on the
 bundled tank, 20 of the 41 views of the first answer failed at a corner, and the lazy verification
 needed 8 solves to replace them. :class:`TolerantReach` asks the map the verifier's question: a
@@ -31,7 +31,7 @@ class TolerantReach:
     """
 
     def __init__(self, reach, tolerance_xy: float, tolerance_yaw_deg: float):
-        from ..robot.verifier import tolerance_corners
+        from ..robot.tolerance import tolerance_corners
 
         self.reach = reach
         self.tolerance = (float(tolerance_xy), float(tolerance_yaw_deg))

@@ -17,37 +17,9 @@ import numpy as np
 
 from ..config.stages import IKOptions, VerifyOptions
 from ..plan.reasons import PairFailure, Reason, contact_pairs
+from .tolerance import tolerance_corners
 
 log = logging.getLogger(__name__)
-
-
-def tolerance_corners(base_xy, yaw, tolerance_xy: float, tolerance_yaw_deg: float) -> np.ndarray:
-    """The base poses a parking tolerance is verified at: the centre, then the 8 corners.
-
-    Parameters
-    ----------
-    base_xy : (2,) float, metres
-    yaw : float, radians
-    tolerance_xy : float, metres
-        Offset along world x and along world y.
-    tolerance_yaw_deg : float, degrees
-
-    Returns
-    -------
-    (9, 3) float
-        ``x, y, yaw`` rows: the centre, then ``(x +- t, y +- t, yaw +- a)`` in the order
-        ``(-,-,-), (-,-,+), (-,+,-), ..., (+,+,+)``. Only the centre when both are 0.
-    """
-    import itertools
-    import math
-
-    x, y = (float(v) for v in base_xy)
-    t, a = float(tolerance_xy), math.radians(float(tolerance_yaw_deg))
-    rows = [(x, y, float(yaw))]
-    if t > 0 or a > 0:
-        for sx, sy, sa in itertools.product((-1.0, 1.0), repeat=3):
-            rows.append((x + sx * t, y + sy * t, float(yaw) + sa * a))
-    return np.array(rows, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -73,7 +45,7 @@ class ViewpointCheck:
         what :meth:`to_json` writes as ``q``. None: ``q`` itself.
     tolerance_q : (8, nq) float or None
         The verified configuration from each corner of the parking tolerance
-        (:func:`tolerance_corners` rows 1..8), when a tolerance was checked and passed.
+        (:func:`~optcover.robot.tolerance.tolerance_corners` rows 1..8), when a tolerance was checked and passed.
     """
 
     ok: bool
@@ -120,7 +92,7 @@ class Verifier:
         The parking tolerance ``(xy_m, yaw_deg)``: a pair passes only if IK (seeded with the
         centre's answer) and collision also hold from the base pose moved to each of the 8
         corners of the tolerance (:func:`tolerance_corners`). (0, 0): the centre only
-        (:func:`parking_tolerance` of the planner's options).
+        (:func:`~optcover.robot.tolerance.parking_tolerance` of the planner's options).
     seed : int
         Seed of the IK restarts (each check derives its own stream from it).
     """
@@ -444,15 +416,6 @@ class Verifier:
     def camera_pose(self, q, base_xy, yaw):
         """World camera position and optical axis of ``q`` (forward kinematics)."""
         return self.robot.camera_pose(self.model, q, base_xy, yaw)
-
-
-def parking_tolerance(options) -> tuple[float, float]:
-    """The parking tolerance ``(xy_m, yaw_deg)`` every pair is verified to under planner options
-    (``PlannerOptions``): the mission's when the mission is built, none otherwise."""
-    mission = options.mission
-    if not mission.enabled:
-        return (0.0, 0.0)
-    return (float(mission.base_tolerance_xy_m), float(mission.base_tolerance_yaw_deg))
 
 
 #: IK solves that follow a view's answer from the centre of the parking tolerance to a corner.

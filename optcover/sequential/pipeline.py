@@ -192,7 +192,8 @@ def _keep_reasons(grown, pool):
 
 
 def _verifier(problem, options):
-    from ..robot.verifier import Verifier, parking_tolerance, robot_spec
+    from ..robot.tolerance import parking_tolerance
+    from ..robot.verifier import Verifier, robot_spec
 
     robot = options.robot
     spec = robot_spec(robot)
