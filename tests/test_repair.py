@@ -11,7 +11,7 @@ from optcover import planner
 from optcover.check.checker import check_plan
 from optcover.config.options import PlannerOptions, replace
 from optcover.plan.reasons import PairFailure, Reason
-from optcover.robot.verifier import ViewpointCheck
+from optcover.robot.viewpoint_check import ViewpointCheck
 
 
 class FakeVerifier:

@@ -227,3 +227,13 @@ def test_a_robot_with_collision_meshes_draws_them_as_small_hulls():
         faces = unpack(s["faces"])
         vertices = unpack(s["vertices"])
         assert 4 <= len(faces) <= sr.MAX_HULL_FACES and faces.max() < len(vertices)
+
+
+def test_a_plan_in_memory_with_array_leg_paths_plays_as_its_json_does(plan, frames):
+    import copy
+
+    held = copy.deepcopy(plan)
+    for leg in held["route"]["legs"]:  # as the planner holds them before plan.json
+        leg["path"] = np.asarray(leg["path"], dtype=float)
+    base, values = mission_playback(held).at(frames.times)
+    assert np.allclose(base, frames.base) and np.allclose(values, frames.values)

@@ -106,8 +106,9 @@ def _leg_path(view: dict, previous: int, base: int, a: np.ndarray, b: np.ndarray
     legs = (route.get("legs") if isinstance(route, dict) else None) or []
     for leg in legs:
         if isinstance(leg, dict) and leg.get("from") == previous and leg.get("to") == base:
-            try:
-                path = np.asarray(leg.get("path") or [], dtype=float).reshape(-1, 2)
+            raw = leg.get("path")
+            try:  # a list (plan.json) or an array (a plan in memory)
+                path = np.asarray([] if raw is None else raw, dtype=float).reshape(-1, 2)
             except (TypeError, ValueError):
                 raise PlanFormatError(
                     f"route.legs {previous}->{base}: path must be [x, y] points"

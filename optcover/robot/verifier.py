@@ -11,68 +11,16 @@ pose and the configuration is collision-free. Pinocchio and fcl are imported onl
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 
 from ..config.stages import IKOptions, VerifyOptions
 from ..plan.reasons import PairFailure, Reason, contact_pairs
 from .tolerance import tolerance_corners
+from .viewpoint_check import ViewpointCheck
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class ViewpointCheck:
-    """The robot's answer for one viewpoint from one base.
-
-    Attributes
-    ----------
-    ok : bool
-        IK within 1 mm and 1 degree, within joint limits, and collision-free.
-    q : (nq,) float
-        The configuration of the robot model (``RobotModel.model``: arm joints only).
-    position_error_m, angle_error_deg : float
-        Forward-kinematics errors of ``q``.
-    collision_free : bool
-    failure : optcover.reasons.Reason or None
-        Why it failed (None when ok): a :class:`~optcover.reasons.PairFailure` with details.
-    contacts : tuple
-        ``(link, what)`` pairs in contact, when it collides.
-    q_full : (nq_full,) float or None
-        The same configuration for the model ``pinocchio.buildModelFromUrdf(urdf)`` builds from
-        the URDF as shipped (locked joints at their values, continuous joints as cos, sin):
-        what :meth:`to_json` writes as ``q``. None: ``q`` itself.
-    tolerance_q : (8, nq) float or None
-        The verified configuration from each corner of the parking tolerance
-        (:func:`~optcover.robot.tolerance.tolerance_corners` rows 1..8), when a tolerance was checked and passed.
-    """
-
-    ok: bool
-    q: np.ndarray
-    position_error_m: float
-    angle_error_deg: float
-    collision_free: bool
-    failure: Reason | None = None
-    contacts: tuple = field(default_factory=tuple)
-    q_full: np.ndarray | None = None
-    tolerance_q: np.ndarray | None = None
-
-    @property
-    def reason(self) -> str:
-        """Why it failed, in words ("" when ok)."""
-        return "" if self.failure is None else str(self.failure)
-
-    def to_json(self) -> dict:
-        q = self.q if self.q_full is None else self.q_full
-        return {
-            "ok": bool(self.ok),
-            "q": [float(x) for x in q],
-            "position_error_m": float(self.position_error_m),
-            "angle_error_deg": float(self.angle_error_deg),
-            "collision_free": bool(self.collision_free),
-            **({"reason": self.reason} if self.reason else {}),
-        }
 
 
 class Verifier:
@@ -187,10 +135,18 @@ class Verifier:
 
     def _compute(self, key, base_xy, yaw, position, direction, q_init, quick) -> ViewpointCheck:
         """The check itself, uncached: a pure function of its arguments (and the model)."""
+        from .collision import in_collision_at_poses
+
         base_xy = np.asarray(base_xy, dtype=float)
         robot, margin = self.robot, self.options.collision_margin
+        tol = self.tolerance
+        held = not quick and (tol[0] > 0 or tol[1] > 0)
+        poses = tolerance_corners(base_xy, yaw, *tol)
 
-        def clear(q) -> bool:
+        def clear(q) -> bool:  # with a tolerance: the same joint values free from every pose
+            if held:
+                report = in_collision_at_poses(self.model, q, poses, self.structure, margin)
+                return not report.collides
             return not robot.in_collision(
                 self.model, q, base_xy, yaw, self.structure, margin=margin
             ).collides
@@ -216,13 +172,14 @@ class Verifier:
             structure = any(b in ("structure", "inside structure") for _, b in report.contacts)
             kind = PairFailure.COLLISION if structure else PairFailure.SELF_COLLISION
             failure = Reason(kind, ", ".join(contacts), links=contact_pairs(report.contacts))
+        elif held and (parked := self._parked(ik.q, poses)) is not None:
+            failure = parked  # IK's answers all collide from some pose of the tolerance
         elif not ik.ok:
             failure = Reason(PairFailure.JOINT_LIMITS)
         else:
             failure = None
         corner_q = None
-        tol = self.tolerance
-        if failure is None and not quick and (tol[0] > 0 or tol[1] > 0):
+        if failure is None and held:
             corner_q, failure = self._corners(ik.q, base_xy, yaw, position, direction)
         result = ViewpointCheck(
             ok=bool(ik.ok and reached and not report.collides and failure is None),
@@ -236,6 +193,23 @@ class Verifier:
             tolerance_q=corner_q,
         )
         return result
+
+    def _parked(self, q, poses) -> Reason | None:
+        """Whether the joint values ``q`` collide from one of ``poses`` (the tolerance's; the
+        mission runs them wherever the base parks within it): the failure, or None."""
+        from .collision import in_collision_at_poses
+
+        margin = self.options.collision_margin
+        report = in_collision_at_poses(self.model, q, poses, self.structure, margin)
+        if not report.collides:
+            return None
+        contacts = sorted({f"{a} with {b}" for a, b in report.contacts})[:3]
+        return Reason(
+            PairFailure.TOLERANCE,
+            "the view's joint values collide with the base parked off its goal: "
+            + ", ".join(contacts),
+            links=contact_pairs(report.contacts),
+        )
 
     def _corners(self, q, base_xy, yaw, position, direction):
         """IK and collision from each corner of the parking tolerance:
