@@ -62,6 +62,8 @@ def build_joint_pool(
     grid : BaseGrid
     pool : optcover.dense.DensePool
     """
+    from ..reach.tolerant import within_tolerance
+    from ..robot.tolerance import parking_tolerance
     from ..views.dense_pool import build_dense_pool
 
     margin = options.sensor.d_max + float(capmap.max_radius)
@@ -79,7 +81,9 @@ def build_joint_pool(
     if not capmap.yaw_invariant:
         log.info("the robot's reach depends on the base yaw: %d yaws per base cell", n_yaws)
     limit = pair_limit(options, caster)
-    pool = build_dense_pool(surface, grid, capmap, options, rng, caster, limit, progress, executor)
+    # pairs the map reaches from every pose of the parking tolerance (the verifier's question)
+    reach = within_tolerance(capmap, parking_tolerance(options))
+    pool = build_dense_pool(surface, grid, reach, options, rng, caster, limit, progress, executor)
     return grid, pool
 
 
@@ -236,11 +240,11 @@ def _verified_answer(problem, lazy, solver, solve, check, nearest, alike, yaws, 
         )  # fmt: skip
         # the main solve's bound and record stay; the plan uses the polished assignment
         result = dataclasses.replace(result, assignment=polished.assignment, checks=polished.checks)
-        timings["polish"] = time.perf_counter() - t0
+        timings["polish"] = timings.get("polish", 0.0) + time.perf_counter() - t0
     refined = None
     if options.joint.refine and len(result.bases):
         refined = _refine(problem, result, yaws, verifier)
-        timings["refine"] = refined.seconds
+        timings["refine"] = timings.get("refine", 0.0) + refined.seconds
     if verifier is not None:
         timings["verify"] = verifier.seconds
     t0 = time.perf_counter()
@@ -250,7 +254,7 @@ def _verified_answer(problem, lazy, solver, solve, check, nearest, alike, yaws, 
         else grid.xy[result.bases]
     )
     route = _route(problem, positions)
-    timings["route"] = time.perf_counter() - t0
+    timings["route"] = timings.get("route", 0.0) + time.perf_counter() - t0
     return result, before, refined, positions, route
 
 
@@ -388,9 +392,14 @@ def _assemble(
                 model = verifier.model
                 q = model.configuration(executed[v])
                 extra["ik"]["q"] = [float(x) for x in model.full_configuration(q)]
-                extra["ik"]["branch"] = (
-                    "verified" if np.allclose(q, checks[v].q, atol=1e-9) else "other"
-                )
+                same = np.allclose(q, checks[v].q, atol=1e-9)
+                extra["ik"]["branch"] = "verified" if same else "other"
+                if not same:  # the executed branch's own residual, by forward kinematics
+                    p, d = verifier.camera_pose(q, position, float(yaws[b]))
+                    want = pool.directions[v] / np.linalg.norm(pool.directions[v])
+                    cos = float(np.clip(d @ want / np.linalg.norm(d), -1.0, 1.0))
+                    extra["ik"]["position_error_m"] = float(np.linalg.norm(p - pool.positions[v]))
+                    extra["ik"]["angle_error_deg"] = float(np.degrees(np.arccos(cos)))
             index[int(v)] = len(viewpoints)
             viewpoints.append(
                 Viewpoint(

@@ -6,7 +6,7 @@ Per stop (a base, in route order), :class:`MissionBuilder`:
 
 1. collects each view's IK branches (:func:`optcover.mission.branches.ik_branches`; the verified
    configuration first), each free of collision from every pose of the parking tolerance (the
-   centre and its 8 corners, :func:`optcover.robot.verifier.tolerance_corners`);
+   centre and its 8 corners, :func:`optcover.robot.tolerance.tolerance_corners`);
 2. orders the views and picks a branch each (:func:`optcover.mission.order.order_stop`, edge cost
    the straight segment's time under the velocity and acceleration limits);
 3. plans every motion drive pose -> view 1 -> ... -> drive pose: the straight segment when
@@ -33,6 +33,7 @@ Work limits only (IK seeds, planner iterations): the same inputs and options giv
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
@@ -44,16 +45,17 @@ from ..config.constraints import validate
 from ..config.stages import MissionOptions
 from ..errors import ConfigError
 from ..plan.reasons import PairFailure, Reason
-from ..robot.verifier import tolerance_corners
+from ..robot.tolerance import tolerance_corners
 from .record import DRIVE, Mission, Motion, Stop, Trajectory
 
 log = logging.getLogger(__name__)
 
 __all__ = ["MOTION_TIMEOUT_S", "MissionBuilder", "MissionResult", "StopInput", "drive_leg"]
 
-#: Wall-clock safety net of one planner attempt (s); the work limit (``planner_iterations``)
-#: normally stops it long before (a warning is logged when the clock fires).
-MOTION_TIMEOUT_S = 5.0
+#: Safety net of one planner attempt (CPU seconds); the work limit (``planner_iterations``)
+#: stops it long before (measured: 150 iterations in about 5 CPU s on the bundled tank, where each
+#: edge is checked at 9 base poses); a warning is logged if the net fires.
+MOTION_TIMEOUT_S = 30.0
 
 
 @dataclass(frozen=True)
@@ -184,6 +186,8 @@ class MissionBuilder:
         self.timing_options = _timing_options(TimingOptions, options)
         self.drive_values = model.joint_values(model.drive_pose)
         self._distance = None
+        self._checkers: dict = {}  # (x, y, yaw) -> ToleranceChecker (its answers kept)
+        self._stops: dict = {}  # a stop's arm part, kept across re-solves (see build_stop)
         self.vmax = np.asarray(model.velocity_limits, dtype=float)
         self.amax = np.asarray(model.acceleration_limits, dtype=float)
 
@@ -196,13 +200,17 @@ class MissionBuilder:
     def checker(self, xy, yaw):
         """The :class:`~optcover.mission.clearance.ToleranceChecker` of a stop: collision-free
         from every pose of :meth:`poses` (the structure's distance field is built once)."""
-        from .clearance import StructureDistance, ToleranceChecker
+        from .clearance import ToleranceChecker
+        from .distance import StructureDistance
 
         if self._distance is None and self.structure is not None:
             self._distance = StructureDistance(self.structure)
-        return ToleranceChecker(
-            self.model, self.structure, self.poses(xy, yaw), self.margin, self._distance
-        )
+        key = (*np.round(np.asarray(xy, dtype=float), 9), round(float(yaw), 9))
+        if key not in self._checkers:
+            self._checkers[key] = ToleranceChecker(
+                self.model, self.structure, self.poses(xy, yaw), self.margin, self._distance
+            )
+        return self._checkers[key]
 
     def validity(self, xy, yaw):
         """``valid(values (nv,)) -> bool``: collision-free from every pose of :meth:`poses`."""
@@ -226,11 +234,37 @@ class MissionBuilder:
         return straight_times(qa, qb, self.vmax, self.amax)
 
     def build_stop(self, stop: StopInput, previous_yaw: float | None):
-        """One stop: ``(Stop, failed {(view, base): Reason}, stats)``; views keep their keys."""
+        """One stop: ``(Stop, failed {(view, base): Reason}, stats)``; views keep their keys.
+
+        The arm part (branches, order, motions, their times) depends only on the base pose and
+        the views with their verified configurations: a stop the planner keeps when it solves
+        again is taken as built, only its drive leg computed anew."""
+        key = (
+            int(stop.base), float(stop.xy[0]), float(stop.xy[1]), float(stop.yaw),
+            tuple(int(v) for v in stop.views), np.asarray(stop.q, dtype=float).tobytes(),
+            np.asarray(stop.positions, dtype=float).tobytes(),
+            np.asarray(stop.directions, dtype=float).tobytes(),
+        )  # fmt: skip
+        if key not in self._stops:  # its stats: the checks that built it, once
+            self._stops[key] = self._build_arm(stop)
+        result, failed, stats = self._stops[key]
+        if previous_yaw is None or stop.leg is None:
+            leg_m = drive_s = turn_s = 0.0
+        else:
+            speed, rate = self.model.spec.drive_speed, self.model.spec.turn_rate
+            leg_m, drive_s, turn_s = drive_leg(stop.leg, previous_yaw, stop.yaw, speed, rate)
+        result = dataclasses.replace(
+            result, leg_m=float(leg_m), drive_s=float(drive_s), turn_s=float(turn_s)
+        )
+        return result, dict(failed), dict(stats)
+
+    def _build_arm(self, stop: StopInput):
+        """:meth:`build_stop` without the drive leg (zero in the ``Stop``)."""
         from .motion import MotionPlanner, MotionResult
         from .order import order_stop
 
         checker = self.checker(stop.xy, stop.yaw)
+        counted, exact_before = sum(checker.counts.values()), checker.counts["exact"]
         valid = checker.valid
         planner = MotionPlanner(
             self.model, self.structure, stop.xy, stop.yaw, self.motion_options, self.margin,
@@ -302,11 +336,6 @@ class MissionBuilder:
             paths.append((ends[a], ends[a + 1], path, method))
         for start, end, path, method in paths:
             motions.append(Motion(start, end, path, method, self._time(path)))
-        if previous_yaw is None or stop.leg is None:
-            leg_m = drive_s = turn_s = 0.0
-        else:
-            speed, rate = self.model.spec.drive_speed, self.model.spec.turn_rate
-            leg_m, drive_s, turn_s = drive_leg(stop.leg, previous_yaw, stop.yaw, speed, rate)
         k = len(sequence)
         result = Stop(
             base=int(stop.base),
@@ -314,9 +343,9 @@ class MissionBuilder:
             views=tuple(int(stop.views[i]) for i in sequence),
             q=np.array(configs, dtype=float).reshape(k, self.model.nv),
             motions=tuple(motions) if k else (),
-            leg_m=float(leg_m),
-            drive_s=float(drive_s),
-            turn_s=float(turn_s),
+            leg_m=0.0,
+            drive_s=0.0,
+            turn_s=0.0,
             arm_s=float(sum(m.trajectory.duration for m in motions)) if k else 0.0,
             capture_s=float(self.options.capture_s * k),
             settle_s=float(self.options.settle_s),
@@ -326,8 +355,8 @@ class MissionBuilder:
             "straight": sum(m.method == "straight" for m in motions) if k else 0,
             "planned": sum(m.method == "planned" for m in motions) if k else 0,
             "via": sum(m.method == "via" for m in motions) if k else 0,
-            "checks": int(planner.checks + sum(checker.counts.values())),
-            "checks_exact": int(checker.counts["exact"]),
+            "checks": int(planner.checks + sum(checker.counts.values()) - counted),
+            "checks_exact": int(checker.counts["exact"] - exact_before),
             "branches": sum(len(b) for b in branches.values()),
             "order_exact": bool(order.exact),
             "order_gap": float(order.gap),

@@ -8,8 +8,9 @@
   (behind a locked joint: the head, another arm) outside the radius is an error naming it;
 * **optical axis** (fast): where it points relative to the flange (along the last arm joint's
   origin -> camera direction: outward, or back into the robot: a warning), and whether the ray
-  from the camera along it meets the robot's own links within ``d_max`` at the arm's drive pose
-  (``drive_pose`` if the spec has one, else ``home``): a warning naming the link;
+  from the camera along it meets the robot's own links within ``d_max`` at ``home`` (the arm's
+  working pose and the IK's first seed; a folded drive pose may well face the robot, and no
+  image is taken in it): a warning naming the link;
 * **self-collision survey**: ``survey_samples`` random configurations within limits (seeded),
   the TOML's ``ignore_collision_pairs`` not applied (the SRDF's are): link pairs in contact in
   more than ``survey_share`` of them are listed with the share (TIAGo's arm_1_link against its
@@ -36,6 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..config.constraints import Boolean, Integer, Number, option, validate
+from ..errors import RobotError
 from .body import BodyGeometry, body_geometry
 
 logger = logging.getLogger(__name__)
@@ -69,6 +71,9 @@ class RobotCheckOptions:
         Share of map-positive poses IK must reach without collision; below it: a warning.
     d_max : float, metres
         Farthest viewing distance: the optical axis' ray is checked this far.
+    capability_map : bool
+        Build the capability map and report its convergence and IK agreement (the slow part;
+        off: body, axis, survey and IK only).
     seed : int
     """
 
@@ -80,6 +85,7 @@ class RobotCheckOptions:
     map_growth: float = option(0.25, Number(0))
     map_agreement: float = option(0.9, Number(0, 1))
     d_max: float = option(2.0, Number(0, low_open=True))
+    capability_map: bool = option(True, Boolean())
     seed: int = option(0, Integer(0))
 
 
@@ -154,15 +160,21 @@ def check(spec, options: RobotCheckOptions | None = None, capmap_cache=None) -> 
 
     options = options or RobotCheckOptions()
     validate(options, prefix="RobotCheckOptions.")
-    robot = RobotModel.from_spec(spec)
+    robot = RobotModel.from_spec(spec, check_home=False)  # the poses' faults are reported
     body = body_geometry(robot)
     report = RobotReport(spec=spec, body=body)
     _body(report, spec, body)
+    for pose_check in (robot.check_home, robot.check_drive_pose):
+        try:
+            pose_check(str(spec.source or spec.urdf))
+        except RobotError as exc:
+            report.errors.append(str(exc))
     _axis(report, robot, options)
     if options.fast:
         return report
     _survey(report, spec, options)
-    _capmap(report, robot, options, capmap_cache)
+    if options.capability_map:
+        _capmap(report, robot, options, capmap_cache)
     _ik(report, robot, options)
     return report
 
@@ -245,7 +257,7 @@ def _axis(report: RobotReport, robot, options: RobotCheckOptions) -> None:
     import fcl
     import pinocchio as pin
 
-    q = drive_configuration(robot)
+    q = np.array(robot.home)
     pin.framesForwardKinematics(robot.model, robot.data, q)
     cam = robot.data.oMf[robot.camera_frame_id]
     p = np.array(cam.translation)
@@ -300,8 +312,7 @@ def _axis(report: RobotReport, robot, options: RobotCheckOptions) -> None:
         report.axis["hits"], report.axis["hit_distance_m"] = best
         report.warnings.append(
             f"the optical axis of {robot.spec.camera_frame} looks into the robot's own link "
-            f"{best[0]} (about {best[1]:.2f} m away, within d_max {options.d_max:g} m) at the "
-            "drive pose"
+            f"{best[0]} (about {best[1]:.2f} m away, within d_max {options.d_max:g} m) at home"
         )
 
 
@@ -467,7 +478,7 @@ def plot_robot(report: RobotReport, path) -> None:
     from .body import shape_points
     from .model import RobotModel
 
-    robot = RobotModel.from_spec(report.spec)
+    robot = RobotModel.from_spec(report.spec, check_home=False)
     q = drive_configuration(robot)
     arm = set(report.body.arm_links)
     fig, (top, side) = plt.subplots(1, 2, figsize=(11, 5.5))

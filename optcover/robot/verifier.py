@@ -11,96 +11,16 @@ pose and the configuration is collision-free. Pinocchio and fcl are imported onl
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 
 from ..config.stages import IKOptions, VerifyOptions
 from ..plan.reasons import PairFailure, Reason, contact_pairs
+from .tolerance import tolerance_corners
+from .viewpoint_check import ViewpointCheck
 
 log = logging.getLogger(__name__)
-
-
-def tolerance_corners(base_xy, yaw, tolerance_xy: float, tolerance_yaw_deg: float) -> np.ndarray:
-    """The base poses a parking tolerance is verified at: the centre, then the 8 corners.
-
-    Parameters
-    ----------
-    base_xy : (2,) float, metres
-    yaw : float, radians
-    tolerance_xy : float, metres
-        Offset along world x and along world y.
-    tolerance_yaw_deg : float, degrees
-
-    Returns
-    -------
-    (9, 3) float
-        ``x, y, yaw`` rows: the centre, then ``(x +- t, y +- t, yaw +- a)`` in the order
-        ``(-,-,-), (-,-,+), (-,+,-), ..., (+,+,+)``. Only the centre when both are 0.
-    """
-    import itertools
-    import math
-
-    x, y = (float(v) for v in base_xy)
-    t, a = float(tolerance_xy), math.radians(float(tolerance_yaw_deg))
-    rows = [(x, y, float(yaw))]
-    if t > 0 or a > 0:
-        for sx, sy, sa in itertools.product((-1.0, 1.0), repeat=3):
-            rows.append((x + sx * t, y + sy * t, float(yaw) + sa * a))
-    return np.array(rows, dtype=float)
-
-
-@dataclass(frozen=True)
-class ViewpointCheck:
-    """The robot's answer for one viewpoint from one base.
-
-    Attributes
-    ----------
-    ok : bool
-        IK within 1 mm and 1 degree, within joint limits, and collision-free.
-    q : (nq,) float
-        The configuration of the robot model (``RobotModel.model``: arm joints only).
-    position_error_m, angle_error_deg : float
-        Forward-kinematics errors of ``q``.
-    collision_free : bool
-    failure : optcover.reasons.Reason or None
-        Why it failed (None when ok): a :class:`~optcover.reasons.PairFailure` with details.
-    contacts : tuple
-        ``(link, what)`` pairs in contact, when it collides.
-    q_full : (nq_full,) float or None
-        The same configuration for the model ``pinocchio.buildModelFromUrdf(urdf)`` builds from
-        the URDF as shipped (locked joints at their values, continuous joints as cos, sin):
-        what :meth:`to_json` writes as ``q``. None: ``q`` itself.
-    tolerance_q : (8, nq) float or None
-        The verified configuration from each corner of the parking tolerance
-        (:func:`tolerance_corners` rows 1..8), when a tolerance was checked and passed.
-    """
-
-    ok: bool
-    q: np.ndarray
-    position_error_m: float
-    angle_error_deg: float
-    collision_free: bool
-    failure: Reason | None = None
-    contacts: tuple = field(default_factory=tuple)
-    q_full: np.ndarray | None = None
-    tolerance_q: np.ndarray | None = None
-
-    @property
-    def reason(self) -> str:
-        """Why it failed, in words ("" when ok)."""
-        return "" if self.failure is None else str(self.failure)
-
-    def to_json(self) -> dict:
-        q = self.q if self.q_full is None else self.q_full
-        return {
-            "ok": bool(self.ok),
-            "q": [float(x) for x in q],
-            "position_error_m": float(self.position_error_m),
-            "angle_error_deg": float(self.angle_error_deg),
-            "collision_free": bool(self.collision_free),
-            **({"reason": self.reason} if self.reason else {}),
-        }
 
 
 class Verifier:
@@ -120,7 +40,7 @@ class Verifier:
         The parking tolerance ``(xy_m, yaw_deg)``: a pair passes only if IK (seeded with the
         centre's answer) and collision also hold from the base pose moved to each of the 8
         corners of the tolerance (:func:`tolerance_corners`). (0, 0): the centre only
-        (:func:`parking_tolerance` of the planner's options).
+        (:func:`~optcover.robot.tolerance.parking_tolerance` of the planner's options).
     seed : int
         Seed of the IK restarts (each check derives its own stream from it).
     """
@@ -144,6 +64,7 @@ class Verifier:
         # screening new candidates, and corners seeded from a nearby answer: fewer restarts
         self.quick_options = replace(self.ik_options, restarts=self.options.screening_restarts)
         self.corner_options = replace(self.ik_options, restarts=self.options.screening_restarts)
+        self.track_options = replace(self.ik_options, restarts=0)
         self.tolerance = (float(tolerance[0]), float(tolerance[1]))
         self.seed = int(seed)
         self._cache: dict = {}
@@ -214,10 +135,18 @@ class Verifier:
 
     def _compute(self, key, base_xy, yaw, position, direction, q_init, quick) -> ViewpointCheck:
         """The check itself, uncached: a pure function of its arguments (and the model)."""
+        from .collision import in_collision_at_poses
+
         base_xy = np.asarray(base_xy, dtype=float)
         robot, margin = self.robot, self.options.collision_margin
+        tol = self.tolerance
+        held = not quick and (tol[0] > 0 or tol[1] > 0)
+        poses = tolerance_corners(base_xy, yaw, *tol)
 
-        def clear(q) -> bool:
+        def clear(q) -> bool:  # with a tolerance: the same joint values free from every pose
+            if held:
+                report = in_collision_at_poses(self.model, q, poses, self.structure, margin)
+                return not report.collides
             return not robot.in_collision(
                 self.model, q, base_xy, yaw, self.structure, margin=margin
             ).collides
@@ -243,13 +172,14 @@ class Verifier:
             structure = any(b in ("structure", "inside structure") for _, b in report.contacts)
             kind = PairFailure.COLLISION if structure else PairFailure.SELF_COLLISION
             failure = Reason(kind, ", ".join(contacts), links=contact_pairs(report.contacts))
+        elif held and (parked := self._parked(ik.q, poses)) is not None:
+            failure = parked  # IK's answers all collide from some pose of the tolerance
         elif not ik.ok:
             failure = Reason(PairFailure.JOINT_LIMITS)
         else:
             failure = None
         corner_q = None
-        tol = self.tolerance
-        if failure is None and not quick and (tol[0] > 0 or tol[1] > 0):
+        if failure is None and held:
             corner_q, failure = self._corners(ik.q, base_xy, yaw, position, direction)
         result = ViewpointCheck(
             ok=bool(ik.ok and reached and not report.collides and failure is None),
@@ -264,9 +194,32 @@ class Verifier:
         )
         return result
 
+    def _parked(self, q, poses) -> Reason | None:
+        """Whether the joint values ``q`` collide from one of ``poses`` (the tolerance's; the
+        mission runs them wherever the base parks within it): the failure, or None."""
+        from .collision import in_collision_at_poses
+
+        margin = self.options.collision_margin
+        report = in_collision_at_poses(self.model, q, poses, self.structure, margin)
+        if not report.collides:
+            return None
+        contacts = sorted({f"{a} with {b}" for a, b in report.contacts})[:3]
+        return Reason(
+            PairFailure.TOLERANCE,
+            "the view's joint values collide with the base parked off its goal: "
+            + ", ".join(contacts),
+            links=contact_pairs(report.contacts),
+        )
+
     def _corners(self, q, base_xy, yaw, position, direction):
-        """IK and collision from each corner of the parking tolerance, seeded with ``q``:
-        ``(corner configurations (8, nq), None)`` or ``(None, Reason)`` at the first failure."""
+        """IK and collision from each corner of the parking tolerance:
+        ``(corner configurations (8, nq), None)`` or ``(None, Reason)`` at the first failure.
+
+        Each corner's answer follows the centre's branch: the base is moved from the centre to
+        the corner in :data:`CORNER_STEPS` steps, IK seeded at each with the previous answer (a
+        base parked a few centimetres off moves the arm a little, not to another branch, which
+        may collide where the centre's does not). Where that fails, IK from the centre's answer
+        with random restarts, the first collision-free answer accepted."""
         import math
 
         robot, margin = self.robot, self.options.collision_margin
@@ -280,6 +233,10 @@ class Verifier:
                     self.model, qc, xy, a, self.structure, margin=margin
                 ).collides
 
+            tracked = self._track(q, base_xy, yaw, xy, a, position, direction)
+            if tracked is not None and clear(tracked):
+                out.append(tracked)
+                continue
             rng = np.random.default_rng([self.seed, 7919, k])
             ik = robot.solve_ik(
                 self.model, xy, a, position, direction, rng, self.corner_options,
@@ -298,6 +255,27 @@ class Verifier:
                 return None, Reason(PairFailure.TOLERANCE, f"{what} with the {where}")
             out.append(np.array(ik.q, dtype=float))
         return np.array(out), None
+
+    def _track(self, q, base_xy, yaw, xy, a, position, direction):
+        """The centre's answer ``q`` followed to the base pose ``(xy, a)`` in
+        :data:`CORNER_STEPS` IK solves (no random seed), or None if a step does not converge
+        within the IK tolerances."""
+        current = np.asarray(q, dtype=float)
+        start = np.asarray(base_xy, dtype=float)
+        for step in range(1, CORNER_STEPS + 1):
+            f = step / CORNER_STEPS
+            ik = self.robot.solve_ik(
+                self.model, start + f * (xy - start), yaw + f * (a - yaw), position, direction,
+                0, self.track_options, q_init=current,
+            )  # fmt: skip
+            if not (
+                ik.ok
+                and ik.position_error_m <= self.ik_options.position_tolerance
+                and ik.angle_error_deg <= self.ik_options.angle_tolerance_deg
+            ):
+                return None
+            current = np.array(ik.q, dtype=float)
+        return current
 
     def resource(self):
         """This verifier as an :class:`optcover.parallel.Resource`: a worker builds the same one
@@ -414,14 +392,8 @@ class Verifier:
         return self.robot.camera_pose(self.model, q, base_xy, yaw)
 
 
-def parking_tolerance(options) -> tuple[float, float]:
-    """The parking tolerance ``(xy_m, yaw_deg)`` every pair is verified to under planner options
-    (``PlannerOptions``): the mission's when the mission is built, none otherwise."""
-    mission = options.mission
-    if not mission.enabled:
-        return (0.0, 0.0)
-    return (float(mission.base_tolerance_xy_m), float(mission.base_tolerance_yaw_deg))
-
+#: IK solves that follow a view's answer from the centre of the parking tolerance to a corner.
+CORNER_STEPS = 4
 
 #: Checks per prefetch task (fixed: what a plan holds never depends on the workers).
 CHECK_BLOCK = 8
