@@ -445,3 +445,22 @@ def test_cell_index_groups_poses_the_map_cannot_tell_apart(small_map):
         small_map.occupancy.reshape(-1)[here[0]]
         == small_map.reaches(np.zeros((1, 2)), np.zeros(1), p, d)[0]
     )
+
+
+@pytest.mark.parametrize("toml", [None, "tiago.toml", "pr2.toml"])
+def test_chain_joint_frames_are_pinocchios(toml):
+    """The batch FK of every chain joint's frame equals Pinocchio's oMi (revolute, prismatic
+    and continuous joints; the bundled arm, TIAGo's torso lift, PR2's continuous wrist)."""
+    from pathlib import Path
+
+    robots = Path(__file__).resolve().parent.parent / "data" / "robots"
+    spec = None if toml is None else load_robot_spec(robots / toml)
+    robot = RobotModel.from_spec(spec, check_home=False)
+    kin = ChainKinematics(robot.model, robot.camera_frame_id)
+    q = kin.sample(np.random.default_rng(3), 20)
+    frames = kin.joint_frames(q)
+    data = robot.model.createData()
+    for s in range(len(q)):
+        pin.forwardKinematics(robot.model, data, q[s])
+        for k, j in enumerate(kin.joints):
+            assert np.allclose(frames[s, k], data.oMi[j].homogeneous, atol=1e-12)

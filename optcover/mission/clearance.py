@@ -168,12 +168,45 @@ class ToleranceChecker:
         self._base = np.eye(4)
         self._base[:3, :3], self._base[:3, 3] = self.R, self.t
         self._pose_transforms = [base_transform(p[:2], p[2]) for p in self.poses]
+        self._chain = _chain_of(model)
+        if self._chain is not None:
+            pm = model.model
+            slot = {j: k for k, j in enumerate(self._chain.joints)}
+            self._slot = np.array(
+                [slot.get(int(pm.frames[s.frame_id].parentJoint), -1) for s in shapes]
+            )
+            self._placement = np.array(
+                [pm.frames[s.frame_id].placement.homogeneous for s in shapes]
+            )
+            self._layout = [
+                (int(pm.joints[j].idx_v), int(pm.joints[j].idx_q), pm.joints[j].nq == 2)
+                for j in range(1, pm.njoints)
+            ]
 
     # ------------------------------------------------------------------ level 1
 
     def _capsules(self, samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Capsule end points in the base frame ``(n, shapes, 2, 3)``, and each shape's link
         frame in the base frame ``(n, shapes, 4, 4)``."""
+        M = self._shape_frames(samples)
+        rot, trans = M[..., :3, :3], M[..., :3, 3]
+        return np.einsum("nkij,kej->nkei", rot, self.ends) + trans[:, :, None, :], M
+
+    def _shape_frames(self, samples: np.ndarray) -> np.ndarray:
+        """Each shape's frame (Pinocchio's ``oMf``) in the base frame, ``(n, shapes, 4, 4)``:
+        vectorised over the samples along the arm's chain
+        (:meth:`~optcover.reach.chain_fk.ChainKinematics.joint_frames`), else Pinocchio's FK
+        sample by sample."""
+        if self._chain is not None:
+            q = np.empty((len(samples), self.model.nq))
+            for iv, iq, two in self._layout:
+                if two:
+                    q[:, iq], q[:, iq + 1] = np.cos(samples[:, iv]), np.sin(samples[:, iv])
+                else:
+                    q[:, iq] = samples[:, iv]
+            joints = self._chain.joint_frames(q)  # (n, c, 4, 4)
+            parent = np.concatenate([np.eye(4)[None, None].repeat(len(q), 0), joints], axis=1)
+            return parent[:, self._slot + 1] @ self._placement
         import pinocchio as pin
 
         pm, data = self.model.model, self.model.data
@@ -184,9 +217,7 @@ class ToleranceChecker:
         for s, values in enumerate(samples):
             pin.framesForwardKinematics(pm, data, configuration(values))
             M[s] = [oMf[f].homogeneous for f in unique]
-        M = M[:, inverse]
-        rot, trans = M[..., :3, :3], M[..., :3, 3]
-        return np.einsum("nkij,kej->nkei", rot, self.ends) + trans[:, :, None, :], M
+        return M[:, inverse]
 
     def _level1(self, samples: np.ndarray) -> _Pass:
         """Level 1 over ``samples (n, nv)``, with what the later levels need."""
@@ -402,6 +433,21 @@ class ToleranceChecker:
                 self.counts["certified"] += 1
                 self._remember(keys[todo[c]], True)
         return True
+
+
+def _chain_of(model: RobotModel):
+    """The arm's chain to the camera (:class:`~optcover.reach.chain_fk.ChainKinematics`) when
+    every collision shape rides a joint of it or the base, else None."""
+    from ..errors import RobotError
+    from ..reach.chain_fk import ChainKinematics
+
+    try:
+        chain = ChainKinematics(model.model, model.camera_frame_id)
+    except RobotError:
+        return None
+    on = {0, *chain.joints}
+    parents = [int(model.model.frames[s.frame_id].parentJoint) for s in model.shapes]
+    return chain if all(p in on for p in parents) else None
 
 
 @dataclass(frozen=True)

@@ -230,6 +230,37 @@ class ChainKinematics:
         position = p + R @ self._frame_p
         return origins, R @ self._frame_R, position
 
+    def joint_frames(self, q: np.ndarray) -> np.ndarray:
+        """Every chain joint's frame (after its motion, as Pinocchio's ``oMi``) in the root
+        frame, for a batch of configurations ``q (n, nq)`` (Pinocchio's layout).
+
+        Returns
+        -------
+        ndarray, shape (n, k, 4, 4)
+            Homogeneous transforms, ``k = len(self.joints)``.
+        """
+        q = np.asarray(q, dtype=float)
+        if q.ndim != 2 or q.shape[1] != self.nq:
+            raise RobotError(f"q must have shape (n, {self.nq}), got {q.shape}")
+        n = len(q)
+        R = np.broadcast_to(np.eye(3), (n, 3, 3))
+        p = np.zeros((n, 3))
+        out = np.zeros((n, len(self.joints), 4, 4))
+        out[..., 3, 3] = 1.0
+        for k, (Rp, tp) in enumerate(self._placements):
+            p = p + R @ tp
+            R = R @ Rp
+            i, axis = self._idx_q[k], self.axes[k]
+            if self.kinds[k] == "prismatic":
+                p = p + q[:, i, None] * (R @ axis)
+            elif self.kinds[k] == "continuous":
+                R = R @ _rotation_cs(axis, q[:, i], q[:, i + 1])
+            else:
+                R = R @ _rotation(axis, q[:, i])
+            out[:, k, :3, :3] = R
+            out[:, k, :3, 3] = p
+        return out
+
     def reach_bound(self) -> float:
         """Upper bound of the frame's distance from the root origin over all configurations:
         the lengths of the joint placements, the frame's offset and the prismatic travels
