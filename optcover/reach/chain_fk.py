@@ -209,24 +209,12 @@ class ChainKinematics:
         position : ndarray, shape (n, 3), metres
             Origin of the end frame.
         """
-        q = np.asarray(q, dtype=float)
-        if q.ndim != 2 or q.shape[1] != self.nq:
-            raise RobotError(f"q must have shape (n, {self.nq}), got {q.shape}")
-        n = len(q)
-        R = np.broadcast_to(np.eye(3), (n, 3, 3))
-        p = np.zeros((n, 3))
-        origins = np.empty((n, len(self.joints), 3))
-        for k, (Rp, tp) in enumerate(self._placements):
-            p = p + R @ tp
-            R = R @ Rp
-            i, axis = self._idx_q[k], self.axes[k]
-            if self.kinds[k] == "prismatic":
-                p = p + q[:, i, None] * (R @ axis)
-            elif self.kinds[k] == "continuous":
-                R = R @ _rotation_cs(axis, q[:, i], q[:, i + 1])
-            else:
-                R = R @ _rotation(axis, q[:, i])
-            origins[:, k] = p
+        frames = self.joint_frames(q)
+        origins = frames[..., :3, 3]
+        if len(self.joints):
+            R, p = frames[:, -1, :3, :3], frames[:, -1, :3, 3]
+        else:  # the frame rides the root
+            R, p = np.broadcast_to(np.eye(3), (len(frames), 3, 3)), np.zeros((len(frames), 3))
         position = p + R @ self._frame_p
         return origins, R @ self._frame_R, position
 
