@@ -230,6 +230,29 @@ def test_lazy_verification_forbids_failures_and_re_solves():
     assert not plan.stopped
 
 
+def test_lazy_verification_stops_at_a_cutoff_its_bound_reaches():
+    # the first solve (base 0 alone) costs 20 + 16 = 36; the verified answer (bases 1, 2) 56
+    problem, checker = _base_zero_fails()
+    solve, _ = _solver()
+    cut = LazyVerification(problem, checker, solve, max_rounds=10, repair_checks=0, cutoff=36.0)
+    plan = cut.run()
+    assert plan.stopped and plan.rounds == 1 and not plan.assignment
+    assert checker.calls == []  # nothing checked: no answer can cost less than 36
+    # below the first bound it runs on, and a cutoff under the verified answer's cost stops it
+    # in the second round, before checking the answer it cannot use
+    checker = _base_zero_fails()[1]
+    plan = LazyVerification(
+        problem, checker, solve, max_rounds=10, repair_checks=0, cutoff=56.0
+    ).run()
+    assert plan.stopped and plan.rounds == 2
+    assert len(checker.calls) == 4  # base 0's pairs only
+    checker = _base_zero_fails()[1]
+    plan = LazyVerification(
+        problem, checker, solve, max_rounds=10, repair_checks=0, cutoff=57
+    ).run()
+    assert not plan.stopped and sorted(plan.bases.tolist()) == [1, 2]
+
+
 def test_lazy_verification_never_returns_an_unverified_pair():
     rng = np.random.default_rng(3)
     for _ in range(15):

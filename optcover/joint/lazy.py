@@ -121,6 +121,11 @@ class LazyVerification:
         would check them, so that they can be computed ahead in parallel (the planner: on Dask
         workers). It must not change any answer: ``check`` still answers every pair, and only the
         pairs it is asked for count as checked.
+    cutoff : float, optional
+        Stop (``stopped``, nothing verified that round) as soon as a solve's proven lower bound
+        reaches it: every answer the loop could still return costs at least that bound (each
+        round only forbids pairs), so a caller that wants an answer cheaper than ``cutoff`` (the
+        polish) learns at once that there is none.
     """
 
     def __init__(
@@ -133,8 +138,10 @@ class LazyVerification:
         repair_checks: int = 20,
         alike: Callable | None = None,
         prefetch: Callable | None = None,
+        cutoff: float | None = None,
     ):
         self._problem = problem
+        self.cutoff = None if cutoff is None else float(cutoff)
         self._prefetch = prefetch
         self._asked: set[tuple[int, int]] = set()  # pairs handed to ``prefetch``
         self._alike = alike
@@ -240,6 +247,8 @@ class LazyVerification:
             self.rounds += 1
             problem = self._current()
             solution = self._solve(problem, warm)
+            if self.cutoff is not None and solution.lower_bound >= self.cutoff:
+                return self._answer(solution, problem, {}, {}, stopped=True)
             assignment, checks, failed, unserved = {}, {}, [], []
             tries = [(int(view), self._bases_to_try(problem, solution, int(view)))
                      for view in solution.views]  # fmt: skip

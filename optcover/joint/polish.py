@@ -62,7 +62,7 @@ def polish(
     reach = plan.problem.reach.tocsr()
     tried: set = set()
 
-    def attempt(bases) -> VerifiedPlan | None:
+    def attempt(bases, cutoff) -> VerifiedPlan | None:
         key = tuple(sorted(int(b) for b in bases))
         if key in tried or not key:
             return None
@@ -77,14 +77,16 @@ def polish(
         if (sub.seen(sub.usable) < target).any():
             return None  # these bases cannot see all the original saw
         # exact solves are cheap here: solve again rather than patch failed views
+        # an attempt that cannot end below ``cutoff`` (the best so far) stops at its first bound
         result = LazyVerification(
-            sub, check, solve, max_rounds, order=order, repair_checks=0, alike=alike
-        ).run()
+            sub, check, solve, max_rounds, order=order, repair_checks=0, alike=alike,
+            cutoff=cutoff,
+        ).run()  # fmt: skip
         if result.stopped or (sub.seen(result.views) < target).any():
             return None
         return result
 
-    improved = attempt(plan.bases)
+    improved = attempt(plan.bases, _cost(best) - 1e-9)
     if improved is not None and _cost(improved) < _cost(best) - 1e-9:
         best = improved
     if drop:
@@ -95,7 +97,7 @@ def polish(
         for base in ranked if max_drops is None else ranked[:max_drops]:
             if base not in best.bases:
                 continue
-            result = attempt(np.setdiff1d(best.bases, [base]))
+            result = attempt(np.setdiff1d(best.bases, [base]), _cost(best) - 1e-9)
             if result is not None and _cost(result) < _cost(best) - 1e-9:
                 best = result
     if best is not plan:
