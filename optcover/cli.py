@@ -114,7 +114,13 @@ def _add_plan_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("options (defaults: optcover config --print-defaults)")
     for flag, key, kind, help_text in FLAGS:
         g.add_argument(flag, dest=key.replace(".", "__"), type=kind, default=None, help=help_text)
-    p.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    p.add_argument(
+        "-v",
+        "--verbose",
+        action="count",
+        default=0,
+        help="more log output (-vv: also other libraries' information)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     run = p.add_argument_group("where it runs (never changes the plan)")
     run.add_argument(
@@ -498,7 +504,13 @@ def _add_robot_parser(sub) -> None:
     c.add_argument("--survey-samples", type=int, default=1000, help="self-collision survey size")
     c.add_argument("--ik-samples", type=int, default=200, help="IK targets and map poses")
     c.add_argument("--seed", type=int, default=0)
-    c.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    c.add_argument(
+        "-v",
+        "--verbose",
+        action="count",
+        default=0,
+        help="more log output (-vv: also other libraries' information)",
+    )
     c.set_defaults(func=cmd_robot_check)
 
 
@@ -583,7 +595,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("plan", help="plan.json to check")
     p.add_argument("mesh", nargs="?", help="mesh to use instead of the one the plan names")
     p.add_argument("--json", action="store_true", help="machine-readable report")
-    p.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    p.add_argument(
+        "-v",
+        "--verbose",
+        action="count",
+        default=0,
+        help="more log output (-vv: also other libraries' information)",
+    )
     p.set_defaults(func=cmd_check)
     p = sub.add_parser("export", help="write a plan's mission for ROS 2 (bag, Nav2 waypoints)")
     p.add_argument("plan", help="plan.json to export")
@@ -595,7 +613,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--trajectory-stamp", choices=("mission", "zero"), default="mission",
         help="arm trajectories stamped at their mission time, or zero (start on receipt)",
     )  # fmt: skip
-    p.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    p.add_argument(
+        "-v",
+        "--verbose",
+        action="count",
+        default=0,
+        help="more log output (-vv: also other libraries' information)",
+    )
     p.set_defaults(func=cmd_export)
     p = sub.add_parser("config", help="print a complete commented configuration file")
     p.add_argument("--print-defaults", action="store_true", help="every option with its default")
@@ -614,8 +638,9 @@ def _add_simulate(sub) -> None:
 
 
 class _OwnRecords(logging.Filter):
-    """Log records of other libraries (trimesh's, say) reach the terminal only with ``-v``, marked
-    with their logger's name: the terminal carries optcover's messages, not theirs."""
+    """Log records of other libraries (trimesh's, say) reach the terminal only with ``-v`` (their
+    warnings; their information, toppra's line per timed path say, with ``-vv``), marked with
+    their logger's name: the terminal carries optcover's messages, not theirs."""
 
     def __init__(self, verbose: int):
         super().__init__()
@@ -625,6 +650,8 @@ class _OwnRecords(logging.Filter):
         if record.name == "optcover" or record.name.startswith("optcover."):
             return True
         if not self.verbose:
+            return False
+        if self.verbose < 2 and record.levelno < logging.WARNING and record.name != "py.warnings":
             return False
         record.msg, record.args = f"[{record.name}] {one_line(record.getMessage())}", ()
         return True

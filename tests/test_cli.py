@@ -185,13 +185,14 @@ def test_a_sound_one_base_plan_writes_no_warning_and_nothing_third_party(tmp_pat
 @pytest.mark.parametrize("verbose", [False, True])
 def test_other_libraries_messages_stay_off_the_terminal(verbose):
     """A library's Python warning or log record is no message of ours: hidden, or with -v one line
-    marked with where it came from."""
+    marked with where it came from (a library's information, not its warnings: only with -vv)."""
     code = (
         "import logging, sys, warnings\n"
         "from optcover import cli\n"
         "def noisy(args):\n"
         "    warnings.warn('divide by zero\\nencountered', RuntimeWarning)\n"
         "    logging.getLogger('trimesh').warning('face_normals did not match triangles')\n"
+        "    logging.getLogger('toppra').info('Successfully parametrize path')\n"
         "    logging.getLogger('optcover.planner').warning('a warning of ours')\n"
         "    return 0\n"
         "cli.cmd_check = noisy\n"
