@@ -73,10 +73,15 @@ class VerifyOptions:
     screening_restarts : int
         Random IK restarts of a quick screening check (a new candidate's first look; its failure is
         never taken as a full check's answer).
+    sight_lines : bool
+        Fail a pair whose configuration puts a robot link between the camera and one of the
+        view's points (:mod:`optcover.robot.occlusion`; the joint pipeline, and the mission's
+        choice of IK branch).
     """
 
     collision_margin: float = option(0.0, Number(low=0, high=1.0))
     screening_restarts: int = option(2, Integer(0, 10_000))
+    sight_lines: bool = option(True, Boolean())
 
 
 @dataclass(frozen=True)

@@ -32,11 +32,23 @@ def reason_counts(failed: dict) -> str:
     return ", ".join(f"{n} {k}" for k, n in counts.most_common()) or "none"
 
 
+def sight_check(problem):
+    """The robot's sight-line screen of a joint problem's pairs
+    (:class:`~optcover.robot.occlusion.SightCheck`), or None when ``verification.sight_lines`` is
+    off or nothing is verified."""
+    from ..robot.occlusion import SightCheck
+
+    if not problem.options.verification.sight_lines or problem.verifier is None:
+        return None
+    return SightCheck(problem.verifier.model, problem.surface.points, problem.pool.matrix)
+
+
 def stop_inputs(problem, result, yaws, refined, route) -> list:
     """The :class:`~optcover.mission.build.StopInput` of every base, in route order."""
     from ..mission.build import StopInput
 
     pool, grid = problem.pool, problem.grid
+    sight = sight_check(problem)
     legs = {(leg["from"], leg["to"]): leg for leg in route.get("legs", [])}
     stops, previous = [], None
     for k in route["order"]:
@@ -66,6 +78,7 @@ def stop_inputs(problem, result, yaws, refined, route) -> list:
                 directions=pool.directions[idx].reshape(-1, 3),
                 q=np.array([checks[v].q for v in members], dtype=float).reshape(len(members), -1),
                 leg=leg,
+                targets=None if sight is None else tuple(sight.targets(v) for v in members),
             )
         )
     return stops

@@ -77,6 +77,10 @@ class StopInput:
     leg : (m, 2) float or None
         The route's floor path that brings the base here from the previous stop (first point the
         previous base, last this one); None for the first stop.
+    targets : tuple of (k_i, 3) float arrays, or None
+        The points each view claims: an IK branch that puts a robot link between the camera and
+        one of them is not taken (:func:`optcover.robot.occlusion.hidden_points`); None: not
+        tested.
     """
 
     base: int
@@ -87,6 +91,7 @@ class StopInput:
     directions: np.ndarray
     q: np.ndarray
     leg: np.ndarray | None = None
+    targets: tuple | None = None
 
 
 @dataclass(frozen=True)
@@ -217,14 +222,23 @@ class MissionBuilder:
         return self.checker(xy, yaw).valid
 
     def _branches(self, stop: StopInput, i: int, valid) -> np.ndarray:
+        from ..robot.occlusion import hidden_points
         from .branches import ik_branches
 
         verified = self.model.joint_values(stop.q[i])
         rng = np.random.default_rng([self.seed, 104729, int(stop.base), int(stop.views[i])])
+        targets = None if stop.targets is None else stop.targets[i]
+
+        def accept(q) -> bool:
+            if not valid(self.model.joint_values(q)):
+                return False
+            if targets is None:
+                return True
+            return not hidden_points(self.model, q, stop.xy, stop.yaw, targets)[0].any()
+
         found = ik_branches(
             self.model, stop.xy, stop.yaw, stop.positions[i], stop.directions[i],
-            accept=lambda q: valid(self.model.joint_values(q)), rng=rng,
-            options=self.branch_options, seeds=(verified,),
+            accept=accept, rng=rng, options=self.branch_options, seeds=(verified,),
         )  # fmt: skip
         return found
 

@@ -27,6 +27,7 @@ class PairFailure(enum.Enum):
     NO_BASE = "no base position reaches it"
     NO_MOTION = "no collision-free arm motion found"
     TOLERANCE = "IK or collision fails when the base parks off its goal within the tolerance"
+    SELF_OCCLUSION = "the robot's own links hide the view's points from its camera"
 
     @property
     def relative(self) -> bool:
@@ -76,7 +77,7 @@ class Reason:
     links : tuple of (str, str)
         For a collision: the pairs in contact, each ``(robot link, other)`` with ``other`` the
         string ``"structure"``, ``"floor"`` or another robot link (each link pair once, sorted
-        names); () otherwise.
+        names); for a self-occlusion ``(robot link, "view")``; () otherwise.
     residual : tuple of (float, float) or None
         For an IK failure: the best answer's (position error m, angle error deg).
     """
@@ -98,7 +99,9 @@ class Reason:
 
 def pair_label(link: str, other: str) -> str:
     """``"LINK against the structure"`` / ``"the floor"`` / ``"OTHER_LINK"``."""
-    what = {"structure": "the structure", "floor": "the floor"}.get(other, other)
+    what = {"structure": "the structure", "floor": "the floor", "view": "the camera's view"}.get(
+        other, other
+    )
     return f"{link} against {what}"
 
 

@@ -1,0 +1,66 @@
+"""The robot's own links in the camera's way (optcover.robot.occlusion), on known answers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import sparse
+
+from optcover.plan.reasons import PairFailure
+from optcover.robot import RobotModel, camera_pose
+from optcover.robot.collision import shape_transforms
+from optcover.robot.frames import base_transform
+from optcover.robot.occlusion import SightCheck, hidden_points
+from optcover.robot.viewpoint_check import ViewpointCheck
+
+BASE, YAW = np.array([0.4, -0.2]), 0.5
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return RobotModel.from_spec(None)
+
+
+def _behind(robot, q, link):
+    """A point 1 m beyond the centre of ``link``'s first shape, seen from the camera."""
+    camera, _ = camera_pose(robot, q, BASE, YAW)
+    transforms = shape_transforms(robot, q, base_transform(BASE, YAW))
+    k = next(i for i, s in enumerate(robot.shapes) if s.link == link)
+    centre = transforms[k][:3, 3]
+    ray = centre - camera
+    return centre + ray / np.linalg.norm(ray) * 1.0
+
+
+def test_a_point_behind_a_link_is_hidden_and_one_ahead_of_the_camera_is_not(robot):
+    q = np.array(robot.home)
+    camera, direction = camera_pose(robot, q, BASE, YAW)
+    hidden_behind = _behind(robot, q, "base_link")
+    ahead = camera + 1.5 * direction
+    hidden, links = hidden_points(robot, q, BASE, YAW, np.array([hidden_behind, ahead]))
+    assert hidden.tolist() == [True, False]
+    assert "base_link" in links
+    assert hidden_points(robot, q, BASE, YAW, np.zeros((0, 3)))[0].shape == (0,)
+
+
+def test_the_camera_housing_does_not_count(robot):
+    # a point just past the camera link's own shape, on the optical axis, is not hidden by it
+    q = np.array(robot.home)
+    camera, direction = camera_pose(robot, q, BASE, YAW)
+    hidden, links = hidden_points(robot, q, BASE, YAW, (camera + 0.3 * direction)[None])
+    assert robot.spec.camera_frame not in links
+
+
+def test_a_sight_check_fails_an_ok_pair_whose_points_are_hidden(robot):
+    q = np.array(robot.home)
+    camera, direction = camera_pose(robot, q, BASE, YAW)
+    points = np.array([camera + 1.5 * direction, _behind(robot, q, "base_link")])
+    matrix = sparse.csr_matrix(np.array([[True, False], [True, True]]))
+    sight = SightCheck(robot, points, matrix)
+    ok = ViewpointCheck(True, q, 0.0, 0.0, True)
+    assert sight(ok, 0, BASE, YAW) is ok  # view 0 claims only the point ahead
+    failed = sight(ok, 1, BASE, YAW)
+    assert not failed.ok and failed.failure.kind is PairFailure.SELF_OCCLUSION
+    assert ("base_link", "view") in failed.failure.links
+    assert "1 of its 2 points" in failed.failure.detail
+    bad = ViewpointCheck(False, q, 1.0, 0.0, True)
+    assert sight(bad, 1, BASE, YAW) is bad  # a failed pair stays as it failed
