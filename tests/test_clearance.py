@@ -39,6 +39,28 @@ def test_segment_distances_known_answers():
         0
     ] == pytest.approx(math.sqrt(2))
     assert segment_distances(p0, p0, q0, q1)[0] == pytest.approx(math.hypot(0.5, 1))
+    # a segment and a point (the capsule of a mesh or a sphere), in both orders
+    point = np.array([[0.7, 0.3, 0.4]])
+    assert segment_distances(p0, p1, point, point)[0] == pytest.approx(0.5)
+    assert segment_distances(point, point, p0, p1)[0] == pytest.approx(0.5)
+    assert segment_distances(p0, p1, np.array([[1.3, 0, 0.4]]), np.array([[1.3, 0, 0.4]]))[
+        0
+    ] == pytest.approx(0.5)
+
+
+def test_segment_distances_agree_with_a_dense_search():
+    rng = np.random.default_rng(5)
+    n = 400
+    p0, p1, q0 = (rng.normal(size=(n, 3)) for _ in range(3))
+    q1 = np.where(rng.random((n, 1)) < 0.3, q0, rng.normal(size=(n, 3)))  # some points
+    p1 = np.where(rng.random((n, 1)) < 0.2, p0, p1)
+    s = np.linspace(0, 1, 201)
+    P = p0[:, None] + s[None, :, None] * (p1 - p0)[:, None]
+    Q = q0[:, None] + s[None, :, None] * (q1 - q0)[:, None]
+    dense = np.linalg.norm(P[:, :, None] - Q[:, None], axis=-1).min(axis=(1, 2))
+    got = segment_distances(p0, p1, q0, q1)
+    assert np.all(got <= dense + 1e-9)  # never more than the true distance
+    assert np.all(got >= dense - 0.02)  # the dense search's resolution
 
 
 def test_the_distance_field_is_a_lower_bound(setup):

@@ -105,6 +105,8 @@ def segment_distances(p0, p1, q0, q1) -> np.ndarray:
     s_low = np.where(a > eps, np.clip(-c / np.where(a > eps, a, 1), 0, 1), 0.0)
     s_high = np.where(a > eps, np.clip((b - c) / np.where(a > eps, a, 1), 0, 1), 0.0)
     s = np.where(low, s_low, np.where(high, s_high, s))
+    # the second segment a point (t = 0): the first's point nearest it
+    s = np.where(e <= eps, s_low, s)
     cp = p0 + d1 * s[..., None]
     cq = q0 + d2 * t[..., None]
     return np.linalg.norm(cp - cq, axis=-1)
