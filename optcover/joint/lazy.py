@@ -126,6 +126,9 @@ class LazyVerification:
         reaches it: every answer the loop could still return costs at least that bound (each
         round only forbids pairs), so a caller that wants an answer cheaper than ``cutoff`` (the
         polish) learns at once that there is none.
+    trial : bool
+        A trial whose stopped answer the caller drops (the polish's attempts): its stop is
+        logged at debug level, not as a warning.
     """
 
     def __init__(
@@ -139,9 +142,11 @@ class LazyVerification:
         alike: Callable | None = None,
         prefetch: Callable | None = None,
         cutoff: float | None = None,
+        trial: bool = False,
     ):
         self._problem = problem
         self.cutoff = None if cutoff is None else float(cutoff)
+        self.trial = bool(trial)
         self._prefetch = prefetch
         self._asked: set[tuple[int, int]] = set()  # pairs handed to ``prefetch``
         self._alike = alike
@@ -288,7 +293,9 @@ class LazyVerification:
                 len(self.forbidden),
             )  # fmt: skip
             if self.rounds >= self.max_rounds:
-                log.warning(
+                # a trial's stop (the polish drops the attempt) is no news for the user
+                log.log(
+                    logging.DEBUG if self.trial else logging.WARNING,
                     "lazy verification stopped after %d rounds: %d views without a verified base "
                     "are left out",
                     self.rounds, len(unserved),

@@ -80,7 +80,7 @@ def polish(
         # an attempt that cannot end below ``cutoff`` (the best so far) stops at its first bound
         result = LazyVerification(
             sub, check, solve, max_rounds, order=order, repair_checks=0, alike=alike,
-            cutoff=cutoff,
+            cutoff=cutoff, trial=True,
         ).run()  # fmt: skip
         if result.stopped or (sub.seen(result.views) < target).any():
             return None
