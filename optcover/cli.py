@@ -114,13 +114,7 @@ def _add_plan_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("options (defaults: optcover config --print-defaults)")
     for flag, key, kind, help_text in FLAGS:
         g.add_argument(flag, dest=key.replace(".", "__"), type=kind, default=None, help=help_text)
-    p.add_argument(
-        "-v",
-        "--verbose",
-        action="count",
-        default=0,
-        help="more log output (-vv: also other libraries' information)",
-    )
+    _verbose_flag(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     run = p.add_argument_group("where it runs (never changes the plan)")
     run.add_argument(
@@ -504,13 +498,7 @@ def _add_robot_parser(sub) -> None:
     c.add_argument("--survey-samples", type=int, default=1000, help="self-collision survey size")
     c.add_argument("--ik-samples", type=int, default=200, help="IK targets and map poses")
     c.add_argument("--seed", type=int, default=0)
-    c.add_argument(
-        "-v",
-        "--verbose",
-        action="count",
-        default=0,
-        help="more log output (-vv: also other libraries' information)",
-    )
+    _verbose_flag(c)
     c.set_defaults(func=cmd_robot_check)
 
 
@@ -595,13 +583,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("plan", help="plan.json to check")
     p.add_argument("mesh", nargs="?", help="mesh to use instead of the one the plan names")
     p.add_argument("--json", action="store_true", help="machine-readable report")
-    p.add_argument(
-        "-v",
-        "--verbose",
-        action="count",
-        default=0,
-        help="more log output (-vv: also other libraries' information)",
-    )
+    _verbose_flag(p)
     p.set_defaults(func=cmd_check)
     p = sub.add_parser("export", help="write a plan's mission for ROS 2 (bag, Nav2 waypoints)")
     p.add_argument("plan", help="plan.json to export")
@@ -613,13 +595,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--trajectory-stamp", choices=("mission", "zero"), default="mission",
         help="arm trajectories stamped at their mission time, or zero (start on receipt)",
     )  # fmt: skip
-    p.add_argument(
-        "-v",
-        "--verbose",
-        action="count",
-        default=0,
-        help="more log output (-vv: also other libraries' information)",
-    )
+    _verbose_flag(p)
     p.set_defaults(func=cmd_export)
     p = sub.add_parser("config", help="print a complete commented configuration file")
     p.add_argument("--print-defaults", action="store_true", help="every option with its default")
@@ -635,6 +611,14 @@ def _add_simulate(sub) -> None:
     from .simulation.command import add_parser
 
     add_parser(sub)
+
+
+def _verbose_flag(parser) -> None:
+    """``-v`` / ``-vv`` on a command: more log output, other libraries' information with -vv."""
+    parser.add_argument(
+        "-v", "--verbose", action="count", default=0,
+        help="more log output (-vv: also other libraries' information)",
+    )  # fmt: skip
 
 
 class _OwnRecords(logging.Filter):

@@ -135,8 +135,6 @@ class Verifier:
 
     def _compute(self, key, base_xy, yaw, position, direction, q_init, quick) -> ViewpointCheck:
         """The check itself, uncached: a pure function of its arguments (and the model)."""
-        from .collision import in_collision_at_poses
-
         base_xy = np.asarray(base_xy, dtype=float)
         robot, margin = self.robot, self.options.collision_margin
         tol = self.tolerance
@@ -145,8 +143,7 @@ class Verifier:
 
         def clear(q) -> bool:  # with a tolerance: the same joint values free from every pose
             if held:
-                report = in_collision_at_poses(self.model, q, poses, self.structure, margin)
-                return not report.collides
+                return self._parked(q, poses) is None
             return not robot.in_collision(
                 self.model, q, base_xy, yaw, self.structure, margin=margin
             ).collides
