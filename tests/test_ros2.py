@@ -18,12 +18,13 @@ import numpy as np
 import pytest
 import trimesh
 from conftest import reach_all_options
+from trajectories import smooth
 
 from optcover import planner
 from optcover.cli import main
 from optcover.config.constraints import constraints
 from optcover.errors import ConfigError, PlanFormatError
-from optcover.mission.record import DRIVE, Mission, Motion, Stop, Trajectory, mission_to_json
+from optcover.mission.record import DRIVE, Mission, Motion, Stop, mission_to_json
 from optcover.mission.ros2 import Ros2Options, write_nav2_waypoints, write_ros2_bag
 
 NAMES = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint")
@@ -31,16 +32,6 @@ NAMES = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint")
 
 # ---------------------------------------------------------------------------------------------
 # the plan and its synthetic mission
-
-
-def _smooth(qa, qb, duration: float, m: int) -> Trajectory:
-    """A rest-to-rest motion: q = qa + h(s) (qb - qa), h the cubic smoothstep."""
-    s = np.linspace(0.0, 1.0, m)
-    d = np.asarray(qb) - np.asarray(qa)
-    h, hd, hdd = 3 * s**2 - 2 * s**3, (6 * s - 6 * s**2) / duration, (6 - 12 * s) / duration**2
-    return Trajectory(
-        t=s * duration, q=qa + h[:, None] * d, qd=hd[:, None] * d, qdd=hdd[:, None] * d
-    )
 
 
 def _mission(view: dict, seed: int = 0) -> Mission:
@@ -55,7 +46,7 @@ def _mission(view: dict, seed: int = 0) -> Mission:
         qs = [rng.uniform(-2, 2, len(NAMES)) for _ in views]
         ends, confs = [DRIVE, *views, DRIVE], [drive, *qs, drive]
         motions = tuple(
-            Motion(a, c, np.array([qa, qc]), "straight", _smooth(qa, qc, 0.8 + 0.3 * j, 5 + j))
+            Motion(a, c, np.array([qa, qc]), "straight", smooth(qa, qc, 0.8 + 0.3 * j, 5 + j))
             for j, (a, c, qa, qc) in enumerate(zip(ends, ends[1:], confs, confs[1:]))
         )
         leg = legs[i - 1]["length_m"] if i else 0.0
@@ -351,7 +342,7 @@ def test_continuous_joint_unwrapped_across_motions(tmp_path, mission_plan):
     plan = json.loads(json.dumps(mission_plan))
     qa, qv = np.array([0.0, 0.0, 0.0]), np.array([3.0, 0.5, -0.5])
     turned = qv + np.array([2 * np.pi, 0.0, 0.0])  # the first motion arrives unwrapped
-    m0, m1 = _smooth(qa, turned, 1.0, 4), _smooth(qv, qa, 1.0, 4)
+    m0, m1 = smooth(qa, turned, 1.0, 4), smooth(qv, qa, 1.0, 4)
     stop = Stop(
         base=0, pose=np.array([*plan["bases"][0]["position"], plan["bases"][0]["yaw"]]),
         views=(0,), q=qv[None], leg_m=0.0, drive_s=0.0, turn_s=0.0, arm_s=2.0, capture_s=0.0,

@@ -18,9 +18,10 @@ import re
 import numpy as np
 import pytest
 from test_scene import box_mesh, hand_plan
+from trajectories import smooth
 
 from optcover.mission.playback import mission_playback, sample_times
-from optcover.mission.record import DRIVE, Mission, Motion, Stop, Trajectory, mission_to_json
+from optcover.mission.record import DRIVE, Mission, Motion, Stop, mission_to_json
 from optcover.outputs import scene_export as sx
 from optcover.outputs import scene_robot as sr
 from optcover.plan.packed import unpack
@@ -30,15 +31,6 @@ from optcover.robot.frames import base_transform
 from optcover.robot.refs import robot_files
 
 LEG = [[-1.6, 0.0], [-1.6, -1.4], [1.6, -1.4], [1.6, 0.0]]
-
-
-def _smooth(qa, qb, duration: float, m: int) -> Trajectory:
-    s = np.linspace(0.0, 1.0, m)
-    d = np.asarray(qb) - np.asarray(qa)
-    h, hd, hdd = 3 * s**2 - 2 * s**3, (6 * s - 6 * s**2) / duration, (6 - 12 * s) / duration**2
-    return Trajectory(
-        t=s * duration, q=qa + h[:, None] * d, qd=hd[:, None] * d, qdd=hdd[:, None] * d
-    )
 
 
 def mission_plan(robot: RobotModel) -> dict:
@@ -55,7 +47,7 @@ def mission_plan(robot: RobotModel) -> dict:
         qs = [robot.joint_values(robot.random_configuration(rng)) for _ in views]
         ends, confs = [DRIVE, *views, DRIVE], [drive, *qs, drive]
         motions = tuple(
-            Motion(a, c, np.array([qa, qc]), "straight", _smooth(qa, qc, 1.2 + 0.3 * j, 9 + j))
+            Motion(a, c, np.array([qa, qc]), "straight", smooth(qa, qc, 1.2 + 0.3 * j, 9 + j))
             for j, (a, c, qa, qc) in enumerate(zip(ends, ends[1:], confs, confs[1:]))
         )
         stops.append(

@@ -97,14 +97,17 @@ class Number(Constraint):
 @dataclass(frozen=True)
 class Integer(Constraint):
     """An integer (not a bool, not a float) in ``[low, high]`` (None: unbounded above); also None
-    if ``optional``."""
+    if ``optional``, and the string ``"auto"`` if ``auto`` (the consumer chooses the count)."""
 
     low: int = 1
     high: int | None = None
     optional: bool = False
+    auto: bool = False
 
     def check(self, name, value):
         if value is None and self.optional:
+            return
+        if self.auto and isinstance(value, str) and value == "auto":
             return
         what = {1: "a positive integer", 0: "a non-negative integer"}.get(
             self.low, f"an integer >= {self.low}"
@@ -114,14 +117,16 @@ class Integer(Constraint):
             or isinstance(value, (bool, np.bool_))
             or value < self.low
         ):
-            raise ConfigError(
-                f"{name} must be {what}{' or None' if self.optional else ''}, got {value!r}"
-            )
+            alt = " or None" if self.optional else ""
+            alt += ' or "auto"' if self.auto else ""
+            raise ConfigError(f"{name} must be {what}{alt}, got {value!r}")
         if self.high is not None and value > self.high:
             raise ConfigError(f"{name} must be at most {self.high}, got {value}")
 
     def invalid(self):
         bad = [self.low - 1, self.low + 0.5, float(self.low + 1), str(self.low + 1), True]
+        if self.auto:
+            bad += ["Auto", "auto "]
         if not self.optional:
             bad.append(None)
         if self.high is not None:

@@ -257,6 +257,8 @@ def _axis(report: RobotReport, robot, options: RobotCheckOptions) -> None:
     import fcl
     import pinocchio as pin
 
+    from .occlusion import OWN_RADIUS, START, sight_line
+
     q = np.array(robot.home)
     pin.framesForwardKinematics(robot.model, robot.data, q)
     cam = robot.data.oMf[robot.camera_frame_id]
@@ -287,21 +289,13 @@ def _axis(report: RobotReport, robot, options: RobotCheckOptions) -> None:
             "the camera would look back at the arm; check the axis against the URDF"
         )
     # the ray from just ahead of the camera, as a thin cylinder
-    start, length = 0.03, options.d_max - 0.03
-    centre = p + a * (start + 0.5 * length)
-    z = np.array([0.0, 0.0, 1.0])
-    v = np.cross(z, a)
-    if np.linalg.norm(v) < 1e-9:
-        R = np.eye(3) if a[2] > 0 else np.diag([1.0, -1.0, -1.0])
-    else:
-        R = _rotation_to(a)
-    ray = fcl.CollisionObject(fcl.Cylinder(0.002, length), fcl.Transform(R, centre))
+    ray = sight_line(p + START * a, p + options.d_max * a)
     own = {robot.spec.camera_frame}
     cam_joint = int(robot.model.frames[robot.camera_frame_id].parentJoint)
     objs = robot.fcl_objects(0.0)
     best = None
     for s, T, obj in zip(robot.shapes, _transforms(robot, q), objs, strict=True):
-        if s.link in own or s.joint == cam_joint and np.linalg.norm(T[:3, 3] - p) < 0.05:
+        if s.link in own or s.joint == cam_joint and np.linalg.norm(T[:3, 3] - p) < OWN_RADIUS:
             continue
         obj.setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
         if fcl.collide(ray, obj, fcl.CollisionRequest(), fcl.CollisionResult()):
@@ -314,15 +308,6 @@ def _axis(report: RobotReport, robot, options: RobotCheckOptions) -> None:
             f"the optical axis of {robot.spec.camera_frame} looks into the robot's own link "
             f"{best[0]} (about {best[1]:.2f} m away, within d_max {options.d_max:g} m) at home"
         )
-
-
-def _rotation_to(a: np.ndarray) -> np.ndarray:
-    """A rotation taking z to the unit vector ``a``."""
-    z = np.array([0.0, 0.0, 1.0])
-    v = np.cross(z, a)
-    s, c = np.linalg.norm(v), float(z @ a)
-    K = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + K + K @ K * ((1 - c) / s**2)
 
 
 # --------------------------------------------------------------------------------------------

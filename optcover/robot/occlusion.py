@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["END", "OWN_RADIUS", "START", "SightCheck", "hidden_points"]
+__all__ = ["END", "OWN_RADIUS", "START", "SightLines", "hidden_points", "sight_line"]
 
 #: Sight lines start this far ahead of the camera (m): the lens housing is not in the way.
 START = 0.03
@@ -81,15 +81,15 @@ def hidden_points(model, q, base_xy, yaw, targets) -> tuple[np.ndarray, tuple[st
             continue
         obj.setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
         for i in np.flatnonzero(near):
-            line = _line(a[i], b[i])
+            line = sight_line(a[i], b[i])
             if fcl.collide(line, obj, request, fcl.CollisionResult()) > 0:
                 hidden[i] = True
                 links.add(s.link)
     return hidden, tuple(sorted(links))
 
 
-def _line(a: np.ndarray, b: np.ndarray):
-    """A thin fcl cylinder from ``a`` to ``b``."""
+def sight_line(a: np.ndarray, b: np.ndarray, radius: float = LINE_RADIUS):
+    """A thin fcl cylinder from ``a`` to ``b`` ((3,) float, metres): a line of sight as a shape."""
     import fcl
 
     axis = b - a
@@ -99,28 +99,25 @@ def _line(a: np.ndarray, b: np.ndarray):
     x = np.cross(helper, z)
     x /= np.linalg.norm(x)
     R = np.column_stack([x, np.cross(z, x), z])
-    return fcl.CollisionObject(fcl.Cylinder(LINE_RADIUS, length), fcl.Transform(R, (a + b) / 2))
+    return fcl.CollisionObject(fcl.Cylinder(radius, length), fcl.Transform(R, (a + b) / 2))
 
 
-class SightCheck:
-    """Verifier answers screened for the robot's own links in the camera's way.
-
-    A pair whose answer is ok but whose configuration hides one of the view's points (the
-    points its row of the visibility matrix claims) becomes a
-    :attr:`~optcover.plan.reasons.PairFailure.SELF_OCCLUSION` failure: the lazy verification then
-    serves the view from another base, as for any failed check.
+class SightLines:
+    """The points each view claims, for the verifier's sight-line test
+    (:meth:`optcover.robot.verifier.Verifier.check` with ``targets``): a pair whose every free IK
+    answer puts a robot link between the camera and one of them fails as
+    :attr:`~optcover.plan.reasons.PairFailure.SELF_OCCLUSION`, and the lazy verification serves
+    the view from another base, as for any failed check.
 
     Parameters
     ----------
-    model : RobotModel
     points : (n, 3) float, metres
         The inspection points.
     matrix : scipy.sparse matrix of bool, (views, n)
         What each view claims to see.
     """
 
-    def __init__(self, model, points, matrix):
-        self.model = model
+    def __init__(self, points, matrix):
         self.points = np.asarray(points, dtype=float).reshape(-1, 3)
         self.matrix = matrix.tocsr()
 
@@ -128,23 +125,3 @@ class SightCheck:
         """The points view ``view`` claims, ``(k, 3)``."""
         row = self.matrix.indices[self.matrix.indptr[view] : self.matrix.indptr[view + 1]]
         return self.points[row]
-
-    def __call__(self, result, view: int, base_xy, yaw):
-        """``result`` (a :class:`~optcover.robot.viewpoint_check.ViewpointCheck`), or a failed
-        copy of it when its configuration hides some of the view's points."""
-        import dataclasses
-
-        from ..plan.reasons import PairFailure, Reason
-
-        if not result.ok:
-            return result
-        targets = self.targets(int(view))
-        hidden, links = hidden_points(self.model, result.q, base_xy, yaw, targets)
-        if not hidden.any():
-            return result
-        failure = Reason(
-            PairFailure.SELF_OCCLUSION,
-            f"{', '.join(links)} in the way of {int(hidden.sum())} of its {len(targets)} points",
-            links=tuple((link, "view") for link in links),
-        )
-        return dataclasses.replace(result, ok=False, failure=failure)
