@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import importlib.util
+from pathlib import Path
+
 import numpy as np
 import pytest
 import trimesh
 from scipy import sparse
 
 from optcover.plan.reasons import PairFailure
-from optcover.robot import RobotModel, camera_pose, in_collision
+from optcover.robot import RobotModel, camera_pose, in_collision, load_robot_spec
 from optcover.robot.collision import shape_transforms
 from optcover.robot.frames import base_transform
 from optcover.robot.occlusion import SightLines, hidden_points
@@ -113,3 +116,20 @@ def test_ik_looks_for_an_answer_that_hides_none_of_the_views_points(robot, verif
             plain.ok and sighted.ok and hidden_points(robot, plain.q, BASE, YAW, target)[0].any()
         )
     assert found >= 1  # at least one answer that hid the point was replaced by one that does not
+
+
+ERD = importlib.util.find_spec("example_robot_data") is not None or any(
+    (d / "tiago_description").is_dir() for d in __import__("optcover").robot.default_package_dirs()
+)
+
+
+@pytest.mark.skipif(not ERD, reason="example-robot-data not installed")
+def test_shapes_rigid_with_the_camera_do_not_hide_what_it_looks_at():
+    # tiago_dual's tool frame sits inside hand_right_safety_box (0.12 m from the camera): a shape
+    # of the camera's own joint is in every image alike, whatever the arm does
+    toml = Path(__file__).resolve().parents[1] / "experiments" / "robots" / "tiago_dual_tuned.toml"
+    robot = RobotModel.from_spec(load_robot_spec(toml))
+    q = np.array(robot.home)
+    camera, direction = camera_pose(robot, q, BASE, YAW)
+    hidden, links = hidden_points(robot, q, BASE, YAW, (camera + 1.5 * direction)[None])
+    assert "hand_right_safety_box" not in links and not hidden.any()

@@ -6,8 +6,10 @@ from pathlib import Path
 
 import pytest
 
-from optcover.robot import RobotModel, load_robot_spec
+from optcover.errors import RobotError
+from optcover.robot import RobotModel, in_collision, load_robot_spec
 from optcover.robot.check import RobotCheckOptions, check
+from optcover.robot.derive import derived_drive_pose, spec_toml
 
 # this checkout's robots (an editable install may resolve optcover.data elsewhere)
 ROBOTS_DIR = Path(__file__).resolve().parents[1] / "data" / "robots"
@@ -53,10 +55,27 @@ def test_minimal_toml_of_the_bundled_robot_derives_its_full_tomls_values(tmp_pat
     )
     spec = load_robot_spec(minimal)
     assert spec.radius == full.radius == 0.6 and spec.body_height == full.body_height == 0.43
-    assert dict(spec.derived) == {"radius": 0.6, "body_height": 0.43, "locked_joints": ()}
+    derived = dict(spec.derived)
+    # no home in the minimal TOML: the arm stretched out at zero cannot be the drive pose
+    drive = derived.pop("drive_pose")
+    assert derived == {"radius": 0.6, "body_height": 0.43, "locked_joints": ()}
+    robot = RobotModel.from_spec(spec)  # loads: the derived drive pose passes its check
+    q = robot.configuration(drive)
+    assert robot.outside_footprint(robot.home) and not robot.outside_footprint(q)
+    assert not in_collision(robot, q, [0.0, 0.0], 0.0).collides
+    assert "drive_pose = [" in spec_toml(spec)
+    assert load_robot_spec(ROBOTS_DIR / "mm_ur5e.toml").derived == ()  # home folds: no search
     a, b = full.planner_options(PlannerOptions()), spec.planner_options(PlannerOptions())
     assert dataclasses.replace(a.robot, spec=None) == dataclasses.replace(b.robot, spec=None)
     assert a.reach == b.reach
+
+
+def test_an_arm_that_cannot_fold_inside_the_radius_asks_for_a_drive_pose():
+    spec = dataclasses.replace(
+        load_robot_spec(ROBOTS_DIR / "mm_ur5e.toml"), home=None, drive_pose=None, radius=0.2
+    )
+    with pytest.raises(RobotError, match=r"drive_pose = \[\.\.\.\]"):
+        derived_drive_pose(spec)
 
 
 def test_a_radius_below_the_wheels_is_an_error_naming_them():

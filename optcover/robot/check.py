@@ -200,6 +200,12 @@ def _body(report: RobotReport, spec, body: BodyGeometry) -> None:
     for key in ("radius", "body_height"):
         if key in derived:
             report.notes.append(f"{key} = {derived[key]:g} (derived: the TOML leaves it out)")
+    if "drive_pose" in derived:
+        values = ", ".join(f"{v:g}" for v in derived["drive_pose"])
+        report.notes.append(
+            f"drive_pose = [{values}] (derived: the TOML leaves it out and home does not fold "
+            "the arm inside the radius)"
+        )
     for e in body.links:
         if e.radius <= spec.radius + _TOL:
             continue

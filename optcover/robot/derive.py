@@ -1,4 +1,5 @@
-"""What a minimal robot TOML leaves out, derived from the URDF: locked joints, radius, body height.
+"""What a minimal robot TOML leaves out, derived from the URDF: locked joints, radius, body height,
+and a drive pose when home does not serve.
 
 A minimal TOML names the URDF, ``base_link``, ``camera_frame``, ``optical_axis`` and
 ``arm_joints``; with ``locked_joints = "auto"`` every other movable joint is locked at a value
@@ -37,6 +38,8 @@ logger = logging.getLogger(__name__)
 __all__ = ["auto_locks", "complete_spec"]
 
 _SAMPLES = 150
+_FOLD_SAMPLES = 1000
+_FOLD_CHECKED = 100
 _SWEEPS = 3
 _GRID = 9
 
@@ -69,7 +72,98 @@ def complete_spec(spec: RobotSpec) -> RobotSpec:
             changes["body_height"] = derived_body_height(body.body_height)
         spec = dataclasses.replace(spec, **changes)
         derived = [*[(k, changes[k]) for k in ("radius", "body_height") if k in changes], *derived]
+    if spec.drive_pose is None:
+        drive = derived_drive_pose(spec)
+        if drive is not None:
+            spec = dataclasses.replace(spec, drive_pose=drive)
+            derived.append(("drive_pose", drive))
     return dataclasses.replace(spec, derived=tuple(derived))
+
+
+def _fold_score(robot, q, home) -> tuple[int, int, float]:
+    """``(contacts, excess, moved)`` of arm configuration ``q`` as a drive pose: its collision
+    contacts (itself, the floor), how far (mm) its links reach past ``spec.radius``, and how far
+    its joint values are from home's."""
+    from .collision import in_collision
+
+    contacts = len(in_collision(robot, q, [0.0, 0.0], 0.0).contacts)
+    out = robot.outside_footprint(q)
+    excess = out[0][1] - robot.spec.radius if out else 0.0
+    moved = float(np.abs(robot.joint_values(q) - robot.joint_values(home)).sum())
+    return (contacts, max(0, math.ceil(1000 * excess - 1e-6)), round(moved, 9))
+
+
+def derived_drive_pose(spec: RobotSpec) -> tuple[float, ...] | None:
+    """A drive pose for a TOML that gives none and whose home does not serve (home collides, or
+    reaches outside ``radius``); None when home serves (the drive pose is then home).
+
+    Deterministic search over the arm joints: home and the ``_FOLD_CHECKED`` most folded of
+    ``_FOLD_SAMPLES`` configurations drawn within the limits (seed 0), the best by ``(contacts,
+    mm outside the radius, distance from home)``, then coordinate descent (each joint over 9 values across its limits, three sweeps)
+    and, while the best still collides or reaches out, a pattern search (each joint by
+    +-0.2 rad, the step halved when nothing improves, down to 0.0125 rad).
+
+    Raises
+    ------
+    RobotError
+        No configuration found free of collision and inside the radius: the TOML must give
+        ``drive_pose``.
+    """
+    from .model import RobotModel
+
+    robot = RobotModel.from_spec(spec, check_home=False)
+    home = np.array(robot.home)
+    best_q, best = home, _fold_score(robot, home, home)
+    if best[:2] == (0, 0):
+        return None
+    rng = np.random.default_rng(0)
+    drawn = [robot.random_configuration(rng) for _ in range(_FOLD_SAMPLES)]
+    # the reach outside the radius first (forward kinematics only), the collision check of the
+    # most folded ones
+    outside = [robot.outside_footprint(q) for q in drawn]
+    ranked = sorted(range(len(drawn)), key=lambda i: (outside[i][0][1] if outside[i] else 0.0, i))
+    for i in ranked[:_FOLD_CHECKED]:
+        score = _fold_score(robot, drawn[i], home)
+        if score < best:
+            best_q, best = drawn[i], score
+    lo, hi = robot.lower, robot.upper
+    for _ in range(_SWEEPS):
+        improved = False
+        for iq in np.flatnonzero(robot.bounded):
+            for v in np.linspace(max(lo[iq], -math.pi), min(hi[iq], math.pi), _GRID):
+                q = np.array(best_q)
+                q[iq] = v
+                score = _fold_score(robot, q, home)
+                if score < best:
+                    best_q, best, improved = q, score, True
+        if not improved:
+            break
+    step = 0.2  # then a pattern search, each joint by +-step, the step halving to 0.0125 rad
+    while step > 0.01 and best[:2] != (0, 0):
+        improved = False
+        for iq in np.flatnonzero(robot.bounded):
+            for v in (best_q[iq] - step, best_q[iq] + step):
+                q = np.array(best_q)
+                q[iq] = np.clip(v, lo[iq], hi[iq])
+                score = _fold_score(robot, q, home)
+                if score < best:
+                    best_q, best, improved = q, score, True
+        if not improved:
+            step /= 2
+    if best[:2] != (0, 0):
+        raise RobotError(
+            f"{spec.source or spec.urdf}: home does not serve as the drive pose (it collides or "
+            f"reaches outside radius {spec.radius:g} m) and no arm configuration found is free "
+            f"of collision and inside it (best: {best[0]} contacts, {best[1]} mm outside); give "
+            "drive_pose = [...], one value per arm joint, folding the arm over the base"
+        )
+    lo_v, hi_v = robot.joint_values(robot.lower), robot.joint_values(robot.upper)
+    values = tuple(
+        float(np.clip(round(float(v), 6), a, b))
+        for v, a, b in zip(robot.joint_values(best_q), lo_v, hi_v, strict=True)
+    )
+    logger.info("drive_pose derived (home does not fold inside the radius): %s", values)
+    return values
 
 
 def derived_radius(extent: float) -> float:
@@ -308,6 +402,10 @@ def spec_toml(spec: RobotSpec) -> str:
     ]
     if spec.home is not None:
         lines.append("home = [" + ", ".join(repr(float(v)) for v in spec.home) + "]")
+    if spec.drive_pose is not None:
+        note = " derived: home does not fold inside the radius" if "drive_pose" in derived else ""
+        lines.append(f"# the arm's pose while the base drives (rad or m, per arm joint);{note}")
+        lines.append("drive_pose = [" + ", ".join(repr(float(v)) for v in spec.drive_pose) + "]")
     for key, what in (
         ("radius", "a disc about the base centre containing the body (m)"),
         ("body_height", "the body's top (m): structure below it blocks the base"),
@@ -349,6 +447,7 @@ def load_robot_spec(path=None) -> RobotSpec:
         The TOML (None: the bundled robot).
     """
     spec = read_robot_spec(path)
-    if spec.radius is not None and spec.body_height is not None and not spec.auto_lock:
+    given = spec.radius is not None and spec.body_height is not None and not spec.auto_lock
+    if given and spec.drive_pose is not None:
         return spec
     return complete_spec(spec)

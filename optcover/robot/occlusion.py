@@ -6,9 +6,12 @@ camera, say) may stand between the camera and the points the view claims; measur
 tank's plan in simulation, 16 of 698 claimed points were in no image for that reason. The sight
 lines from the camera to the points are tested against the robot's collision shapes: bounding
 spheres first (vectorised point-segment distances), then python-fcl for the shapes that may
-cross, each sight line as a thin cylinder. The camera's own link, and the shapes of its joint
-within :data:`OWN_RADIUS` of the camera, do not count (the lens housing and its bracket); a sight
-line starts :data:`START` ahead of the camera and stops :data:`END` short of its point.
+cross, each sight line as a thin cylinder. The shapes rigid with the camera (its link and every
+shape of its joint: the housing, the bracket, a tool around it) do not count: no configuration
+moves them out of the way, they are in every image alike, and ``optcover robot check`` warns
+when the optical axis runs into one at home (shapes of the camera's joint beyond
+:data:`OWN_RADIUS` of it; measured: tiago_dual's hand_right_safety_box around its tool frame). A
+sight line starts :data:`START` ahead of the camera and stops :data:`END` short of its point.
 """
 
 from __future__ import annotations
@@ -21,7 +24,8 @@ __all__ = ["END", "OWN_RADIUS", "START", "SightLines", "hidden_points", "sight_l
 START = 0.03
 #: ... and stop this far short of their points (m).
 END = 0.02
-#: Shapes of the camera's joint this close to the camera (m) are its housing.
+#: Shapes of the camera's joint this close to the camera (m) are its housing (the robot check's
+#: optical-axis test does not warn of them).
 OWN_RADIUS = 0.05
 #: Radius of a sight line (m).
 LINE_RADIUS = 0.002
@@ -71,7 +75,7 @@ def hidden_points(model, q, base_xy, yaw, targets) -> tuple[np.ndarray, tuple[st
     links = set()
     for s, T, obj, radius in zip(model.shapes, transforms, objs, model._radii, strict=True):
         centre = T[:3, 3]
-        if s.link == own or (s.joint == cam_joint and np.linalg.norm(centre - camera) < OWN_RADIUS):
+        if s.link == own or s.joint == cam_joint:  # rigid with the camera
             continue
         # the distance of the shape's bounding sphere centre to each sight line
         d = b - a
