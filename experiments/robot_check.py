@@ -3,7 +3,7 @@
 1. The bundled robot's check time (first run may build its two maps; then cached).
 2. tiago_dual right arm: `optcover plan --robot tiago_dual_minimal.toml` (locked_joints = "auto")
    and the hand-tuned `tiago_dual_tuned.toml` on the bundled tank, each re-checked with
-   `optcover check`; coverage and mission compared. Writes experiments/out/robot_check.csv.
+   `optcover check`; coverage and mission (the model's estimate and the mission measured from its trajectories) compared. Writes experiments/out/robot_check.csv.
 
 Run: PYTHONPATH=$PWD python experiments/robot_check.py   (needs example-robot-data; ~20 min)
 """
@@ -47,7 +47,11 @@ def main():
             "what": f"plan {name}", "exit": rc, "seconds": round(s, 1), "check_exit": crc,
             "views": len(plan["viewpoints"]), "bases": len(plan["bases"]),
             "covered": cov["covered"], "area_fraction": round(cov["area_fraction"], 4),
-            "mission_s": round(mission["time_s"], 1),
+            "mission_model_s": round(mission["time_s"], 1),
+            "mission_measured_s": (
+                round(mission["measured"]["total_s"], 1) if "measured" in mission else None
+            ),
+            "verified": plan["verification"].get("verified"),
         }  # fmt: skip
         print(row)
         rows.append(row)
