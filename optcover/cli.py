@@ -468,10 +468,13 @@ def _robot_refusal(options) -> str | None:
     for line in report.warnings:
         log.warning("robot check: %s", line)
     for key, value in spec.derived:
-        if key != "locked_joints":
-            print(f"robot: {key} = {value:g} (derived from the collision geometry)")
-        else:
+        if key == "locked_joints":
             print("robot: locked_joints = auto: " + ", ".join(f"{n} = {v:g}" for n, v in value))
+        elif key == "drive_pose":
+            values = ", ".join(f"{v:g}" for v in value)
+            print(f"robot: drive_pose = [{values}] (derived: home does not fold inside the radius)")
+        else:
+            print(f"robot: {key} = {value:g} (derived from the collision geometry)")
     if report.errors:
         return "; ".join(report.errors) + " (optcover robot check ROBOT.toml tells more)"
     return None

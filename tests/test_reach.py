@@ -12,7 +12,7 @@ import pytest
 
 from optcover.config.options import CapabilityMapOptions
 from optcover.errors import ConfigError, RobotError
-from optcover.reach.build import base_boxes, build_samples, capability_map
+from optcover.reach.build import base_boxes, build_auto, build_samples, capability_map
 from optcover.reach.capmap import CapabilityMap
 from optcover.reach.chain_fk import ChainKinematics
 from optcover.robot import RobotModel, camera_pose, load_robot_spec
@@ -464,3 +464,45 @@ def test_chain_joint_frames_are_pinocchios(toml):
         pin.forwardKinematics(robot.model, data, q[s])
         for k, j in enumerate(kin.joints):
             assert np.allclose(frames[s, k], data.oMi[j].homogeneous, atol=1e-12)
+
+
+# ---------------------------------------------------------------------------------------------
+# samples = "auto"
+
+AUTO = dataclasses.replace(SMALL, samples="auto")
+
+
+def test_auto_samples_give_the_map_of_the_count_they_choose(robot, tmp_path):
+    # doubling from 20k until the closed cells grow by < 30 %: the map is the one a build of that
+    # many samples gives at once (the same random stream), its growth the one of those two maps
+    built, record = build_auto(robot, AUTO, start=20_000, growth_below=0.3, most=10**7)
+    n = record["samples"]
+    assert built.options.samples == n and n >= 20_000 and (n // 20_000) & (n // 20_000 - 1) == 0
+    direct = capability_map(robot, dataclasses.replace(SMALL, samples=n), cache_dir=tmp_path)
+    assert built.key == direct.key and np.array_equal(built.occupancy, direct.occupancy)
+    half = build_auto(robot, AUTO, start=n // 2, growth_below=10.0)[0]  # stops at once
+    cells, half_cells = built._closed.sum(), half._closed.sum()
+    assert record["growth"] == pytest.approx((cells - half_cells) / half_cells)
+    assert record["converged"] and record["growth"] < 0.3
+    if n > 20_000:  # the count before it had not converged
+        before = build_auto(robot, AUTO, start=n // 2, growth_below=10.0)[1]
+        assert before["growth"] >= 0.3
+
+
+def test_auto_samples_stop_at_their_cap_and_say_so(robot, caplog):
+    with caplog.at_level(logging.WARNING, logger="optcover.reach.build"):
+        built, record = build_auto(robot, AUTO, start=10_000, growth_below=0.0, most=40_000)
+    assert record["samples"] == 40_000 and not record["converged"]
+    assert "still grew" in caplog.text
+
+
+def test_auto_samples_are_cached_with_the_map(robot, tmp_path):
+    first = capability_map(robot, AUTO, cache_dir=tmp_path)
+    assert first.auto["samples"] == first.options.samples
+    assert len(list(tmp_path.glob("capmap-auto-*.json"))) == 1
+    again = capability_map(robot, AUTO, cache_dir=tmp_path)  # the index, then the map's file
+    assert again.key == first.key and again.auto == first.auto
+    explicit = capability_map(
+        robot, dataclasses.replace(SMALL, samples=first.options.samples), cache_dir=tmp_path
+    )
+    assert explicit.key == first.key and len(list(tmp_path.glob("capmap-*.npz"))) == 1

@@ -42,18 +42,33 @@ def test_shipped_robots_have_no_errors(name):
     assert report.errors == [] and report.warnings == [], report.format()
 
 
-def test_minimal_toml_of_the_bundled_robot_derives_its_full_tomls_values(tmp_path):
-    from optcover.config.options import PlannerOptions
-
+def _minimal_bundled(folder: Path) -> Path:
     full = load_robot_spec(ROBOTS_DIR / "mm_ur5e.toml")
-    minimal = tmp_path / "mm.toml"
+    minimal = folder / "mm.toml"
     minimal.write_text(
         f'urdf = "{full.urdf}"\nbase_link = "base_link"\ncamera_frame = "camera_optical_frame"\n'
         'optical_axis = "z"\narm_joints = ["shoulder_pan_joint", "shoulder_lift_joint", '
         '"elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]\n'
         'locked_joints = "auto"\n'
     )
-    spec = load_robot_spec(minimal)
+    return minimal
+
+
+def test_the_plan_command_prints_what_it_derived(tmp_path, capsys):
+    from optcover.cli import _robot_refusal
+    from optcover.config.options import PlannerOptions
+
+    spec = load_robot_spec(_minimal_bundled(tmp_path))
+    assert _robot_refusal(spec.planner_options(PlannerOptions())) is None
+    out = capsys.readouterr().out
+    assert "robot: radius = 0.6 (derived" in out and "robot: drive_pose = [" in out
+
+
+def test_minimal_toml_of_the_bundled_robot_derives_its_full_tomls_values(tmp_path):
+    from optcover.config.options import PlannerOptions
+
+    full = load_robot_spec(ROBOTS_DIR / "mm_ur5e.toml")
+    spec = load_robot_spec(_minimal_bundled(tmp_path))
     assert spec.radius == full.radius == 0.6 and spec.body_height == full.body_height == 0.43
     derived = dict(spec.derived)
     # no home in the minimal TOML: the arm stretched out at zero cannot be the drive pose

@@ -309,8 +309,11 @@ class CapabilityMapOptions:
 
     Attributes
     ----------
-    samples : int
+    samples : int or "auto"
         Joint configurations sampled (before dropping those under the floor or in the base).
+        ``"auto"``: 1.5 M, doubled until the map converges (its occupied cells grow by less than
+        25 % over the map of half the samples; at most 24 M; see
+        :data:`optcover.reach.build.AUTO_START`), the count chosen cached with the map.
     r_step, z_step : float, metres
         Bin sizes of the horizontal distance and the height of the camera.
     angle_step_deg : float, degrees
@@ -323,7 +326,7 @@ class CapabilityMapOptions:
         Seed of the joint samples.
     """
 
-    samples: int = option(1_500_000, Integer(1, 100_000_000))
+    samples: int | str = option("auto", Integer(1, 100_000_000, auto=True))
     r_step: float = option(0.04, Number(0, 1, low_open=True))
     z_step: float = option(0.04, Number(0, 1, low_open=True))
     angle_step_deg: float = option(12.0, Number(0, 90, low_open=True))

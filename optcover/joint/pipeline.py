@@ -556,6 +556,7 @@ def _capmap_summary(capmap) -> dict:
         "yaw_invariant": bool(capmap.yaw_invariant),
         "max_radius_m": float(capmap.max_radius),
         "erode": int(capmap.options.erode),
+        "samples": int(capmap.options.samples),  # with samples = "auto": the count it chose
     }
 
 

@@ -25,6 +25,7 @@ logger = logging.getLogger(__name__)
 
 __all__ = [
     "base_boxes",
+    "build_auto",
     "build_samples",
     "capability_map",
     "default_cache_dir",
@@ -32,6 +33,16 @@ __all__ = [
 ]
 
 _CHUNK = 100_000  # samples per FK batch (part of the build: the random stream depends on it)
+
+#: ``samples = "auto"``: the map of ``AUTO_START`` samples, then of twice as many (the same random
+#: stream, extended), and so on, until the closed occupied cells grow by less than
+#: ``AUTO_GROWTH`` over the map of half the samples, or ``AUTO_MAX`` samples are drawn.
+#: Measured growth per doubling (1.5 M -> 3 M -> 6 M -> 12 M): the bundled robot's yaw-invariant
+#: map 6.2 %, 2.9 %; tiago_dual's yaw-dependent map 32.8 %, 22.7 %, 16.9 %; TIAGo's 36.0 %,
+#: 24.9 %. ``optcover robot check`` calls a map sparse above the same share.
+AUTO_START = 1_500_000
+AUTO_GROWTH = 0.25
+AUTO_MAX = 24_000_000
 
 
 def default_cache_dir() -> Path:
@@ -180,34 +191,6 @@ def build_samples(robot_model, options: CapabilityMapOptions):
         yield done, q, p, d
 
 
-def _build_on_workers(robot_model, options, grid, occ, executor, progress) -> int:
-    """The samples of :func:`build_samples` with their FK and binning on ``executor``: the
-    configurations are drawn here, chunk by chunk, from the one random stream (so the map is the
-    same), the workers bin them; ``occ`` is set in place. Returns the samples kept."""
-    from ..parallel import Resource
-
-    kin = ChainKinematics(robot_model.model, robot_model.camera_frame_id)
-    rng = np.random.default_rng(options.seed)
-    moving = kin.moving_origins(rng)
-    tasks, done = [], 0
-    while done < options.samples:
-        m = min(_CHUNK, options.samples - done)
-        tasks.append((kin.sample(rng, m), moving, grid))
-        done += m
-    robot = Resource("robot-model", _robot_from, robot_model.spec, local=robot_model,
-                     parts=(repr(robot_model.spec), Path(robot_model.spec.urdf).read_bytes()))  # fmt: skip
-    report = (
-        None
-        if progress is None
-        else (lambda k, n: progress(k * options.samples // n, options.samples))
-    )
-    kept = 0
-    for cells, n in executor.map(_bin_chunk, tasks, {"robot": robot}, progress=report):
-        occ.flat[cells] = True
-        kept += n
-    return kept
-
-
 def _robot_from(spec):
     from ..robot import RobotModel
 
@@ -215,25 +198,88 @@ def _robot_from(spec):
 
 
 def _bin_chunk(task, robot):
-    """A task of :func:`_build_on_workers`: the flat cells hit by a chunk of configurations, and
-    how many of them were kept."""
+    """A task of the map's build on workers: the flat cells hit by a chunk of configurations,
+    and how many of them were kept."""
     q, moving, grid = task
     kin = ChainKinematics(robot.model, robot.camera_frame_id)
-    boxes = base_boxes(robot)
+    return _chunk_cells(kin, base_boxes(robot), moving, robot.axis_index, robot.axis_sign, grid, q)
+
+
+def _chunk_cells(kin, boxes, moving, axis_index, axis_sign, grid, q):
+    """``(flat cells (k,) int, kept)`` of configurations ``q`` (m, nq): the camera poses of those
+    clear of floor and base (:func:`sample_camera_poses`), binned."""
     origins, R, p = kin.forward(q)
     points = np.concatenate([origins[:, moving], p[:, None]], axis=1)
     keep = np.all(points[..., 2] >= 0, axis=1) & ~np.any(in_boxes(points, boxes), axis=1)
-    d = robot.axis_sign * R[keep][:, :, robot.axis_index]
+    d = axis_sign * R[keep][:, :, axis_index]
     _, index = grid.cells(p[keep], d)
-    cells = np.unique(np.ravel_multi_index(index, grid.shape))
-    return cells, int(keep.sum())
+    return np.unique(np.ravel_multi_index(index, grid.shape)), int(keep.sum())
 
 
-def _build(robot_model, options, build_key, progress, executor=None) -> CapabilityMap:
+class _Stream:
+    """The map's samples, drawn chunk by chunk from one random stream (``options.seed``) and
+    binned into the raw occupancy grid (before closing); :meth:`extend` draws more, so the map of
+    N samples is the same built at once or by extension, here or on ``executor``'s workers (the
+    configurations are drawn here, the workers bin them)."""
+
+    def __init__(self, robot_model, options, grid, executor=None, progress=None):
+        self.robot = robot_model
+        self.kin = ChainKinematics(robot_model.model, robot_model.camera_frame_id)
+        self.boxes = base_boxes(robot_model)
+        self.rng = np.random.default_rng(options.seed)
+        self.moving = self.kin.moving_origins(self.rng)
+        self.grid = grid
+        self.occ = np.zeros(grid.shape, dtype=bool)
+        self.done = self.kept = 0
+        self.executor = executor if executor is not None and executor.parallel else None
+        self.progress = progress
+
+    def extend(self, total: int) -> None:
+        """Draw and bin samples until ``total`` have been drawn."""
+        if self.executor is not None:
+            self._extend_on_workers(total)
+            return
+        robot = self.robot
+        while self.done < total:
+            m = min(_CHUNK, total - self.done)
+            q = self.kin.sample(self.rng, m)
+            cells, kept = _chunk_cells(
+                self.kin, self.boxes, self.moving, robot.axis_index, robot.axis_sign, self.grid, q
+            )
+            self.occ.flat[cells] = True
+            self.kept += kept
+            self.done += m
+            if self.progress is not None:
+                self.progress(self.done, total)
+
+    def _extend_on_workers(self, total: int) -> None:
+        from ..parallel import Resource
+
+        start, tasks = self.done, []
+        while self.done < total:
+            m = min(_CHUNK, total - self.done)
+            tasks.append((self.kin.sample(self.rng, m), self.moving, self.grid))
+            self.done += m
+        spec = self.robot.spec
+        robot = Resource("robot-model", _robot_from, spec, local=self.robot,
+                         parts=(repr(spec), Path(spec.urdf).read_bytes()))  # fmt: skip
+        report = None
+        if self.progress is not None:
+            span, progress = total - start, self.progress
+            report = lambda k, n: progress(start + k * span // n, total)  # noqa: E731
+        for cells, n in self.executor.map(_bin_chunk, tasks, {"robot": robot}, progress=report):
+            self.occ.flat[cells] = True
+            self.kept += n
+
+    def closed_cells(self) -> int:
+        return int(close(self.occ, self.grid).sum())
+
+
+def _grid(robot_model, options) -> Grid:
     kin = ChainKinematics(robot_model.model, robot_model.camera_frame_id)
     bound = kin.reach_bound()
     n_phi = 0 if kin.yaw_invariant() else angle_bins(360.0, options.yaw_step_deg)
-    grid = Grid(
+    return Grid(
         r_step=float(options.r_step),
         z_step=float(options.z_step),
         n_r=math.ceil(bound / options.r_step) + 1,
@@ -242,27 +288,65 @@ def _build(robot_model, options, build_key, progress, executor=None) -> Capabili
         n_az=angle_bins(360.0, options.angle_step_deg),
         n_phi=n_phi,
     )
-    occ = np.zeros(grid.shape, dtype=bool)
-    kept = 0
-    if executor is not None and executor.parallel:
-        kept = _build_on_workers(robot_model, options, grid, occ, executor, progress)
-    else:
-        for done, _, p, d in build_samples(robot_model, options):
-            _, index = grid.cells(p, d)
-            occ[index] = True
-            kept += len(p)
-            if progress is not None:
-                progress(done, options.samples)
-    closed = close(occ, grid)
+
+
+def _finish(robot_model, options, stream, build_key) -> CapabilityMap:
+    closed = close(stream.occ, stream.grid)
     logger.info(
         "capability map: %d of %d samples kept, %d cells hit, %d after closing (grid %s)",
-        kept,
-        options.samples,
-        int(occ.sum()),
-        int(closed.sum()),
-        grid.shape,
+        stream.kept, stream.done, int(stream.occ.sum()), int(closed.sum()), stream.grid.shape,
+    )  # fmt: skip
+    return CapabilityMap(
+        closed, stream.grid, options, build_key, base_boxes(robot_model), stream.kept
     )
-    return CapabilityMap(closed, grid, options, build_key, base_boxes(robot_model), kept)
+
+
+def _build(robot_model, options, build_key, progress, executor=None) -> CapabilityMap:
+    stream = _Stream(robot_model, options, _grid(robot_model, options), executor, progress)
+    stream.extend(options.samples)
+    return _finish(robot_model, options, stream, build_key)
+
+
+def build_auto(
+    robot_model, options, progress=None, executor=None, start=AUTO_START, growth_below=AUTO_GROWTH,
+    most=AUTO_MAX,
+):  # fmt: skip
+    """``(map, record)``: the map of ``samples = "auto"`` (uncached; :func:`capability_map`
+    caches it): ``start`` samples, doubled until the closed occupied cells grow by less than
+    ``growth_below`` over the map of half the samples, or until doubling would pass ``most``.
+
+    Returns
+    -------
+    CapabilityMap
+        Its options hold the samples chosen: it is the map of that many samples.
+    record : dict
+        ``{"samples", "growth", "converged"}``.
+    """
+    stream = _Stream(robot_model, options, _grid(robot_model, options), executor, progress)
+    n = int(start)
+    stream.extend(n // 2)
+    half = stream.closed_cells()
+    while True:
+        stream.extend(n)
+        cells = stream.closed_cells()
+        growth = (cells - half) / max(half, 1)
+        logger.info(
+            "capability map, samples = auto: %d samples, %d cells (+%.1f %% over half of them)",
+            n, cells, 100 * growth,
+        )  # fmt: skip
+        if growth < growth_below or 2 * n > most:
+            break
+        half, n = cells, 2 * n
+    converged = growth < growth_below
+    if not converged:
+        logger.warning(
+            "capability map, samples = auto: %d samples still grew the occupied cells by %.1f %% "
+            "(converged: < %g %%); the map is used as it is",
+            n, 100 * growth, 100 * growth_below,
+        )  # fmt: skip
+    chosen = dataclasses.replace(options, samples=n)
+    built = _finish(robot_model, chosen, stream, _build_key(robot_model, chosen))
+    return built, {"samples": n, "growth": float(growth), "converged": bool(converged)}
 
 
 def capability_map(
@@ -295,6 +379,8 @@ def capability_map(
     options = CapabilityMapOptions() if options is None else options
     validate_map_options(options)
     cache = default_cache_dir() if cache_dir is None else Path(cache_dir)
+    if options.samples == "auto":
+        return _auto_map(robot_model, options, cache, progress, executor)
     key = _build_key(robot_model, options)
     path = cache / f"capmap-{key}.npz"
     if path.is_file():
@@ -308,8 +394,39 @@ def capability_map(
                 return cached.eroded(options.erode)
             logger.warning("rebuilding the capability map: %s holds another key", path)
     built = _build(robot_model, options, key, progress, executor)
+    _save(built, path)
+    return built
+
+
+def _save(built: CapabilityMap, path: Path) -> None:
     try:
         built.save(path)
     except OSError as exc:
         logger.warning("cannot cache the capability map in %s: %s", path, exc)
+
+
+def _auto_map(robot_model, options, cache: Path, progress, executor) -> CapabilityMap:
+    """The map of ``samples = "auto"``: the samples chosen are cached beside the maps
+    (``capmap-auto-KEY.json``), the map itself as the map of that many samples."""
+    index = cache / f"capmap-auto-{_build_key(robot_model, options)}.json"
+    record = None
+    if index.is_file():
+        try:
+            record = json.loads(index.read_text())
+            n = int(record["samples"])
+        except (OSError, ValueError, KeyError, TypeError):
+            logger.warning("rebuilding the capability map: %s is not readable", index)
+            record = None
+    if record is not None:
+        built = capability_map(
+            robot_model, dataclasses.replace(options, samples=n), cache, progress, executor
+        )
+    else:
+        built, record = build_auto(robot_model, options, progress, executor)
+        _save(built, cache / f"capmap-{_build_key(robot_model, built.options)}.npz")
+        try:
+            index.write_text(json.dumps(record))
+        except OSError as exc:
+            logger.warning("cannot cache the capability map's samples in %s: %s", index, exc)
+    built.auto = dict(record)
     return built

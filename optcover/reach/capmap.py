@@ -85,7 +85,12 @@ class CapabilityMap:
         True: the grid has no bearing dimension (the map holds for every base yaw).
     samples_kept : int
         Samples clear of the floor and the base body.
+    auto : dict or None
+        For ``samples = "auto"``: ``{"samples", "growth", "converged"}``, the samples chosen and
+        the closed occupied cells' growth over the map of half of them; None otherwise.
     """
+
+    auto: dict | None = None
 
     def __init__(
         self,

@@ -38,6 +38,7 @@ import numpy as np
 
 from ..config.constraints import Boolean, Integer, Number, option, validate
 from ..errors import RobotError
+from ..reach.build import AUTO_GROWTH
 from .body import BodyGeometry, body_geometry
 
 logger = logging.getLogger(__name__)
@@ -82,7 +83,7 @@ class RobotCheckOptions:
     survey_share: float = option(0.2, Number(0, 1))
     construction_share: float = option(0.95, Number(0, 1))
     ik_samples: int = option(100, Integer(0, 100_000))
-    map_growth: float = option(0.25, Number(0))
+    map_growth: float = option(AUTO_GROWTH, Number(0))
     map_agreement: float = option(0.9, Number(0, 1))
     d_max: float = option(2.0, Number(0, low_open=True))
     capability_map: bool = option(True, Boolean())
@@ -376,15 +377,21 @@ def _capmap(report: RobotReport, robot, options: RobotCheckOptions, cache) -> No
 
     map_options = CapabilityMapOptions(**dict(robot.spec.reach))
     cmap = capability_map(robot, map_options, cache_dir=cache)
-    half = capability_map(
-        robot, dataclasses.replace(map_options, samples=max(1, map_options.samples // 2)),
-        cache_dir=cache,
-    )  # fmt: skip
-    cells, half_cells = int(cmap.occupancy.sum()), int(half.occupancy.sum())
-    growth = (cells - half_cells) / max(half_cells, 1)
+    samples = cmap.options.samples  # "auto": the count it chose
+    cells = int(cmap.occupancy.sum())
+    if cmap.auto is not None:  # its build measured the growth (closed cells, before erosion)
+        growth, half_cells = cmap.auto["growth"], None
+    else:
+        half = capability_map(
+            robot, dataclasses.replace(map_options, samples=max(1, samples // 2)),
+            cache_dir=cache,
+        )  # fmt: skip
+        half_cells = int(half.occupancy.sum())
+        growth = (cells - half_cells) / max(half_cells, 1)
     agreement = _map_agreement(robot, cmap, options) if options.ik_samples else None
     report.capmap = {
-        "samples": map_options.samples,
+        "samples": samples,
+        "auto": map_options.samples == "auto",
         "key": cmap.key,
         "occupied_fraction": cmap.occupied_fraction,
         "occupied_cells": cells,
@@ -392,8 +399,9 @@ def _capmap(report: RobotReport, robot, options: RobotCheckOptions, cache) -> No
         "growth": growth,
         "ik_agreement": agreement,
     }
+    chosen = " (chosen by samples = auto)" if map_options.samples == "auto" else ""
     report.notes.append(
-        f"capability map: {map_options.samples} samples, {cells} cells occupied "
+        f"capability map: {samples} samples{chosen}, {cells} cells occupied "
         f"({100 * cmap.occupied_fraction:.2f} %), +{100 * growth:.1f} % over half the samples"
         + (
             ""
@@ -403,9 +411,9 @@ def _capmap(report: RobotReport, robot, options: RobotCheckOptions, cache) -> No
     )
     if growth > options.map_growth:
         report.warnings.append(
-            f"capability map sparse: doubling its samples to {map_options.samples} still grew the "
+            f"capability map sparse: doubling its samples to {samples} still grew the "
             f"occupied cells by {100 * growth:.1f} % (converged: < {100 * options.map_growth:g} %); "
-            f"set [reach] samples = {2 * map_options.samples} or more"
+            f"set [reach] samples = {2 * samples} or more"
         )
     if agreement is not None and agreement < options.map_agreement:
         report.warnings.append(
