@@ -10,9 +10,14 @@ from optcover.plan.record import plan_view
 
 def test_plan_on_bundled_tank_writes_plan_and_pictures(tmp_path, capsys):
     # the planner and its outputs on the bundled tank; the mission stage (minutes here) is tested
-    # on small structures (test_mission_*.py, test_scene_robot.py)
+    # on small structures (test_mission_*.py, test_scene_robot.py). A smaller pool and base grid
+    # and a 10 s limit on each solve keep it under a minute (the default options: 2-3 minutes,
+    # measured in the README's Quickstart); nothing below depends on how far the solves got
     out = tmp_path / "out"
-    code = main(["plan", "--out", str(out), "--samples", "150", "--no-progress", "--no-mission"])
+    code = main([
+        "plan", "--out", str(out), "--samples", "150", "--no-progress", "--no-mission",
+        "--candidates-per-patch", "32", "--base-step", "0.3", "--time-limit", "10",
+    ])  # fmt: skip
     assert code == 0
     for name in ("plan.json", "plan_3d.png", "plan_top.png", "scene.html"):
         assert (out / name).stat().st_size > 0
@@ -151,8 +156,14 @@ def test_failures_that_are_not_bad_input_have_their_own_exit_code(
     def broken(*args, **kwargs):
         raise getattr(errors, error)(message)
 
+    import trimesh
+
     monkeypatch.setattr(planner, "solve_problem", broken)
-    assert main(["plan", "--out", str(tmp_path / "o"), "--samples", "20", "--no-progress"]) == code
+    block = trimesh.creation.box(extents=(0.6, 0.6, 0.5))
+    block.apply_translation([0.0, 0.0, 0.9])  # small: the problem is built before the solve
+    block.export(tmp_path / "block.stl")
+    args = [str(tmp_path / "block.stl"), "--out", str(tmp_path / "o"), "--samples", "20"]
+    assert main(["plan", *args, "--no-progress"]) == code
     assert capsys.readouterr().err.strip() == line
     assert not (tmp_path / "o").exists()
 

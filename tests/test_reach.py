@@ -473,7 +473,7 @@ AUTO = dataclasses.replace(SMALL, samples="auto")
 
 
 def test_auto_samples_give_the_map_of_the_count_they_choose(robot, tmp_path):
-    # doubling from 20k until the closed cells grow by < 30 %: the map is the one a build of that
+    # doubling from 20k until the occupied cells grow by < 30 %: the map is the one a build of that
     # many samples gives at once (the same random stream), its growth the one of those two maps
     built, record = build_auto(robot, AUTO, start=20_000, growth_below=0.3, most=10**7)
     n = record["samples"]
@@ -481,7 +481,7 @@ def test_auto_samples_give_the_map_of_the_count_they_choose(robot, tmp_path):
     direct = capability_map(robot, dataclasses.replace(SMALL, samples=n), cache_dir=tmp_path)
     assert built.key == direct.key and np.array_equal(built.occupancy, direct.occupancy)
     half = build_auto(robot, AUTO, start=n // 2, growth_below=10.0)[0]  # stops at once
-    cells, half_cells = built._closed.sum(), half._closed.sum()
+    cells, half_cells = built.occupancy.sum(), half.occupancy.sum()
     assert record["growth"] == pytest.approx((cells - half_cells) / half_cells)
     assert record["converged"] and record["growth"] < 0.3
     if n > 20_000:  # the count before it had not converged

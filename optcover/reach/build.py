@@ -19,7 +19,7 @@ from ..config.options import CapabilityMapOptions
 from ..errors import ConfigError
 from .capmap import MAP_FORMAT, CapabilityMap, in_boxes, validate_map_options
 from .chain_fk import ChainKinematics
-from .grid import Grid, angle_bins, close
+from .grid import Grid, angle_bins, close, erode_rz
 
 logger = logging.getLogger(__name__)
 
@@ -35,8 +35,9 @@ __all__ = [
 _CHUNK = 100_000  # samples per FK batch (part of the build: the random stream depends on it)
 
 #: ``samples = "auto"``: the map of ``AUTO_START`` samples, then of twice as many (the same random
-#: stream, extended), and so on, until the closed occupied cells grow by less than
-#: ``AUTO_GROWTH`` over the map of half the samples, or ``AUTO_MAX`` samples are drawn.
+#: stream, extended), and so on, until its occupied cells (closed and eroded: the map the planner
+#: uses) grow by less than ``AUTO_GROWTH`` over the map of half the samples, or ``AUTO_MAX``
+#: samples are drawn.
 #: Measured growth per doubling (1.5 M -> 3 M -> 6 M -> 12 M): the bundled robot's yaw-invariant
 #: map 6.2 %, 2.9 %; tiago_dual's yaw-dependent map 32.8 %, 22.7 %, 16.9 %; TIAGo's 36.0 %,
 #: 24.9 %. ``optcover robot check`` calls a map sparse above the same share.
@@ -271,8 +272,9 @@ class _Stream:
             self.occ.flat[cells] = True
             self.kept += n
 
-    def closed_cells(self) -> int:
-        return int(close(self.occ, self.grid).sum())
+    def cells(self, erode: int) -> int:
+        """Occupied cells of the map so far, closed and eroded as the map will be."""
+        return int(erode_rz(close(self.occ, self.grid), self.grid, erode).sum())
 
 
 def _grid(robot_model, options) -> Grid:
@@ -312,7 +314,8 @@ def build_auto(
     most=AUTO_MAX,
 ):  # fmt: skip
     """``(map, record)``: the map of ``samples = "auto"`` (uncached; :func:`capability_map`
-    caches it): ``start`` samples, doubled until the closed occupied cells grow by less than
+    caches it): ``start`` samples, doubled until the occupied cells (closed and eroded) grow by
+    less than
     ``growth_below`` over the map of half the samples, or until doubling would pass ``most``.
 
     Returns
@@ -325,10 +328,10 @@ def build_auto(
     stream = _Stream(robot_model, options, _grid(robot_model, options), executor, progress)
     n = int(start)
     stream.extend(n // 2)
-    half = stream.closed_cells()
+    half = stream.cells(options.erode)
     while True:
         stream.extend(n)
-        cells = stream.closed_cells()
+        cells = stream.cells(options.erode)
         growth = (cells - half) / max(half, 1)
         logger.info(
             "capability map, samples = auto: %d samples, %d cells (+%.1f %% over half of them)",
