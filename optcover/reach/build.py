@@ -38,9 +38,10 @@ _CHUNK = 100_000  # samples per FK batch (part of the build: the random stream d
 #: stream, extended), and so on, until its occupied cells (closed and eroded: the map the planner
 #: uses) grow by less than ``AUTO_GROWTH`` over the map of half the samples, or ``AUTO_MAX``
 #: samples are drawn.
-#: Measured growth per doubling (1.5 M -> 3 M -> 6 M -> 12 M): the bundled robot's yaw-invariant
-#: map 6.2 %, 2.9 %; tiago_dual's yaw-dependent map 32.8 %, 22.7 %, 16.9 %; TIAGo's 36.0 %,
-#: 24.9 %. ``optcover robot check`` calls a map sparse above the same share.
+#: Measured (the eroded map's growth over half its samples): the bundled robot's yaw-invariant
+#: map +23.6 % at 1.5 M (so it stays at 1.5 M, the map it always had); PR2's +23.8 % at 12 M;
+#: TIAGo's yaw-dependent map +104, +64, +40, +27, +19.5 % at 1.5, 3, 6, 12, 24 M (5.5 min to
+#: build 24 M here, once). ``optcover robot check`` calls a map sparse above the same share.
 AUTO_START = 1_500_000
 AUTO_GROWTH = 0.25
 AUTO_MAX = 24_000_000
