@@ -193,6 +193,10 @@ class MissionBuilder:
         self._distance = None
         self._checkers: dict = {}  # (x, y, yaw) -> ToleranceChecker (its answers kept)
         self._stops: dict = {}  # a stop's arm part, kept across re-solves (see build_stop)
+        # straight segments checked: (base pose, the segment's two ends unordered) -> free; a
+        # segment is free both ways, and a stop built again after a re-solve (other views at the
+        # same base) checks its drive segments once
+        self._segments: dict = {}
         self.vmax = np.asarray(model.velocity_limits, dtype=float)
         self.amax = np.asarray(model.acceleration_limits, dtype=float)
 
@@ -311,8 +315,16 @@ class MissionBuilder:
                     cache[key] = planner.plan(qa, qb)
             return cache[key]
 
+        pose = (float(stop.xy[0]), float(stop.xy[1]), float(stop.yaw))
+
         def straight(qa, qb) -> bool:
-            return checker.all_free(planner.samples(qa, qb))
+            ends = sorted(
+                (np.asarray(qa, dtype=float).tobytes(), np.asarray(qb, dtype=float).tobytes())
+            )
+            key = (pose, *ends)
+            if key not in self._segments:
+                self._segments[key] = bool(checker.all_free(planner.samples(qa, qb)))
+            return self._segments[key]
 
         drive = self.drive_values
         # a view must be reachable from the drive pose (then any order is, through it): keep
