@@ -469,7 +469,8 @@ def test_chain_joint_frames_are_pinocchios(toml):
 # ---------------------------------------------------------------------------------------------
 # samples = "auto"
 
-AUTO = dataclasses.replace(SMALL, samples="auto")
+# a coarse grid: it converges within a few doublings
+AUTO = dataclasses.replace(SMALL, samples="auto", angle_step_deg=30.0, r_step=0.08, z_step=0.08)
 
 
 def test_auto_samples_give_the_map_of_the_count_they_choose(robot, tmp_path):
@@ -478,7 +479,7 @@ def test_auto_samples_give_the_map_of_the_count_they_choose(robot, tmp_path):
     built, record = build_auto(robot, AUTO, start=20_000, growth_below=0.3, most=10**7)
     n = record["samples"]
     assert built.options.samples == n and n >= 20_000 and (n // 20_000) & (n // 20_000 - 1) == 0
-    direct = capability_map(robot, dataclasses.replace(SMALL, samples=n), cache_dir=tmp_path)
+    direct = capability_map(robot, dataclasses.replace(AUTO, samples=n), cache_dir=tmp_path)
     assert built.key == direct.key and np.array_equal(built.occupancy, direct.occupancy)
     half = build_auto(robot, AUTO, start=n // 2, growth_below=10.0)[0]  # stops at once
     cells, half_cells = built.occupancy.sum(), half.occupancy.sum()
@@ -503,6 +504,6 @@ def test_auto_samples_are_cached_with_the_map(robot, tmp_path):
     again = capability_map(robot, AUTO, cache_dir=tmp_path)  # the index, then the map's file
     assert again.key == first.key and again.auto == first.auto
     explicit = capability_map(
-        robot, dataclasses.replace(SMALL, samples=first.options.samples), cache_dir=tmp_path
+        robot, dataclasses.replace(AUTO, samples=first.options.samples), cache_dir=tmp_path
     )
     assert explicit.key == first.key and len(list(tmp_path.glob("capmap-*.npz"))) == 1
