@@ -32,15 +32,15 @@ def reason_counts(failed: dict) -> str:
     return ", ".join(f"{n} {k}" for k, n in counts.most_common()) or "none"
 
 
-def sight_lines(problem):
-    """The points each pool view claims, for the verifier's sight-line test
-    (:class:`~optcover.robot.occlusion.SightLines`), or None when ``verification.sight_lines`` is
+def sight_check(problem):
+    """The robot's sight-line screen of a joint problem's pairs
+    (:class:`~optcover.robot.occlusion.SightCheck`), or None when ``verification.sight_lines`` is
     off or nothing is verified."""
-    from ..robot.occlusion import SightLines
+    from ..robot.occlusion import SightCheck
 
     if not problem.options.verification.sight_lines or problem.verifier is None:
         return None
-    return SightLines(problem.surface.points, problem.pool.matrix)
+    return SightCheck(problem.verifier.model, problem.surface.points, problem.pool.matrix)
 
 
 def stop_inputs(problem, result, yaws, refined, route) -> list:
@@ -48,7 +48,7 @@ def stop_inputs(problem, result, yaws, refined, route) -> list:
     from ..mission.build import StopInput
 
     pool, grid = problem.pool, problem.grid
-    sight = sight_lines(problem)
+    sight = sight_check(problem)
     legs = {(leg["from"], leg["to"]): leg for leg in route.get("legs", [])}
     stops, previous = [], None
     for k in route["order"]:

@@ -125,16 +125,13 @@ def alike_pairs(capmap, pool, grid: BaseGrid, yaws):
     return alike
 
 
-def pair_prefetcher(verifier, executor, pool, sight=None):
+def pair_prefetcher(verifier, executor, pool):
     """``prefetch(requests)`` of ``(view, base_xy (2,), yaw, q_init)``: the verifier's checks of
-    pool views computed ahead on ``executor`` (:meth:`optcover.robot.verifier.Verifier.prefetch`),
-    with the views' sight lines when ``sight`` (:class:`~optcover.robot.occlusion.SightLines`)
-    is given, as the checks asked for will have them."""
+    pool views computed ahead on ``executor`` (:meth:`optcover.robot.verifier.Verifier.prefetch`)."""
 
     def prefetch(requests):
         verifier.prefetch(
-            [(v, xy, yaw, pool.positions[v], pool.directions[v], q, False,
-              None if sight is None else sight.targets(v))
+            [(v, xy, yaw, pool.positions[v], pool.directions[v], q, False)
              for v, xy, yaw, q in requests], executor,
         )  # fmt: skip
 

@@ -27,7 +27,7 @@ from ..parallel import timings_record
 from ..plan.record import Base, Plan, Viewpoint
 from .lazy import LazyVerification, VerifiedPlan
 from .mission_stage import Failed as _Failed
-from .mission_stage import build_mission, mission_record, sight_lines
+from .mission_stage import build_mission, mission_record, sight_check
 from .mission_stage import reason_counts as _reason_counts
 from .pairs import alike_pairs, pair_limit, pair_prefetcher, reach_model
 from .polish import polish
@@ -139,16 +139,16 @@ def solve_joint_plan(problem) -> Plan:
     executor = problem.executor
     prefetch = None
     if verifier is not None:
-        sight = sight_lines(problem)
+        sight = sight_check(problem)
 
         def check(view, base):
-            return verifier.check(
-                view, grid.xy[base], yaws[base], pool.positions[view], pool.directions[view],
-                targets=None if sight is None else sight.targets(view),
-            )  # fmt: skip
+            result = verifier.check(
+                view, grid.xy[base], yaws[base], pool.positions[view], pool.directions[view]
+            )
+            return result if sight is None else sight(result, view, grid.xy[base], yaws[base])
 
         if executor is not None and executor.parallel:
-            ahead = pair_prefetcher(verifier, executor, pool, sight)
+            ahead = pair_prefetcher(verifier, executor, pool)
 
             def prefetch(pairs):
                 ahead([(v, grid.xy[b], yaws[b], None) for v, b in pairs])
@@ -285,16 +285,16 @@ def _refine(problem, result: VerifiedPlan, yaws, verifier):
         )
     prefetch = None
     if verifier is not None:
-        sight = sight_lines(problem)
+        sight = sight_check(problem)
 
         def check(view, xy, yaw, q_init):
-            return verifier.check(
-                view, xy, yaw, pool.positions[view], pool.directions[view], q_init=q_init,
-                targets=None if sight is None else sight.targets(view),
-            )  # fmt: skip
+            result = verifier.check(
+                view, xy, yaw, pool.positions[view], pool.directions[view], q_init=q_init
+            )
+            return result if sight is None else sight(result, view, xy, yaw)
 
         if problem.executor is not None and problem.executor.parallel:
-            prefetch = pair_prefetcher(verifier, problem.executor, pool, sight)
+            prefetch = pair_prefetcher(verifier, problem.executor, pool)
 
     else:
 

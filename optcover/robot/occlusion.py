@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["END", "OWN_RADIUS", "START", "SightLines", "hidden_points", "sight_line"]
+__all__ = ["END", "OWN_RADIUS", "START", "SightCheck", "hidden_points", "sight_line"]
 
 #: Sight lines start this far ahead of the camera (m): the lens housing is not in the way.
 START = 0.03
@@ -106,22 +106,30 @@ def sight_line(a: np.ndarray, b: np.ndarray, radius: float = LINE_RADIUS):
     return fcl.CollisionObject(fcl.Cylinder(radius, length), fcl.Transform(R, (a + b) / 2))
 
 
-class SightLines:
-    """The points each view claims, for the verifier's sight-line test
-    (:meth:`optcover.robot.verifier.Verifier.check` with ``targets``): a pair whose every free IK
-    answer puts a robot link between the camera and one of them fails as
-    :attr:`~optcover.plan.reasons.PairFailure.SELF_OCCLUSION`, and the lazy verification serves
-    the view from another base, as for any failed check.
+class SightCheck:
+    """Verifier answers screened for the robot's own links in the camera's way.
+
+    A pair whose answer is ok but whose configuration hides one of the view's points (the
+    points its row of the visibility matrix claims) becomes a
+    :attr:`~optcover.plan.reasons.PairFailure.SELF_OCCLUSION` failure: the lazy verification then
+    serves the view from another base, as for any failed check.
+
+    The screen runs after IK, on the answer IK found, rather than inside IK's acceptance test:
+    measured on the bundled tank's default plan, IK that looked on for an answer hiding nothing
+    found configurations the mission could less often reach from the drive pose (5 pairs without
+    a motion, 3 re-solves, objective 500) than this screen (1, 1, objective 472).
 
     Parameters
     ----------
+    model : RobotModel
     points : (n, 3) float, metres
         The inspection points.
     matrix : scipy.sparse matrix of bool, (views, n)
         What each view claims to see.
     """
 
-    def __init__(self, points, matrix):
+    def __init__(self, model, points, matrix):
+        self.model = model
         self.points = np.asarray(points, dtype=float).reshape(-1, 3)
         self.matrix = matrix.tocsr()
 
@@ -129,3 +137,23 @@ class SightLines:
         """The points view ``view`` claims, ``(k, 3)``."""
         row = self.matrix.indices[self.matrix.indptr[view] : self.matrix.indptr[view + 1]]
         return self.points[row]
+
+    def __call__(self, result, view: int, base_xy, yaw):
+        """``result`` (a :class:`~optcover.robot.viewpoint_check.ViewpointCheck`), or a failed
+        copy of it when its configuration hides some of the view's points."""
+        import dataclasses
+
+        from ..plan.reasons import PairFailure, Reason
+
+        if not result.ok:
+            return result
+        targets = self.targets(int(view))
+        hidden, links = hidden_points(self.model, result.q, base_xy, yaw, targets)
+        if not hidden.any():
+            return result
+        failure = Reason(
+            PairFailure.SELF_OCCLUSION,
+            f"{', '.join(links)} in the way of {int(hidden.sum())} of its {len(targets)} points",
+            links=tuple((link, "view") for link in links),
+        )
+        return dataclasses.replace(result, ok=False, failure=failure)

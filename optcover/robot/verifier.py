@@ -101,31 +101,17 @@ class Verifier:
         self._params = params
 
     def check(
-        self,
-        key: int,
-        base_xy,
-        yaw,
-        position,
-        direction,
-        q_init=None,
-        quick: bool = False,
-        targets=None,
+        self, key: int, base_xy, yaw, position, direction, q_init=None, quick: bool = False
     ) -> ViewpointCheck:
         """IK and collision for viewpoint ``key`` (a stable id, e.g. its candidate index).
 
         ``quick`` tries fewer IK restarts (screening). Answers are cached per pose; a quick failure
         is not taken as the answer of a full check.
-
-        ``targets`` ((k, 3) float, metres; the same for every call with this ``key``): the points
-        the view claims. IK then accepts only configurations that put no robot link in the
-        camera's line of sight to one of them (:func:`~optcover.robot.occlusion.hidden_points`),
-        and a pair whose every answer does fails as
-        :attr:`~optcover.plan.reasons.PairFailure.SELF_OCCLUSION`, naming the links.
         """
         import time
 
         base_xy = np.asarray(base_xy, dtype=float)
-        pose = _pose(key, base_xy, yaw, targets)
+        pose = (int(key), *np.round(base_xy, 9), round(float(yaw), 9))
         full = self._cache.get((*pose, False))
         if full is not None:
             return full
@@ -141,38 +127,26 @@ class Verifier:
             self.seconds += seconds
             return result
         t0 = time.perf_counter()
-        result = self._compute(key, base_xy, yaw, position, direction, q_init, quick, targets)
+        result = self._compute(key, base_xy, yaw, position, direction, q_init, quick)
         self._cache[cache_key] = result
         self.n_checks += 1
         self.seconds += time.perf_counter() - t0
         return result
 
-    def _compute(
-        self, key, base_xy, yaw, position, direction, q_init, quick, targets=None
-    ) -> ViewpointCheck:
+    def _compute(self, key, base_xy, yaw, position, direction, q_init, quick) -> ViewpointCheck:
         """The check itself, uncached: a pure function of its arguments (and the model)."""
-        from .occlusion import hidden_points
-
         base_xy = np.asarray(base_xy, dtype=float)
         robot, margin = self.robot, self.options.collision_margin
         tol = self.tolerance
         held = not quick and (tol[0] > 0 or tol[1] > 0)
         poses = tolerance_corners(base_xy, yaw, *tol)
 
-        def hides(q):  # (hidden (k,) bool, links) of the claimed points, or None
-            if targets is None:
-                return None
-            hidden, links = hidden_points(self.model, q, base_xy, yaw, targets)
-            return (hidden, links) if hidden.any() else None
-
         def clear(q) -> bool:  # with a tolerance: the same joint values free from every pose
             if held:
-                free = self._parked(q, poses) is None
-            else:
-                free = not robot.in_collision(
-                    self.model, q, base_xy, yaw, self.structure, margin=margin
-                ).collides
-            return free and hides(q) is None
+                return self._parked(q, poses) is None
+            return not robot.in_collision(
+                self.model, q, base_xy, yaw, self.structure, margin=margin
+            ).collides
 
         rng = np.random.default_rng([self.seed, int(key)])
         ik = robot.solve_ik(
@@ -197,13 +171,6 @@ class Verifier:
             failure = Reason(kind, ", ".join(contacts), links=contact_pairs(report.contacts))
         elif held and (parked := self._parked(ik.q, poses)) is not None:
             failure = parked  # IK's answers all collide from some pose of the tolerance
-        elif (hidden := hides(ik.q)) is not None:  # every free answer hides claimed points
-            failure = Reason(
-                PairFailure.SELF_OCCLUSION,
-                f"{', '.join(hidden[1])} in the way of {int(hidden[0].sum())} of its "
-                f"{len(targets)} points",
-                links=tuple((link, "view") for link in hidden[1]),
-            )
         elif not ik.ok:
             failure = Reason(PairFailure.JOINT_LIMITS)
         else:
@@ -337,8 +304,8 @@ class Verifier:
         Parameters
         ----------
         requests : iterable of tuple
-            ``(key, base_xy, yaw, position, direction, q_init, quick, targets)``, the arguments
-            of :meth:`check`.
+            ``(key, base_xy, yaw, position, direction, q_init, quick)``, the arguments of
+            :meth:`check`.
         executor : optcover.parallel.Executor
             Nothing is done unless it runs tasks elsewhere (``executor.parallel``).
 
@@ -352,9 +319,9 @@ class Verifier:
         from ..parallel import blocks
 
         todo, seen = [], set()
-        for key, base_xy, yaw, position, direction, q_init, quick, targets in requests:
+        for key, base_xy, yaw, position, direction, q_init, quick in requests:
             base_xy = np.asarray(base_xy, dtype=float)
-            pose = _pose(key, base_xy, yaw, targets)
+            pose = (int(key), *np.round(base_xy, 9), round(float(yaw), 9))
             ahead = _ahead_key(pose, quick, q_init)
             full, hit = self._cache.get((*pose, False)), self._cache.get((*pose, True))
             if full is not None or (hit is not None and (quick or hit.ok)):
@@ -364,8 +331,7 @@ class Verifier:
             seen.add(ahead)
             q0 = None if q_init is None else np.asarray(q_init, dtype=float)
             todo.append((ahead, (int(key), base_xy, float(yaw), np.asarray(position, dtype=float),
-                                 np.asarray(direction, dtype=float), q0, bool(quick),
-                                 targets)))  # fmt: skip
+                                 np.asarray(direction, dtype=float), q0, bool(quick))))  # fmt: skip
         if not todo:
             return 0
         tasks = [[args for _, args in todo[a:b]] for a, b in blocks(len(todo), CHECK_BLOCK)]
@@ -428,11 +394,6 @@ CORNER_STEPS = 4
 
 #: Checks per prefetch task (fixed: what a plan holds never depends on the workers).
 CHECK_BLOCK = 8
-
-
-def _pose(key, base_xy, yaw, targets) -> tuple:
-    """What a check's answer is cached by: the view, the base pose, whether sight lines count."""
-    return (int(key), *np.round(base_xy, 9), round(float(yaw), 9), targets is not None)
 
 
 def _ahead_key(pose: tuple, quick: bool, q_init) -> tuple:
