@@ -2,6 +2,7 @@
 
 import dataclasses
 import importlib.util
+import json
 from pathlib import Path
 
 import pytest
@@ -79,6 +80,10 @@ def test_minimal_toml_of_the_bundled_robot_derives_its_full_tomls_values(tmp_pat
     assert robot.outside_footprint(robot.home) and not robot.outside_footprint(q)
     assert not in_collision(robot, q, [0.0, 0.0], 0.0).collides
     assert "drive_pose = [" in spec_toml(spec)
+    recorded = json.loads(json.dumps(spec.to_json()))  # what plan.json records of the robot
+    assert recorded["drive_pose"] == list(drive) and recorded["derived"]["drive_pose"] == list(
+        drive
+    )
     assert load_robot_spec(ROBOTS_DIR / "mm_ur5e.toml").derived == ()  # home folds: no search
     a, b = full.planner_options(PlannerOptions()), spec.planner_options(PlannerOptions())
     assert dataclasses.replace(a.robot, spec=None) == dataclasses.replace(b.robot, spec=None)
@@ -188,3 +193,24 @@ def test_robot_check_cli_exit_codes(tmp_path, capsys):
 def test_derived_values_for_a_model_without_body_shapes_still_load():
     model = RobotModel.from_spec(load_robot_spec(ROBOTS_DIR / "mm_ur5e.toml"))
     assert model.spec.derived == ()
+
+
+def test_a_minimal_toml_with_a_derived_drive_pose_plans_and_checks(tmp_path):
+    # the whole path a new robot takes: derived locks, radius, body height and drive pose, a plan
+    # with its mission (every stop starts and ends in the derived pose), plan.json, optcover check
+    import trimesh
+
+    from optcover.check.checker import check_plan
+    from optcover.cli import main
+
+    block = trimesh.creation.box(extents=(0.6, 0.6, 0.5))
+    block.apply_translation([0.0, 0.0, 0.9])
+    block.export(tmp_path / "block.stl")
+    minimal = _minimal_bundled(tmp_path)
+    args = [str(tmp_path / "block.stl"), "--robot", str(minimal), "--out", str(tmp_path / "o")]
+    assert main(["plan", *args, "--no-pictures", "--no-progress", "--samples", "40"]) == 0
+    plan = json.loads((tmp_path / "o" / "plan.json").read_text())
+    drive = plan["robot"]["derived"]["drive_pose"]
+    assert plan["mission"]["drive_pose"] == pytest.approx(drive)  # every stop starts in it
+    report = check_plan(tmp_path / "o" / "plan.json")
+    assert report.ok, report.format_report()

@@ -672,5 +672,10 @@ def derived_json(spec: RobotSpec) -> dict:
         return {}
     out = {}
     for key, value in spec.derived:
-        out[key] = {n: float(v) for n, v in value} if key == "locked_joints" else float(value)
+        if key == "locked_joints":
+            out[key] = {n: float(v) for n, v in value}
+        elif key == "drive_pose":
+            out[key] = [float(v) for v in value]
+        else:
+            out[key] = float(value)
     return {"derived": out}
