@@ -457,6 +457,7 @@ def _robot_refusal(options) -> str | None:
 
     from .robot import load_robot_spec
     from .robot.check import RobotCheckOptions, check
+    from .robot.derive import derived_notes
 
     if options.robot.spec is None:
         return None
@@ -467,14 +468,8 @@ def _robot_refusal(options) -> str | None:
     report = check(spec, RobotCheckOptions(fast=True))
     for line in report.warnings:
         log.warning("robot check: %s", line)
-    for key, value in spec.derived:
-        if key == "locked_joints":
-            print("robot: locked_joints = auto: " + ", ".join(f"{n} = {v:g}" for n, v in value))
-        elif key == "drive_pose":
-            values = ", ".join(f"{v:g}" for v in value)
-            print(f"robot: drive_pose = [{values}] (derived: home does not fold inside the radius)")
-        else:
-            print(f"robot: {key} = {value:g} (derived from the collision geometry)")
+    for line in derived_notes(spec):
+        print(f"robot: {line}")
     if report.errors:
         return "; ".join(report.errors) + " (optcover robot check ROBOT.toml tells more)"
     return None

@@ -191,7 +191,7 @@ class MissionBuilder:
         self.timing_options = _timing_options(TimingOptions, options)
         self.drive_values = model.joint_values(model.drive_pose)
         self._distance = None
-        self._checkers: dict = {}  # (x, y, yaw) -> ToleranceChecker (its answers kept)
+        self._checkers: dict = {}  # _pose_key -> ToleranceChecker (its answers kept)
         self._stops: dict = {}  # a stop's arm part, kept across re-solves (see build_stop)
         # straight segments checked: (base pose, the segment's two ends unordered) -> free; a
         # segment is free both ways, and a stop built again after a re-solve (other views at the
@@ -214,7 +214,7 @@ class MissionBuilder:
 
         if self._distance is None and self.structure is not None:
             self._distance = StructureDistance(self.structure)
-        key = (*np.round(np.asarray(xy, dtype=float), 9), round(float(yaw), 9))
+        key = _pose_key(xy, yaw)
         if key not in self._checkers:
             self._checkers[key] = ToleranceChecker(
                 self.model, self.structure, self.poses(xy, yaw), self.margin, self._distance
@@ -315,7 +315,7 @@ class MissionBuilder:
                     cache[key] = planner.plan(qa, qb)
             return cache[key]
 
-        pose = (float(stop.xy[0]), float(stop.xy[1]), float(stop.yaw))
+        pose = _pose_key(stop.xy, stop.yaw)
 
         def straight(qa, qb) -> bool:
             ends = sorted(
@@ -432,6 +432,11 @@ class MissionBuilder:
             "failed": len(failed),
         }
         return MissionResult(mission, failed, time.perf_counter() - t0, stats)
+
+
+def _pose_key(xy, yaw) -> tuple:
+    """A base pose as a dictionary key (the checkers' and the segments')."""
+    return (*np.round(np.asarray(xy, dtype=float), 9), round(float(yaw), 9))
 
 
 def _joint_ordered(qa, qb, straight):

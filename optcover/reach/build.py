@@ -123,10 +123,18 @@ def sample_camera_poses(
         Camera poses in the base frame.
     """
     q = kin.sample(rng, n)
+    keep, p, d = _camera_poses(kin, boxes, moving, axis_index, axis_sign, q)
+    return q[keep], p, d
+
+
+def _camera_poses(kin, boxes, moving, axis_index, axis_sign, q):
+    """``(keep (m,) bool, positions (k, 3), directions (k, 3))``: which of configurations ``q``
+    (m, nq) keep every moving joint origin and the camera above the floor and out of the base
+    body, and the camera poses of those (base frame)."""
     origins, R, p = kin.forward(q)
     points = np.concatenate([origins[:, moving], p[:, None]], axis=1)
     keep = np.all(points[..., 2] >= 0, axis=1) & ~np.any(in_boxes(points, boxes), axis=1)
-    return q[keep], p[keep], axis_sign * R[keep][:, :, axis_index]
+    return keep, p[keep], axis_sign * R[keep][:, :, axis_index]
 
 
 # --------------------------------------------------------------------------------------------
@@ -209,12 +217,9 @@ def _bin_chunk(task, robot):
 
 def _chunk_cells(kin, boxes, moving, axis_index, axis_sign, grid, q):
     """``(flat cells (k,) int, kept)`` of configurations ``q`` (m, nq): the camera poses of those
-    clear of floor and base (:func:`sample_camera_poses`), binned."""
-    origins, R, p = kin.forward(q)
-    points = np.concatenate([origins[:, moving], p[:, None]], axis=1)
-    keep = np.all(points[..., 2] >= 0, axis=1) & ~np.any(in_boxes(points, boxes), axis=1)
-    d = axis_sign * R[keep][:, :, axis_index]
-    _, index = grid.cells(p[keep], d)
+    clear of floor and base (:func:`_camera_poses`), binned."""
+    keep, p, d = _camera_poses(kin, boxes, moving, axis_index, axis_sign, q)
+    _, index = grid.cells(p, d)
     return np.unique(np.ravel_multi_index(index, grid.shape)), int(keep.sum())
 
 
@@ -316,8 +321,8 @@ def build_auto(
 ):  # fmt: skip
     """``(map, record)``: the map of ``samples = "auto"`` (uncached; :func:`capability_map`
     caches it): ``start`` samples, doubled until the occupied cells (closed and eroded) grow by
-    less than
-    ``growth_below`` over the map of half the samples, or until doubling would pass ``most``.
+    less than ``growth_below`` over the map of half the samples, or until doubling would pass
+    ``most``.
 
     Returns
     -------

@@ -87,7 +87,8 @@ class CapabilityMap:
         Samples clear of the floor and the base body.
     auto : dict or None
         For ``samples = "auto"``: ``{"samples", "growth", "converged"}``, the samples chosen and
-        the closed occupied cells' growth over the map of half of them; None otherwise.
+        the growth of the occupied cells (closed and eroded) over the map of half of them; None
+        otherwise.
     """
 
     auto: dict | None = None

@@ -185,12 +185,9 @@ def check(spec, options: RobotCheckOptions | None = None, capmap_cache=None) -> 
 
 
 def _body(report: RobotReport, spec, body: BodyGeometry) -> None:
-    from .derive import derived_body_height, derived_radius
+    from .derive import derived_body_height, derived_notes, derived_radius
 
-    derived = dict(spec.derived)
-    if "locked_joints" in derived:
-        chosen = ", ".join(f"{n} = {v:g}" for n, v in derived["locked_joints"])
-        report.notes.append(f"locked_joints = auto chose: {chosen}")
+    report.notes += derived_notes(spec)
     widest = f" ({body.widest})" if body.widest else ""
     highest = f" ({body.highest})" if body.highest else ""
     report.notes.append(
@@ -198,15 +195,6 @@ def _body(report: RobotReport, spec, body: BodyGeometry) -> None:
         f"{body.body_height:.3f} m{highest}; derived radius {derived_radius(body.radius):g}, "
         f"body_height {derived_body_height(body.body_height):g}"
     )
-    for key in ("radius", "body_height"):
-        if key in derived:
-            report.notes.append(f"{key} = {derived[key]:g} (derived: the TOML leaves it out)")
-    if "drive_pose" in derived:
-        values = ", ".join(f"{v:g}" for v in derived["drive_pose"])
-        report.notes.append(
-            f"drive_pose = [{values}] (derived: the TOML leaves it out and home does not fold "
-            "the arm inside the radius)"
-        )
     for e in body.links:
         if e.radius <= spec.radius + _TOL:
             continue
@@ -379,7 +367,7 @@ def _capmap(report: RobotReport, robot, options: RobotCheckOptions, cache) -> No
     cmap = capability_map(robot, map_options, cache_dir=cache)
     samples = cmap.options.samples  # "auto": the count it chose
     cells = int(cmap.occupancy.sum())
-    if cmap.auto is not None:  # its build measured the growth (closed cells, before erosion)
+    if cmap.auto is not None:  # its build measured the growth (of the eroded map, as here)
         growth, half_cells = cmap.auto["growth"], None
     else:
         half = capability_map(

@@ -35,7 +35,7 @@ from .spec import RobotSpec, read_robot_spec
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["auto_locks", "complete_spec"]
+__all__ = ["auto_locks", "complete_spec", "derived_drive_pose", "derived_notes"]
 
 _SAMPLES = 150
 _FOLD_SAMPLES = 1000
@@ -78,6 +78,25 @@ def complete_spec(spec: RobotSpec) -> RobotSpec:
             spec = dataclasses.replace(spec, drive_pose=drive)
             derived.append(("drive_pose", drive))
     return dataclasses.replace(spec, derived=tuple(derived))
+
+
+def derived_notes(spec: RobotSpec) -> list[str]:
+    """One line per value ``spec`` derived (what ``optcover plan`` prints and ``optcover robot
+    check`` notes)."""
+    out = []
+    for key, value in spec.derived:
+        if key == "locked_joints":
+            out.append("locked_joints = auto chose: " + ", ".join(f"{n} = {v:g}" for n, v in value))
+        elif key == "drive_pose":
+            values = ", ".join(f"{v:g}" for v in value)
+            out.append(
+                f"drive_pose = [{values}] (derived: the TOML leaves it out and home does not fold "
+                "the arm inside the radius)"
+            )
+        else:
+            out.append(f"{key} = {value:g} (derived from the collision geometry: the TOML leaves "
+                       "it out)")  # fmt: skip
+    return out
 
 
 def _fold_score(robot, q, home) -> tuple[int, int, float]:
