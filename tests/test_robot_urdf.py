@@ -167,7 +167,7 @@ def _bad_config(tmp_path: Path, case: str) -> tuple[Path, str]:
     if case == "home in collision":
         return (
             edited(PR2, toml, (r"^srdf = .*$", "")),
-            "home pose collides: r_shoulder_pan_link with r_upper_arm_link",
+            "home pose collides: torso_lift_link with r_shoulder_lift_link",
         )
     if case == "unlocked joint":
         return (
@@ -239,17 +239,26 @@ def test_joint_both_arm_and_locked(tmp_path):
 
 def test_srdf_and_ignored_pairs_are_honoured(tmp_path, pr2):
     names = [(pr2.shapes[i].link, pr2.shapes[j].link) for i, j in pr2.self_collision_pairs]
-    pair = ("r_shoulder_pan_link", "r_upper_arm_link")
-    assert pair in pr2.spec.srdf_pairs and len(pr2.spec.srdf_pairs) > 1000
-    assert pair not in names and pair[::-1] not in names
-    # without the SRDF the pair collides at home; naming just that pair is enough
+    # the pairs whose hulls touch at PR2's home and drive pose, all disabled by its SRDF
+    pairs = [
+        ("torso_lift_link", "r_shoulder_lift_link"),
+        ("r_shoulder_pan_link", "r_upper_arm_roll_link"),
+        ("r_shoulder_pan_link", "r_upper_arm_link"),
+        ("r_upper_arm_link", "r_forearm_roll_link"),
+        ("r_forearm_link", "r_gripper_palm_link"),
+        ("r_upper_arm_link", "r_forearm_link"),  # and at its drive pose
+    ]
+    assert len(pr2.spec.srdf_pairs) > 1000
+    for pair in pairs:
+        assert pair in pr2.spec.srdf_pairs or pair[::-1] in pr2.spec.srdf_pairs
+        assert pair not in names and pair[::-1] not in names
+    # without the SRDF those pairs collide at home; naming just them is enough
+    listed = ", ".join(f'["{a}", "{b}"]' for a, b in pairs)
     toml = edited(
-        PR2,
-        tmp_path / "pairs.toml",
-        (r"^srdf = .*$", 'ignore_collision_pairs = [["r_upper_arm_link", "r_shoulder_pan_link"]]'),
+        PR2, tmp_path / "pairs.toml", (r"^srdf = .*$", f"ignore_collision_pairs = [{listed}]")
     )
     spec = load_robot_spec(toml)
-    assert spec.srdf is None and spec.ignored_pairs == {pair}
+    assert spec.srdf is None and len(spec.ignored_pairs) == len(pairs)
     model = RobotModel.from_spec(spec)
     assert not in_collision(model, model.home, [0.0, 0.0], 0.0).collides
     assert len(model.self_collision_pairs) > len(pr2.self_collision_pairs)

@@ -2,8 +2,9 @@
 
 Independent of the planner's python-fcl path (:mod:`optcover.robot.collision`): the robot is
 rebuilt from the URDF as shipped with Pinocchio (``buildModelFromUrdf``, and
-``buildGeomFromUrdf`` with the plan's package dirs: meshes load through assimp, not trimesh), and
-for each viewpoint whose ``ik.ok`` is true, at its recorded ``q`` and base pose:
+``buildGeomFromUrdf`` with the plan's package dirs: meshes load through assimp, not trimesh, and
+each is taken as its convex hull, the robot's collision body as the planner defines it), and for
+each viewpoint whose ``ik.ok`` is true, at its recorded ``q`` and base pose:
 
 * self-collision: ``pinocchio.computeCollisions`` (coal) over every pair of collision geometries
   except those the plan's robot says do not count: pairs on one rigid body (links joined by fixed
@@ -158,14 +159,33 @@ def winding_numbers(points: np.ndarray, triangles: np.ndarray, chunk: int = 1 <<
 
 
 def _point_in(geometry, M) -> np.ndarray:
-    """A point of a coal geometry placed at the SE3 ``M``: a mesh's first vertex, else the
-    shape's centre."""
-    vertices = getattr(geometry, "vertices", None)
+    """A point of a coal geometry placed at the SE3 ``M``: a mesh's or a hull's first vertex,
+    else the shape's centre."""
+    vertices = getattr(geometry, "vertices", None) or getattr(geometry, "points", None)
     if callable(vertices):
         v = np.asarray(vertices(), dtype=float)
         if len(v):
             return M.rotation @ v[0] + M.translation
     return np.array(M.translation, dtype=float)
+
+
+def _as_hulls(geom) -> None:
+    """Replace each mesh of the freshly built geometry model by its convex hull (coal, qhull):
+    the robot's collision body of a mesh link is its hull, as the planner takes it
+    (:func:`optcover.robot.urdf.convex_hull`); a flat mesh, which has no hull, stays."""
+    import coal
+
+    for obj in geom.geometryObjects:
+        mesh = obj.geometry
+        if not isinstance(mesh, coal.BVHModelBase):
+            continue
+        try:  # qhull ("Qt": triangulated facets); buildConvexRepresentation would take the
+            # mesh's points as they are, whose neighbour graph misleads GJK on a concave mesh
+            mesh.buildConvexHull(True, "Qt")
+        except Exception:  # qhull refuses a flat point set
+            continue
+        if mesh.convex is not None and mesh.convex.num_points >= 4:
+            obj.geometry = mesh.convex
 
 
 class RobotCollisionChecker:
@@ -215,6 +235,7 @@ class RobotCollisionChecker:
             raise ValueError(
                 f"robot.locked_joints names {unknown[0]!r}, not a joint of {urdf.name}"
             )
+        _as_hulls(geom)
         self.model, self.geom, self.locked = model, geom, dict(locked)
         body = _rigid_bodies(model, {int(model.getJointId(n)) for n in locked})
         self.links, self.bodies = _collision_pairs(model, geom, body, ignored, srdf)

@@ -1,6 +1,7 @@
 """Collision checks of the robot with python-fcl: against the structure, itself and the floor.
 
-Robot links are fcl primitives or BVH meshes; the structure is one fcl BVH. fcl compares surfaces
+Robot links are fcl primitives or BVH meshes (the convex hulls of the URDF's link meshes,
+:func:`optcover.robot.urdf.convex_hull`); the structure is one fcl BVH. fcl compares surfaces
 only, so a link inside a closed body of the structure is found by a point-in-mesh test; a piece of
 structure wholly inside a robot link's mesh (no surfaces crossing) is not found.
 """

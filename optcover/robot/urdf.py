@@ -111,7 +111,8 @@ class LinkShape:
         Joint of the reduced model the link moves with (0: fixed to the base, which includes
         links behind locked joints only).
     vertices, faces : ndarray or None
-        The mesh of a ``"mesh"`` shape (in the primitive's frame, scaled), else None.
+        The convex hull (:func:`convex_hull`) of a ``"mesh"`` shape's mesh, in the primitive's
+        frame, scaled, else None.
     """
 
     link: str
@@ -239,4 +240,34 @@ def _load_collision_mesh(urdf: Path, link: str, g: ET.Element, package_dirs):
         raise RobotError(f"{what}: {mesh_path} holds no triangles")
     scale = _floats(g.get("scale") or "1 1 1", 3, f"mesh scale of link {link!r}", urdf)
     verts = np.asarray(mesh.vertices, dtype=float) * np.asarray(scale)
-    return verts, np.asarray(mesh.faces, dtype=np.int64)
+    return convex_hull(verts, np.asarray(mesh.faces, dtype=np.int64))
+
+
+def convex_hull(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The convex hull of a link's collision mesh: the robot's collision model of that link.
+
+    A link mesh is taken as its hull, as Bullet and most collision engines take a moving mesh
+    (so the simulation's independent check and the planner agree on the body they test), and the
+    hull contains the mesh, so a configuration free for the hull is free for the mesh. A flat or
+    degenerate mesh, which has no hull volume, is kept as it is.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float, metres
+    faces : (m, 3) int
+
+    Returns
+    -------
+    vertices : (k, 3) float, metres
+    faces : (l, 3) int64
+        The hull's triangles, outward.
+    """
+    import trimesh
+
+    try:
+        hull = trimesh.Trimesh(vertices, faces, process=False).convex_hull
+    except Exception:  # qhull refuses a flat point set
+        return vertices, faces
+    if len(hull.faces) < 4 or not hull.is_volume:
+        return vertices, faces
+    return np.asarray(hull.vertices, dtype=float), np.asarray(hull.faces, dtype=np.int64)
