@@ -100,3 +100,44 @@ def test_a_view_unreachable_without_collision_fails_with_its_reason(robot, box):
     result = MissionBuilder(robot, structure, MissionOptions(), seed=0).build([stop])
     assert (4, 2) in result.failed
     assert result.mission.stops[0].views == ()
+
+
+def test_a_branch_that_cannot_reach_the_drive_pose_is_dropped_lazily(robot):
+    """The stop is ordered over every branch; only the motions the order executes are planned,
+    a branch whose motion and detour through the drive pose both fail is dropped and the stop
+    ordered again, and a view left with no branch fails NO_MOTION with the motion's reason."""
+    from optcover.mission.motion import MotionResult
+    from optcover.plan.reasons import PairFailure, Reason
+
+    builder = MissionBuilder(robot, None, MissionOptions(), seed=0)
+    drive = builder.drive_values
+    near, far, other, lost = (drive + d for d in (0.1, 0.8, -0.3, 0.5))  # `near` is cheapest
+    blocked = Reason(PairFailure.NO_MOTION, "blocked")
+    asked = []
+
+    def motion(qa, qb):
+        asked.append((qa.tobytes(), qb.tobytes()))
+        bad = any(np.array_equal(q, c) for q in (qa, qb) for c in (near, lost))
+        if bad and not np.array_equal(qa, qb):
+            return MotionResult(False, None, "planned", blocked, 0)
+        return MotionResult(True, np.stack([qa, qb]), "straight", None, 0)
+
+    stop = StopInput(9, np.zeros(2), 0.0, (4, 6, 8), np.zeros((3, 3)), np.zeros((3, 3)),
+                     np.zeros((3, robot.nv)))  # fmt: skip
+    failed = {}
+    branches = {0: np.array([near, far]), 1: np.array([other]), 2: np.array([lost])}
+    order, sequence, configs, paths, left = builder._sequence(stop, branches, motion, failed)
+    assert sorted(sequence) == [0, 1]  # view 8 (index 2) has no branch left
+    assert failed == {(8, 9): blocked}
+    by_view = dict(zip(sequence, configs, strict=True))
+    np.testing.assert_array_equal(by_view[0], far)  # the cheaper branch could not be executed
+    assert [len(left[i]) for i in (0, 1, 2)] == [1, 1, 0]
+    ends = [(a, b) for a, b, _, _ in paths]
+    assert ends[0][0] == DRIVE and ends[-1][1] == DRIVE and len(paths) == 3
+    for _, _, path, method in paths:
+        assert method == "straight" and len(path) == 2
+    # `far` was never asked against the drive pose unless the order put it next to the drive
+    # pose: no motion was planned for a pair the executed order does not hold
+    executed = {(np.asarray(p[0]).tobytes(), np.asarray(p[-1]).tobytes()) for *_, p, _ in paths}
+    tested_far = [k for k in asked if far.tobytes() in k and k not in executed]
+    assert all(near.tobytes() in k or lost.tobytes() in k for k in tested_far)

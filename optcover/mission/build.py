@@ -279,7 +279,6 @@ class MissionBuilder:
     def _build_arm(self, stop: StopInput):
         """:meth:`build_stop` without the drive leg (zero in the ``Stop``)."""
         from .motion import MotionPlanner, MotionResult
-        from .order import order_stop
 
         checker = self.checker(stop.xy, stop.yaw)
         counted, exact_before = sum(checker.counts.values()), checker.counts["exact"]
@@ -326,42 +325,8 @@ class MissionBuilder:
                 self._segments[key] = bool(checker.all_free(planner.samples(qa, qb)))
             return self._segments[key]
 
-        drive = self.drive_values
-        # a view must be reachable from the drive pose (then any order is, through it): keep
-        # the branches reached straight; if none is, the first one the planner reaches
-        for i in sorted(branches):
-            kept = [b for b in branches[i] if straight(drive, b)]
-            if not kept:
-                for b in branches[i]:
-                    if motion(drive, b).ok:
-                        kept = [b]
-                        break
-            if kept:
-                branches[i] = np.array(kept)
-            else:
-                res = motion(drive, branches[i][0])
-                failed[(int(stop.views[i]), int(stop.base))] = res.failure or Reason(
-                    PairFailure.NO_MOTION
-                )
-                del branches[i]
-        live = sorted(branches)
-        order = order_stop(drive, [branches[i] for i in live], self._cost, self.order_options)
-        sequence = [live[k] for k in order.order]
-        configs = [branches[live[k]][order.branch[k]] for k in order.order]
-        motions, paths = [], []
-        ends = [DRIVE, *[int(stop.views[i]) for i in sequence], DRIVE]
-        points = [drive, *configs, drive]
-        for a in range(len(points) - 1 if sequence else 0):  # no views: the arm stays
-            res = motion(points[a], points[a + 1])
-            if res.ok:
-                path, method = res.path, res.method
-            else:  # through the drive pose: both halves are known to be free
-                out, back = motion(points[a], drive), motion(drive, points[a + 1])
-                path = np.vstack([out.path, back.path[1:]])
-                method = "planned"
-            paths.append((ends[a], ends[a + 1], path, method))
-        for start, end, path, method in paths:
-            motions.append(Motion(start, end, path, method, self._time(path)))
+        order, sequence, configs, paths, branches = self._sequence(stop, branches, motion, failed)
+        motions = [Motion(a, b, path, method, self._time(path)) for a, b, path, method in paths]
         k = len(sequence)
         result = Stop(
             base=int(stop.base),
@@ -389,6 +354,55 @@ class MissionBuilder:
             "order_cost_s": float(order.cost_s),
         }
         return result, failed, stats
+
+    def _sequence(self, stop: StopInput, branches: dict, motion, failed: dict):
+        """The executed order of a stop: ``(StopOrder, views' indices in order, their
+        configurations, [(from, to, path, method), ...], the branches left {index: list})``,
+        drive pose to drive pose.
+
+        The views are ordered over all their branches (:func:`~.order.order_stop`), then the
+        order's motions are planned. A motion that cannot be planned goes through the drive pose
+        instead; a branch that cannot reach the drive pose then is dropped and the stop ordered
+        again, and a view left without branches fails (``failed`` gains its pair, with the
+        failed motion's reason). Only the motions a mission executes are planned: a branch is
+        tested against the drive pose only where a motion needs it (lazily)."""
+        from .order import order_stop
+
+        drive = self.drive_values
+        branches = {i: list(b) for i, b in branches.items()}
+        while True:
+            live = sorted(i for i in branches if branches[i])
+            order = order_stop(
+                drive, [np.array(branches[i]) for i in live], self._cost, self.order_options
+            )
+            sequence = [live[k] for k in order.order]
+            chosen = [order.branch[k] for k in order.order]
+            configs = [branches[i][b] for i, b in zip(sequence, chosen, strict=True)]
+            ends = [DRIVE, *[int(stop.views[i]) for i in sequence], DRIVE]
+            points = [drive, *configs, drive]
+            owner = [None, *zip(sequence, chosen, strict=True), None]
+            paths, dropped = [], {}
+            for a in range(len(points) - 1 if sequence else 0):  # no views: the arm stays
+                res = motion(points[a], points[a + 1])
+                if res.ok:
+                    paths.append((ends[a], ends[a + 1], res.path, res.method))
+                    continue
+                out, back = motion(points[a], drive), motion(drive, points[a + 1])
+                if out.ok and back.ok:
+                    paths.append((ends[a], ends[a + 1], np.vstack([out.path, back.path[1:]]),
+                                  "planned"))  # fmt: skip
+                    continue
+                for end, res_end in ((a, out), (a + 1, back)):
+                    if not res_end.ok and owner[end] is not None:
+                        dropped.setdefault(owner[end], res_end.failure)
+            if not dropped:
+                return order, sequence, configs, paths, branches
+            for (i, b), reason in sorted(dropped.items(), key=lambda d: (d[0][0], -d[0][1])):
+                del branches[i][b]  # highest branch first: the lower indices stay valid
+                if not branches[i]:
+                    failed[(int(stop.views[i]), int(stop.base))] = reason or Reason(
+                        PairFailure.NO_MOTION
+                    )
 
     def _time(self, path) -> Trajectory:
         from .timing import time_path
