@@ -499,6 +499,77 @@ def test_collision_mesh_formats_relative_to_the_urdf(tmp_path, suffix):
     assert model.shoulder_position is None
 
 
+def test_a_collision_mesh_is_its_convex_hull(tmp_path):
+    """An L-shaped (concave) link mesh is taken as its hull: the body Bullet tests, containing
+    the mesh."""
+    (tmp_path / "meshes").mkdir()
+    a = trimesh.creation.box(extents=(0.3, 0.1, 0.1))
+    b = trimesh.creation.box(extents=(0.1, 0.3, 0.1))
+    a.apply_translation((0.1, 0.0, 0.0))
+    b.apply_translation((0.0, 0.1, 0.0))
+    ell = trimesh.util.concatenate([a, b])
+    ell.export(tmp_path / "meshes" / "ell.stl")
+    toml = tiny_robot(tmp_path, '<mesh filename="meshes/ell.stl"/>')
+    (shape,) = RobotModel.from_spec(load_robot_spec(toml)).shapes
+    body = trimesh.Trimesh(shape.vertices, shape.faces)
+    assert body.is_convex and body.is_volume
+    assert body.volume == pytest.approx(ell.convex_hull.volume, rel=1e-6)  # STL: float32
+    assert body.volume > 1.4 * 0.005  # the L's two boxes, overlapping, hold 0.005 m^3 at most
+    assert body.contains(ell.vertices * 0.999).all()
+
+
+_NESTED = """<?xml version="1.0"?>
+<robot name="nested">
+  <link name="base_link">
+    <collision><origin xyz="0 0 0.5"/><geometry><mesh filename="{cube}"/></geometry></collision>
+  </link>
+  <link name="upper"/>
+  <link name="hand">
+    <collision><geometry><mesh filename="{small}"/></geometry></collision>
+  </link>
+  <link name="camera"/>
+  <joint name="pan" type="revolute">
+    <parent link="base_link"/><child link="upper"/><origin xyz="0 0 0.5"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/>
+  </joint>
+  <joint name="tilt" type="revolute">
+    <parent link="upper"/><child link="hand"/><origin xyz="{x} 0 0"/>
+    <axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/>
+  </joint>
+  <joint name="camera_joint" type="fixed">
+    <parent link="hand"/><child link="camera"/><origin xyz="0.05 0 0"/>
+  </joint>
+</robot>
+"""
+
+
+def test_a_link_wholly_inside_another_links_hull_collides(tmp_path):
+    """Self-collision takes hulls as solids: a small link inside the base's hull, no surfaces
+    crossing, collides (surface-against-surface it would not)."""
+    cube, small = tmp_path / "cube.stl", tmp_path / "small.stl"
+    trimesh.creation.box(extents=(0.8, 0.8, 0.8)).export(cube)
+    trimesh.creation.box(extents=(0.05, 0.05, 0.05)).export(small)
+
+    def robot(x):
+        urdf = tmp_path / f"nested{x}.urdf"
+        urdf.write_text(_NESTED.format(cube=cube, small=small, x=x))
+        return write_toml(
+            tmp_path / f"nested{x}.toml", urdf=f'"{urdf}"', camera_frame='"camera"',
+            optical_axis='"x"', arm_joints='["pan", "tilt"]', shoulder_frame=None,
+            arm_reach=None, home="[0.0, 0.0]", drive_pose="[0.0, 0.0]", radius="1.0",
+            body_height="1.0",
+        )  # fmt: skip
+
+    with pytest.raises(
+        RobotError, match="pose collides: (hand with base_link|base_link with hand)"
+    ):
+        RobotModel.from_spec(load_robot_spec(robot(0.1)))  # the hand 0.1 m off the axis, inside
+    model = RobotModel.from_spec(load_robot_spec(robot(0.1)), check_home=False)
+    assert in_collision(model, model.home, [0.0, 0.0], 0.0).collides
+    clear = RobotModel.from_spec(load_robot_spec(robot(0.7)))  # the hand outside the cube
+    assert not in_collision(clear, clear.home, [0.0, 0.0], 0.0).collides
+
+
 @pytest.mark.parametrize(
     "filename, message",
     [

@@ -270,7 +270,7 @@ class ToleranceChecker:
         in the base frame."""
         import fcl
 
-        objs = self.model.fcl_objects(0.0)
+        objs = self.model.fcl_solids()
         shapes = self.model.shapes
         request = fcl.CollisionRequest()
         placed = set()

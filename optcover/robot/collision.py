@@ -212,11 +212,10 @@ def _check(
                     contacts.append((model.shapes[int(i)].link, "inside structure"))
 
     if self_collision and len(model._pair_index):
-        exact = model.fcl_objects(0.0)
-        if margin != 0.0:
-            for i in indices:
-                T = transforms[i]
-                exact[i].setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
+        exact = model.fcl_solids()  # a link inside another's hull collides
+        for i in indices:
+            T = transforms[i]
+            exact[i].setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
         chosen = np.zeros(len(model.shapes), dtype=bool)
         chosen[indices] = True
         a, b = model._pair_index[:, 0], model._pair_index[:, 1]
@@ -283,7 +282,8 @@ def in_collision(
     primitives against the structure's surfaces (fcl), link primitives lying inside a closed
     body of the structure (fcl sees surfaces only), and the arm against itself and the base
     (pairs :attr:`RobotModel.self_collision_pairs`: links at a joint, links fixed together and
-    the spec's ignored pairs are skipped). Mesh links are checked surface against surface.
+    the spec's ignored pairs are skipped). A mesh link is its convex hull: against the structure
+    its surface (and its containment in a closed body apart), against other links a solid.
 
     Parameters
     ----------

@@ -139,7 +139,7 @@ class RobotModel:
         self.self_collision_pairs = tuple(pairs)
         self._pair_index = np.array(pairs, dtype=np.int64).reshape(-1, 2)
         self._radii = np.array([sh.bounding_radius for sh in self.shapes])
-        self._objects: dict[float, list] = {}
+        self._objects: dict = {}  # margin (or "solids") -> python-fcl objects
         self.shoulder_frame_id = None
         self.shoulder_position = None
         if spec.shoulder_frame is not None:
@@ -404,28 +404,55 @@ class RobotModel:
         if margin not in self._objects:
             if margin > 0 and any(s.kind == "mesh" for s in self.shapes):
                 logger.warning("collision meshes of the robot are not inflated by the margin")
-            objs = []
-            for s in self.shapes:
-                if s.kind == "box":
-                    geom = fcl.Box(*(v + 2 * margin for v in s.size))
-                elif s.kind == "cylinder":
-                    geom = fcl.Cylinder(s.size[0] + margin, s.size[1] + 2 * margin)
-                elif s.kind == "sphere":
-                    geom = fcl.Sphere(s.size[0] + margin)
-                else:
-                    geom = fcl.BVHModel()
-                    geom.beginModel(len(s.vertices), len(s.faces))
-                    geom.addSubModel(s.vertices, s.faces)
-                    geom.endModel()
-                objs.append(fcl.CollisionObject(geom, fcl.Transform()))
+            objs = [
+                fcl.CollisionObject(_fcl_geometry(s, margin), fcl.Transform()) for s in self.shapes
+            ]
             self._objects[margin] = objs
         return self._objects[margin]
+
+    def fcl_solids(self) -> list:
+        """python-fcl collision objects of :attr:`shapes` as solids, for self-collision (cached):
+        primitives as in :meth:`fcl_objects`, a mesh's hull as an ``fcl.Convex``, so that a link
+        wholly inside another's hull collides (two BVH surfaces that do not cross do not).
+
+        Not for the structure: python-fcl's distance from an ``fcl.Convex`` to a triangle mesh
+        is wrong (measured: 1.66 m for a true 1.5 m), so structure queries take the hull's BVH
+        (:meth:`fcl_objects`) and test containment in closed bodies apart."""
+        import fcl
+
+        if "solids" not in self._objects:
+            self._objects["solids"] = [
+                fcl.CollisionObject(_fcl_geometry(s, 0.0, solid=True), fcl.Transform())
+                for s in self.shapes
+            ]
+        return self._objects["solids"]
 
     def __repr__(self) -> str:
         return (
             f"RobotModel({self.spec.urdf.name!r}, nq={self.nq}, nv={self.nv}, "
             f"camera={self.spec.camera_frame!r}, shapes={len(self.shapes)})"
         )
+
+
+def _fcl_geometry(s: LinkShape, margin: float, solid: bool = False):
+    """The python-fcl geometry of a shape, primitives inflated by ``margin`` (m); a mesh's hull
+    as a BVH of its triangles, or with ``solid`` as an ``fcl.Convex``."""
+    import fcl
+
+    if s.kind == "box":
+        return fcl.Box(*(v + 2 * margin for v in s.size))
+    if s.kind == "cylinder":
+        return fcl.Cylinder(s.size[0] + margin, s.size[1] + 2 * margin)
+    if s.kind == "sphere":
+        return fcl.Sphere(s.size[0] + margin)
+    if solid:
+        faces = np.hstack([np.full((len(s.faces), 1), 3), s.faces]).ravel()
+        return fcl.Convex(np.asarray(s.vertices, dtype=float), len(s.faces), faces)
+    geom = fcl.BVHModel()
+    geom.beginModel(len(s.vertices), len(s.faces))
+    geom.addSubModel(s.vertices, s.faces)
+    geom.endModel()
+    return geom
 
 
 def _joint_layout(model):

@@ -94,6 +94,13 @@ def resolved_urdf(urdf: Path, package_dirs, out_dir: Path) -> Path:
     return out
 
 
+#: The collision margin pybullet's URDF importer gives a mesh (its convex hull), which its
+#: distances include: two hulls 2 mm apart read as touching (measured on TIAGo, 35 arm_4 / torso
+#: lift configurations: Bullet's distance 1.96 to 1.99 mm below python-fcl's and coal's).
+#: ``changeDynamics(collisionMargin=...)`` does not change it, so contacts add it back.
+BULLET_HULL_MARGIN_M = 0.001
+
+
 @dataclass(frozen=True)
 class UrdfTree:
     """The URDF's kinematic tree: ``parent[link]`` and ``joint_type[child link]``, ``root``."""
@@ -210,6 +217,7 @@ class BulletWorld:
             self.links[ji[12].decode()] = j
         self.link_names = {i: n for n, i in self.links.items()}
         self.link_radius = self._link_radii()
+        self.hull_margin = self._hull_margins()
 
     # ---------------------------------------------------------------- scene
     def _static_mesh(self, vertices, faces) -> int:
@@ -251,6 +259,18 @@ class BulletWorld:
             corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
                                 for z in (lo[2], hi[2])])  # fmt: skip
             out[i] = float(np.linalg.norm(corners - pos, axis=1).max())
+        return out
+
+    def _hull_margins(self) -> dict:
+        """Per link index: :data:`BULLET_HULL_MARGIN_M` where every collision shape of the link
+        is a mesh (Bullet's convex hull, padded by it), else 0."""
+        p = self.p
+        out = {}
+        for i in self.links.values():
+            kinds = [
+                d[2] for d in p.getCollisionShapeData(self.robot, i, physicsClientId=self.client)
+            ]
+            out[i] = BULLET_HULL_MARGIN_M if kinds and all(k == p.GEOM_MESH for k in kinds) else 0.0
         return out
 
     def close(self) -> None:
@@ -310,8 +330,10 @@ class BulletWorld:
     # ---------------------------------------------------------------- contacts
     def contacts(self, pairs: set, floor_exempt: set, margin: float) -> list:
         """Contacts at the current state: ``(kind, link_a, link_b, distance_m)`` with kind
-        ``structure``, ``floor`` or ``self``. ``pairs``: link pairs whose self-contacts count;
-        ``floor_exempt``: links that may touch the floor (the base's rigid body)."""
+        ``structure``, ``floor`` or ``self``, the distance between the URDF's bodies (Bullet's
+        with its padding of hulls, :data:`BULLET_HULL_MARGIN_M`, added back). ``pairs``: link
+        pairs whose self-contacts count; ``floor_exempt``: links that may touch the floor (the
+        base's rigid body)."""
         p, c = self.p, self.client
         p.performCollisionDetection(physicsClientId=c)
         out = []
@@ -321,8 +343,14 @@ class BulletWorld:
         for other in (self.structure, self.floor):
             points += p.getClosestPoints(self.robot, other, margin, linkIndexA=-1,
                                          physicsClientId=c)  # fmt: skip
+        pad = self.hull_margin
         for pt in points:
-            d = float(pt[8])
+            # the distance between the URDF's bodies: Bullet's, without its padding of hulls
+            d = (
+                float(pt[8])
+                + pad.get(pt[3], 0.0)
+                + (pad.get(pt[4], 0.0) if pt[2] == self.robot else 0.0)
+            )
             if d > margin:
                 continue
             a = self.link_names.get(pt[3])
