@@ -339,6 +339,29 @@ def test_polish_drops_a_base_that_is_not_needed():
     assert best.assignment == {2: 1}
 
 
+def test_a_pair_failed_after_the_answer_is_served_again_from_the_same_bases():
+    """The mission's re-solve at fixed bases (polish.solve_with_bases): a view whose arm motion
+    failed at its base is replaced by views the same bases serve, seeing every point the answer
+    saw; None when those bases cannot (the planner then solves the whole model)."""
+    from optcover.joint.polish import solve_with_bases
+
+    # points 0..2; view 0 sees {0, 1} from base 0; views 1 and 2 see {0} and {1} from base 0;
+    # view 3 sees {2} from base 0; view 4 sees {0, 1} from base 1 only
+    matrix = np.array([[1, 1, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0]], dtype=bool)
+    reach = np.array([[1, 0], [1, 0], [1, 0], [1, 0], [0, 1]], dtype=bool)
+    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
+    solve, _ = _solver()
+    target = problem.seen(np.array([0, 3]))  # the answer: views 0 and 3 at base 0
+    lazy = LazyVerification(problem, ScriptedChecker(bad=set()), solve, max_rounds=10)
+    lazy.fail({(0, 0): Answer(False)})  # view 0's motion failed at base 0
+    fixed = solve_with_bases(lazy.current(), [0], target, ScriptedChecker(bad=set()), solve, 10)
+    assert fixed is not None and fixed.assignment == {1: 0, 2: 0, 3: 0}
+    assert (fixed.problem.seen(fixed.views) >= target).all()
+    # with view 2 failing its check too, base 0 cannot see point 1 any more: None
+    fixed = solve_with_bases(lazy.current(), [0], target, ScriptedChecker(bad={(2, 0)}), solve, 10)
+    assert fixed is None
+
+
 def test_repair_replaces_failed_views_from_other_bases_without_solving_again():
     problem, checker = _base_zero_fails()
     solve, rounds = _solver()

@@ -209,6 +209,10 @@ class LazyVerification:
             self.set_aside.update(p for p in fresh if p not in self.results)
             self._forbid(fresh)
 
+    def current(self) -> JointProblem:
+        """The model less every pair forbidden so far (a fresh problem; the loop's own is kept)."""
+        return self._current()
+
     def _current(self) -> JointProblem:
         """The model less every pair forbidden so far."""
         if self._pending:

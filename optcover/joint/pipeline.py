@@ -179,11 +179,14 @@ def solve_joint_plan(problem) -> Plan:
         )  # fmt: skip
     timings["solve_verify"] = timings["mission"] = 0.0
     resolves, mission_failed = 0, {}
+    answer = None
     while True:
-        t0 = time.perf_counter()
-        result, before, refined, positions, route = _verified_answer(
-            problem, lazy, solver, solve, check, nearest, alike, yaws, verifier, timings
-        )
+        if answer is None:
+            result, before, refined, positions, route = _verified_answer(
+                problem, lazy, solver, solve, check, nearest, alike, yaws, verifier, timings
+            )
+        else:
+            result, refined, positions, route = answer
         if builder is None:
             mission = None
             break
@@ -201,6 +204,11 @@ def solve_joint_plan(problem) -> Plan:
             options.mission.max_resolves,
         )  # fmt: skip
         lazy.fail({pair: _Failed(reason) for pair, reason in mission.failed.items()})
+        answer = _resolve_at_bases(
+            problem, lazy, result, solver, solve, check, nearest, alike, yaws, verifier, timings
+        )
+        if answer is None:
+            log.info("mission: the same bases cannot serve every point; solving the whole model")
     if mission is not None and mission.failed:
         log.warning(
             "mission: %d views still fail after %d re-solves (%s): left out of the plan",
@@ -216,7 +224,7 @@ def solve_joint_plan(problem) -> Plan:
 def _verified_answer(problem, lazy, solver, solve, check, nearest, alike, yaws, verifier, timings):
     """The lazy verification run (again), polished, refined and routed:
     ``(result, before, refined, positions, route)``; adds to ``timings``."""
-    options, grid = problem.options, problem.grid
+    options = problem.options
     t0 = time.perf_counter()
     result = lazy.run()
     result = dataclasses.replace(
@@ -243,6 +251,14 @@ def _verified_answer(problem, lazy, solver, solve, check, nearest, alike, yaws, 
         # the main solve's bound and record stay; the plan uses the polished assignment
         result = dataclasses.replace(result, assignment=polished.assignment, checks=polished.checks)
         timings["polish"] = timings.get("polish", 0.0) + time.perf_counter() - t0
+    refined, positions, route = _refined_and_routed(problem, result, yaws, verifier, timings)
+    return result, before, refined, positions, route
+
+
+def _refined_and_routed(problem, result, yaws, verifier, timings):
+    """The bases of a verified answer refined and routed: ``(refined, positions, route)``; adds
+    to ``timings``."""
+    options, grid = problem.options, problem.grid
     refined = None
     if options.joint.refine and len(result.bases):
         refined = _refine(problem, result, yaws, verifier)
@@ -257,7 +273,43 @@ def _verified_answer(problem, lazy, solver, solve, check, nearest, alike, yaws, 
     )
     route = _route(problem, positions)
     timings["route"] = timings.get("route", 0.0) + time.perf_counter() - t0
-    return result, before, refined, positions, route
+    return refined, positions, route
+
+
+def _resolve_at_bases(problem, lazy, result, solver, solve, check, nearest, alike, yaws, verifier,
+                      timings):  # fmt: skip
+    """After the mission failed some pairs (forbidden in ``lazy``): the same bases, their views
+    chosen again without those pairs (the polish's exact fixed-base solve, verified lazily) so that
+    they see every point the answer saw, refined and routed: ``(result, refined, positions,
+    route)``. None where the polish does not run, or when those bases cannot: then the whole
+    model is solved again (:func:`_verified_answer`). Cheap: the bases' stops that keep their
+    views keep their missions (:class:`~optcover.mission.build.MissionBuilder` caches them)."""
+    from .polish import solve_with_bases
+
+    options = problem.options
+    if not (
+        options.strategy == "ilp"
+        and options.objective != "views"
+        and options.joint.polish
+        and solve.active is None
+        and len(result.bases)
+    ):
+        return None
+    t0 = time.perf_counter()
+    fixed = solve_with_bases(
+        lazy.current(), result.bases, result.problem.seen(result.views), check, solver.exact,
+        options.joint.polish_rounds, order=nearest, alike=alike,
+    )  # fmt: skip
+    timings["polish"] = timings.get("polish", 0.0) + time.perf_counter() - t0
+    if fixed is None:
+        return None
+    log.info(
+        "mission: %d views from the same %d bases serve every point (objective %.6g -> %.6g)",
+        len(fixed.views), len(fixed.bases), result.problem.objective(result.views, result.bases),
+        fixed.problem.objective(fixed.views, fixed.bases),
+    )  # fmt: skip
+    result = dataclasses.replace(result, assignment=fixed.assignment, checks=fixed.checks)
+    return (result, *_refined_and_routed(problem, result, yaws, verifier, timings))
 
 
 def _members(result: VerifiedPlan, base: int) -> list:

@@ -59,7 +59,6 @@ def polish(
     """
     best = plan
     target = plan.problem.seen(plan.views)
-    reach = plan.problem.reach.tocsr()
     tried: set = set()
 
     def attempt(bases, cutoff) -> VerifiedPlan | None:
@@ -67,24 +66,10 @@ def polish(
         if key in tried or not key:
             return None
         tried.add(key)
-        mask = np.zeros(plan.problem.n_bases, dtype=np.float64)
-        mask[list(key)] = 1.0
-        sub_reach = (reach @ sparse.diags(mask)).astype(bool).tocsr()
-        sub_reach.eliminate_zeros()
-        sub = JointProblem(
-            plan.problem.matrix, sub_reach, plan.problem.view_cost, plan.problem.base_cost
-        )
-        if (sub.seen(sub.usable) < target).any():
-            return None  # these bases cannot see all the original saw
-        # exact solves are cheap here: solve again rather than patch failed views
-        # an attempt that cannot end below ``cutoff`` (the best so far) stops at its first bound
-        result = LazyVerification(
-            sub, check, solve, max_rounds, order=order, repair_checks=0, alike=alike,
-            cutoff=cutoff, trial=True,
-        ).run()  # fmt: skip
-        if result.stopped or (sub.seen(result.views) < target).any():
-            return None
-        return result
+        return solve_with_bases(
+            plan.problem, key, target, check, solve, max_rounds, order=order, alike=alike,
+            cutoff=cutoff,
+        )  # fmt: skip
 
     improved = attempt(plan.bases, _cost(best) - 1e-9)
     if improved is not None and _cost(improved) < _cost(best) - 1e-9:
@@ -107,3 +92,47 @@ def polish(
             _cost(best),
         )  # fmt: skip
     return best
+
+
+def solve_with_bases(
+    problem: JointProblem,
+    bases,
+    target: np.ndarray,
+    check: Callable,
+    solve: Callable,
+    max_rounds: int,
+    order: Callable | None = None,
+    alike: Callable | None = None,
+    cutoff: float | None = None,
+) -> VerifiedPlan | None:
+    """The least-cost views that ``bases`` verifiably serve, seeing every point of ``target``:
+    the joint model restricted to those bases, solved exactly and verified lazily; None if those
+    bases cannot see ``target`` (or, with ``cutoff``, cannot end below it).
+
+    Parameters
+    ----------
+    problem : JointProblem
+        The model (its reach without the pairs forbidden so far).
+    bases : sequence of int
+    target : (n_points,) int
+        What must stay seen: ``problem.seen(views)`` of the answer being replaced.
+    check, solve, max_rounds, order, alike
+        As for :func:`polish`.
+    cutoff : float, optional
+        Stop at the first bound not below it (an attempt that cannot improve).
+    """
+    mask = np.zeros(problem.n_bases, dtype=np.float64)
+    mask[[int(b) for b in bases]] = 1.0
+    sub_reach = (problem.reach.tocsr() @ sparse.diags(mask)).astype(bool).tocsr()
+    sub_reach.eliminate_zeros()
+    sub = JointProblem(problem.matrix, sub_reach, problem.view_cost, problem.base_cost)
+    if (sub.seen(sub.usable) < target).any():
+        return None  # these bases cannot see all the original saw
+    # exact solves are cheap here: solve again rather than patch failed views
+    result = LazyVerification(
+        sub, check, solve, max_rounds, order=order, repair_checks=0, alike=alike,
+        cutoff=cutoff, trial=True,
+    ).run()  # fmt: skip
+    if result.stopped or (sub.seen(result.views) < target).any():
+        return None
+    return result
