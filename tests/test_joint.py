@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from unittest.mock import ANY
 
 import numpy as np
 import pytest
@@ -360,6 +361,20 @@ def test_a_pair_failed_after_the_answer_is_served_again_from_the_same_bases():
     # with view 2 failing its check too, base 0 cannot see point 1 any more: None
     fixed = solve_with_bases(lazy.current(), [0], target, ScriptedChecker(bad={(2, 0)}), solve, 10)
     assert fixed is None
+    # the cheaper repair: only what view 0 alone saw is covered again, from base 0 first
+    checks = {0: Answer(True), 3: Answer(True)}
+    assert lazy.repair({0: 0, 3: 0}, checks, [0]) == ({3: 0, 1: 0, 2: 0}, {3: checks[3], 1: ANY,
+                                                                            2: ANY})  # fmt: skip
+    assert checks == {0: Answer(True), 3: Answer(True)}  # its arguments are not changed
+    # view 2 failing too: view 4 from base 1 covers point 1 (a base that verifies joins)
+    other = LazyVerification(problem, ScriptedChecker(bad={(2, 0)}), solve, max_rounds=10)
+    other.fail({(0, 0): Answer(False)})
+    assignment, _ = other.repair({0: 0, 3: 0}, checks, [0])
+    assert assignment == {3: 0, 1: 0, 4: 1}
+    # no repair budget: None
+    none = LazyVerification(problem, ScriptedChecker(bad=set()), solve, 10, repair_checks=0)
+    none.fail({(0, 0): Answer(False)})
+    assert none.repair({0: 0, 3: 0}, checks, [0]) is None
 
 
 def test_repair_replaces_failed_views_from_other_bases_without_solving_again():

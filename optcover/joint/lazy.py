@@ -307,6 +307,28 @@ class LazyVerification:
                 return self._answer(solution, self._current(), assignment, checks, stopped=True)
             warm = (np.array(sorted(assignment), dtype=int), solution.bases)
 
+    def repair(self, assignment: dict, checks: dict, dropped) -> tuple[dict, dict] | None:
+        """An answer without the ``dropped`` views (pairs that failed after it, already
+        :meth:`fail`-ed), what they alone saw covered again by other verified views, from the
+        answer's bases first, within ``repair_checks`` new checks per dropped view (as a round
+        repairs): ``(assignment, checks)``, new dicts; None if that does not cover it.
+
+        Parameters
+        ----------
+        assignment, checks : dict
+            The answer's ``view -> base`` and ``view -> check``.
+        dropped : iterable of int
+            Views that leave it.
+        """
+        dropped = {int(v) for v in dropped}
+        kept = {v: b for v, b in assignment.items() if v not in dropped}
+        kept_checks = {v: checks[v] for v in kept}
+        bases = np.array(sorted(set(assignment.values())), dtype=int)
+        budget = self.repair_checks * max(len(dropped), 1)
+        if budget <= 0 or not self._repair(self._current(), bases, kept, kept_checks, budget):
+            return None
+        return kept, kept_checks
+
     def _repair(self, problem: JointProblem, bases, assignment, checks, budget: int) -> bool:
         """Cover what the unserved views left uncovered with other verified views, most new points
         first, within ``budget`` new checks: first only from the chosen bases, then from any base

@@ -205,8 +205,9 @@ def solve_joint_plan(problem) -> Plan:
         )  # fmt: skip
         lazy.fail({pair: _Failed(reason) for pair, reason in mission.failed.items()})
         answer = _resolve_at_bases(
-            problem, lazy, result, solver, solve, check, nearest, alike, yaws, verifier, timings
-        )
+            problem, lazy, result, mission.failed, solver, solve, check, nearest, alike, yaws,
+            verifier, timings,
+        )  # fmt: skip
         if answer is None:
             log.info("mission: the same bases cannot serve every point; solving the whole model")
     if mission is not None and mission.failed:
@@ -276,12 +277,13 @@ def _refined_and_routed(problem, result, yaws, verifier, timings):
     return refined, positions, route
 
 
-def _resolve_at_bases(problem, lazy, result, solver, solve, check, nearest, alike, yaws, verifier,
-                      timings):  # fmt: skip
-    """After the mission failed some pairs (forbidden in ``lazy``): the same bases, their views
-    chosen again without those pairs (the polish's exact fixed-base solve, verified lazily) so that
-    they see every point the answer saw, refined and routed: ``(result, refined, positions,
-    route)``. None where the polish does not run, or when those bases cannot: then the whole
+def _resolve_at_bases(problem, lazy, result, failed, solver, solve, check, nearest, alike, yaws,
+                      verifier, timings):  # fmt: skip
+    """After the mission failed some pairs (``failed``, forbidden in ``lazy``): what their views
+    alone saw covered again by other verified views (:meth:`LazyVerification.repair`), or else the
+    same bases' views chosen again without those pairs (the polish's exact fixed-base solve,
+    verified lazily), so that every point the answer saw stays seen; refined and routed:
+    ``(result, refined, positions, route)``. None where the polish does not run, or when those bases cannot: then the whole
     model is solved again (:func:`_verified_answer`). Cheap: the bases' stops that keep their
     views keep their missions (:class:`~optcover.mission.build.MissionBuilder` caches them)."""
     from .polish import solve_with_bases
@@ -296,19 +298,29 @@ def _resolve_at_bases(problem, lazy, result, solver, solve, check, nearest, alik
     ):
         return None
     t0 = time.perf_counter()
-    fixed = solve_with_bases(
-        lazy.current(), result.bases, result.problem.seen(result.views), check, solver.exact,
-        options.joint.polish_rounds, order=nearest, alike=alike,
-    )  # fmt: skip
+    before = result.problem.objective(result.views, result.bases)
+    # the lost views' points covered again by verified views (a few checks), else the bases'
+    # views chosen again exactly
+    repaired = lazy.repair(result.assignment, result.checks, {v for v, _ in failed})
+    if repaired is not None:
+        assignment, checks = repaired
+        how = "repaired"
+    else:
+        fixed = solve_with_bases(
+            lazy.current(), result.bases, result.problem.seen(result.views), check, solver.exact,
+            options.joint.polish_rounds, order=nearest, alike=alike,
+        )  # fmt: skip
+        if fixed is None:
+            timings["polish"] = timings.get("polish", 0.0) + time.perf_counter() - t0
+            return None
+        assignment, checks, how = fixed.assignment, fixed.checks, "chosen again"
     timings["polish"] = timings.get("polish", 0.0) + time.perf_counter() - t0
-    if fixed is None:
-        return None
+    result = dataclasses.replace(result, assignment=assignment, checks=checks)
     log.info(
-        "mission: %d views from the same %d bases serve every point (objective %.6g -> %.6g)",
-        len(fixed.views), len(fixed.bases), result.problem.objective(result.views, result.bases),
-        fixed.problem.objective(fixed.views, fixed.bases),
+        "mission: views %s: %d views from %d bases serve every point (objective %.6g -> %.6g)",
+        how, len(result.views), len(result.bases), before,
+        result.problem.objective(result.views, result.bases),
     )  # fmt: skip
-    result = dataclasses.replace(result, assignment=fixed.assignment, checks=fixed.checks)
     return (result, *_refined_and_routed(problem, result, yaws, verifier, timings))
 
 
