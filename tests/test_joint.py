@@ -341,9 +341,10 @@ def test_polish_drops_a_base_that_is_not_needed():
 
 
 def test_a_pair_failed_after_the_answer_is_served_again_from_the_same_bases():
-    """The mission's re-solve at fixed bases (polish.solve_with_bases): a view whose arm motion
-    failed at its base is replaced by views the same bases serve, seeing every point the answer
-    saw; None when those bases cannot (the planner then solves the whole model)."""
+    """A view whose arm motion failed at its base (LazyVerification.fail) is replaced: exactly by
+    the views the same bases serve (polish.solve_with_bases, the polish's attempt; None when those
+    bases cannot see what the answer saw), or by the repair the planner runs before it solves the
+    whole model again (LazyVerification.repair: only what the failed view alone saw)."""
     from optcover.joint.polish import solve_with_bases
 
     # points 0..2; view 0 sees {0, 1} from base 0; views 1 and 2 see {0} and {1} from base 0;

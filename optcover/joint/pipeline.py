@@ -204,12 +204,9 @@ def solve_joint_plan(problem) -> Plan:
             options.mission.max_resolves,
         )  # fmt: skip
         lazy.fail({pair: _Failed(reason) for pair, reason in mission.failed.items()})
-        answer = _resolve_at_bases(
-            problem, lazy, result, mission.failed, solver, solve, check, nearest, alike, yaws,
-            verifier, timings,
-        )  # fmt: skip
+        answer = _repaired(problem, lazy, result, mission.failed, yaws, verifier, timings)
         if answer is None:
-            log.info("mission: the same bases cannot serve every point; solving the whole model")
+            log.info("mission: no repair covers what the failed views saw; solving again")
     if mission is not None and mission.failed:
         log.warning(
             "mission: %d views still fail after %d re-solves (%s): left out of the plan",
@@ -277,48 +274,26 @@ def _refined_and_routed(problem, result, yaws, verifier, timings):
     return refined, positions, route
 
 
-def _resolve_at_bases(problem, lazy, result, failed, solver, solve, check, nearest, alike, yaws,
-                      verifier, timings):  # fmt: skip
+def _repaired(problem, lazy, result, failed, yaws, verifier, timings):
     """After the mission failed some pairs (``failed``, forbidden in ``lazy``): what their views
-    alone saw covered again by other verified views (:meth:`LazyVerification.repair`), or else the
-    same bases' views chosen again without those pairs (the polish's exact fixed-base solve,
-    verified lazily), so that every point the answer saw stays seen; refined and routed:
-    ``(result, refined, positions, route)``. None where the polish does not run, or when those bases cannot: then the whole
-    model is solved again (:func:`_verified_answer`). Cheap: the bases' stops that keep their
-    views keep their missions (:class:`~optcover.mission.build.MissionBuilder` caches them)."""
-    from .polish import solve_with_bases
-
-    options = problem.options
-    if not (
-        options.strategy == "ilp"
-        and options.objective != "views"
-        and options.joint.polish
-        and solve.active is None
-        and len(result.bases)
-    ):
+    alone saw covered again by other verified views, from the answer's bases first
+    (:meth:`LazyVerification.repair`, a few checks), refined and routed: ``(result, refined,
+    positions, route)``. None when the repair does not cover it: then the whole model is solved
+    again
+    (:func:`_verified_answer`). Cheap: the stops that keep their views keep their missions
+    (:class:`~optcover.mission.build.MissionBuilder` caches them)."""
+    if not len(result.bases):
         return None
     t0 = time.perf_counter()
     before = result.problem.objective(result.views, result.bases)
-    # the lost views' points covered again by verified views (a few checks), else the bases'
-    # views chosen again exactly
     repaired = lazy.repair(result.assignment, result.checks, {v for v, _ in failed})
-    if repaired is not None:
-        assignment, checks = repaired
-        how = "repaired"
-    else:
-        fixed = solve_with_bases(
-            lazy.current(), result.bases, result.problem.seen(result.views), check, solver.exact,
-            options.joint.polish_rounds, order=nearest, alike=alike,
-        )  # fmt: skip
-        if fixed is None:
-            timings["polish"] = timings.get("polish", 0.0) + time.perf_counter() - t0
-            return None
-        assignment, checks, how = fixed.assignment, fixed.checks, "chosen again"
-    timings["polish"] = timings.get("polish", 0.0) + time.perf_counter() - t0
-    result = dataclasses.replace(result, assignment=assignment, checks=checks)
+    timings["solve_verify"] = timings.get("solve_verify", 0.0) + time.perf_counter() - t0
+    if repaired is None:
+        return None
+    result = dataclasses.replace(result, assignment=repaired[0], checks=repaired[1])
     log.info(
-        "mission: views %s: %d views from %d bases serve every point (objective %.6g -> %.6g)",
-        how, len(result.views), len(result.bases), before,
+        "mission: repaired: %d views from %d bases serve every point (objective %.6g -> %.6g)",
+        len(result.views), len(result.bases), before,
         result.problem.objective(result.views, result.bases),
     )  # fmt: skip
     return (result, *_refined_and_routed(problem, result, yaws, verifier, timings))
