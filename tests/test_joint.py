@@ -381,11 +381,42 @@ def test_a_pair_failed_after_the_answer_is_served_again_from_the_same_bases():
 def test_repair_replaces_failed_views_from_other_bases_without_solving_again():
     problem, checker = _base_zero_fails()
     solve, rounds = _solver()
-    plan = LazyVerification(problem, checker, solve, max_rounds=10, repair_checks=5).run()
-    assert plan.rounds == 1 and len(rounds) == 1  # repaired, not solved again
+    plan = LazyVerification(
+        problem, checker, solve, max_rounds=10, repair_checks=5, repair_gap=1.0
+    ).run()
+    assert plan.rounds == 1 and len(rounds) == 1  # repaired (56 <= 2 x 36), not solved again
     assert sorted(plan.bases.tolist()) == [1, 2]
     assert all((v, b) not in checker.bad for v, b in plan.assignment.items())
     assert sorted(plan.assignment) == [0, 1, 2, 3]
+
+
+def test_a_costly_repair_is_only_the_incumbent_while_the_loop_solves_on():
+    """The repair (bases 1 and 2: 56) costs more than 1.05 x the round's bound (base 0: 36): the
+    loop solves again; the second solve's bound (56) reaches the repair's cost, so the repair is
+    returned without checking the second answer."""
+    problem, checker = _base_zero_fails()
+    solve, rounds = _solver()
+    plan = LazyVerification(problem, checker, solve, max_rounds=10, repair_checks=5).run()
+    assert plan.rounds == 2 and len(rounds) == 2
+    assert sorted(plan.bases.tolist()) == [1, 2] and sorted(plan.assignment) == [0, 1, 2, 3]
+    assert problem.objective(plan.views, plan.bases) == 56.0
+    assert not plan.stopped
+    assert len(checker.calls) == 4 + 4  # base 0's failed pairs, then the repair's, once each
+
+
+def test_a_costly_repair_loses_to_a_cheaper_verified_solve():
+    """Base 0 serves view 4 (points 0 and 1) and views 2, 3: 20 + 3 x 4 = 32, the cheapest; view
+    4 fails there. Its repair needs base 1 for views 0 and 1: 2 x 20 + 4 x 4 = 56 > 1.05 x 32,
+    so the loop solves on: base 2 serves views 0 to 3 for 36, verified and returned."""
+    matrix = np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1], [1, 1, 0, 0]], bool)
+    reach = np.array([[0, 1, 1], [0, 1, 1], [1, 0, 1], [1, 0, 1], [1, 0, 0]], dtype=bool)
+    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
+    checker = ScriptedChecker(bad={(4, 0)})
+    solve, _ = _solver()
+    plan = LazyVerification(problem, checker, solve, max_rounds=10, repair_checks=5).run()
+    assert plan.rounds == 2
+    assert plan.bases.tolist() == [2] and sorted(plan.assignment) == [0, 1, 2, 3]
+    assert problem.objective(plan.views, plan.bases) == 36.0
 
 
 def _row_instance(seed):

@@ -111,6 +111,11 @@ class LazyVerification:
         those views left uncovered with other views the chosen bases verifiably serve (0: always
         solve again instead). A repaired answer keeps the solve's bases; its objective is
         recomputed from what it uses.
+    repair_gap : float
+        A repaired answer is returned only if it costs at most ``1 + repair_gap`` times the
+        round's proven lower bound; else it is kept as the incumbent and the loop solves again.
+        The loop returns the incumbent when a solve's bound reaches its cost (no answer left is
+        cheaper), when a verified solve costs more, or at ``max_rounds``.
     alike : callable, optional
         ``alike(view, base, result) -> iterable of (view, base)``: pairs a failed check says
         are likely to fail too (in the planner: the same capability-map cell, for failures that
@@ -143,6 +148,7 @@ class LazyVerification:
         prefetch: Callable | None = None,
         cutoff: float | None = None,
         trial: bool = False,
+        repair_gap: float = 0.05,
     ):
         self._problem = problem
         self.cutoff = None if cutoff is None else float(cutoff)
@@ -162,6 +168,7 @@ class LazyVerification:
         self._pending: list[tuple[int, int]] = []  # forbidden, not yet out of ``_reach``
         self.rounds = 0
         self.repair_checks = int(repair_checks)
+        self.repair_gap = float(repair_gap)
 
     def _result(self, view: int, base: int):
         key = (view, base)
@@ -252,12 +259,15 @@ class LazyVerification:
         """Run the loop to its end; returns the verified answer. Run again after :meth:`fail`:
         it solves once more without the newly failed pairs (the rounds count on)."""
         warm = None
+        incumbent = None  # (cost, solution, problem, assignment, checks): a costly repair
         while True:
             self.rounds += 1
             problem = self._current()
             solution = self._solve(problem, warm)
             if self.cutoff is not None and solution.lower_bound >= self.cutoff:
                 return self._answer(solution, problem, {}, {}, stopped=True)
+            if incumbent is not None and solution.lower_bound >= incumbent[0] - 1e-9:
+                return self._answer(*incumbent[1:], stopped=False)  # nothing left is cheaper
             assignment, checks, failed, unserved = {}, {}, [], []
             tries = [(int(view), self._bases_to_try(problem, solution, int(view)))
                      for view in solution.views]  # fmt: skip
@@ -277,19 +287,20 @@ class LazyVerification:
                     unserved.append(view)
             if failed:
                 self._forbid(failed)
+            warm = (np.array(sorted(assignment), dtype=int), solution.bases)
             if unserved and self.repair_checks > 0:
-                budget = self.repair_checks * len(unserved)
-                repaired = self._repair(self._current(), solution.bases, assignment, checks, budget)
-                if repaired:
-                    log.info(
-                        "lazy verification round %d: %d views without a verified base replaced by "
-                        "verified views from the chosen bases", self.rounds, len(unserved),
-                    )  # fmt: skip
-                    unserved = []
+                taken, incumbent = self._round_repair(
+                    solution, assignment, checks, unserved, incumbent
+                )
+                if taken is not None:
+                    return self._answer(*taken, stopped=False)
             if not unserved:
                 # the model as it now stands (less this round's failed pairs): what it cannot
                 # cover any more is what the robot failed on
-                return self._answer(solution, self._current(), assignment, checks, stopped=False)
+                answer = (solution, self._current(), assignment, checks)
+                if incumbent is not None and incumbent[0] < _cost(answer[1], assignment):
+                    answer = incumbent[1:]  # the verified solve costs more than a repair
+                return self._answer(*answer, stopped=False)
             log.info(
                 "lazy verification round %d: %d of %d views have no verified base (failed this "
                 "round: %s); %d pairs forbidden in all, solving again",
@@ -297,6 +308,8 @@ class LazyVerification:
                 len(self.forbidden),
             )  # fmt: skip
             if self.rounds >= self.max_rounds:
+                if incumbent is not None:
+                    return self._answer(*incumbent[1:], stopped=False)
                 # a trial's stop (the polish drops the attempt) is no news for the user
                 log.log(
                     logging.DEBUG if self.trial else logging.WARNING,
@@ -305,7 +318,32 @@ class LazyVerification:
                     self.rounds, len(unserved),
                 )  # fmt: skip
                 return self._answer(solution, self._current(), assignment, checks, stopped=True)
-            warm = (np.array(sorted(assignment), dtype=int), solution.bases)
+
+    def _round_repair(self, solution, assignment, checks, unserved, incumbent):
+        """A round's repair of its ``unserved`` views: ``(taken, incumbent)``. ``taken`` is the
+        repaired answer ``(solution, problem, assignment, checks)`` when it costs at most
+        ``1 + repair_gap`` times the round's bound, else None; ``incumbent`` ``(cost, solution,
+        problem, assignment, checks)`` the cheaper of the given one and a costlier repair."""
+        budget = self.repair_checks * len(unserved)
+        fixed, fixed_checks = dict(assignment), dict(checks)
+        current = self._current()
+        if not self._repair(current, solution.bases, fixed, fixed_checks, budget):
+            return None, incumbent
+        cost = _cost(current, fixed)
+        if cost <= (1.0 + self.repair_gap) * solution.lower_bound + 1e-9:
+            log.info(
+                "lazy verification round %d: %d views without a verified base replaced by "
+                "verified views from the chosen bases", self.rounds, len(unserved),
+            )  # fmt: skip
+            return (solution, current, fixed, fixed_checks), incumbent
+        log.info(
+            "lazy verification round %d: repairing its %d views without a verified base costs "
+            "%.6g against a bound of %.6g: solving again", self.rounds, len(unserved), cost,
+            solution.lower_bound,
+        )  # fmt: skip
+        if incumbent is None or cost < incumbent[0]:
+            incumbent = (cost, solution, current, fixed, fixed_checks)
+        return None, incumbent
 
     def repair(self, assignment: dict, checks: dict, dropped) -> tuple[dict, dict] | None:
         """An answer without the ``dropped`` views (pairs that failed after it, already
@@ -427,6 +465,12 @@ class LazyVerification:
             stopped=stopped,
             failure_pairs=dict(sorted(pairs.items(), key=lambda kv: (-kv[1], kv[0]))),
         )
+
+
+def _cost(problem: JointProblem, assignment: dict) -> float:
+    """The objective of an assignment ``view -> base`` in ``problem``."""
+    views = np.array(sorted(assignment), dtype=int)
+    return problem.objective(views, np.array(sorted(set(assignment.values())), dtype=int))
 
 
 def _kind(result):

@@ -168,6 +168,7 @@ def solve_joint_plan(problem) -> Plan:
     lazy = LazyVerification(
         model, check, solve, options.joint.max_rounds, order=nearest,
         repair_checks=options.joint.repair_checks, alike=alike, prefetch=prefetch,
+        repair_gap=options.joint.repair_gap,
     )  # fmt: skip
     builder = None
     if verifier is not None and options.mission.enabled:
@@ -278,8 +279,8 @@ def _repaired(problem, lazy, result, failed, yaws, verifier, timings):
     """After the mission failed some pairs (``failed``, forbidden in ``lazy``): what their views
     alone saw covered again by other verified views, from the answer's bases first
     (:meth:`LazyVerification.repair`, a few checks), refined and routed: ``(result, refined,
-    positions, route)``. None when the repair does not cover it: then the whole model is solved
-    again
+    positions, route)``. None when the repair does not cover it, or costs more than ``1 +
+    joint.repair_gap`` times the answer did: then the whole model is solved again
     (:func:`_verified_answer`). Cheap: the stops that keep their views keep their missions
     (:class:`~optcover.mission.build.MissionBuilder` caches them)."""
     if not len(result.bases):
@@ -289,6 +290,12 @@ def _repaired(problem, lazy, result, failed, yaws, verifier, timings):
     repaired = lazy.repair(result.assignment, result.checks, {v for v, _ in failed})
     timings["solve_verify"] = timings.get("solve_verify", 0.0) + time.perf_counter() - t0
     if repaired is None:
+        return None
+    cost = result.problem.objective(
+        np.array(sorted(repaired[0]), dtype=int), np.array(sorted(set(repaired[0].values())))
+    )
+    if cost > (1.0 + problem.options.joint.repair_gap) * before + 1e-9:
+        log.info("mission: the repair costs %.6g against %.6g before: solving again", cost, before)
         return None
     result = dataclasses.replace(result, assignment=repaired[0], checks=repaired[1])
     log.info(
