@@ -391,7 +391,7 @@ def test_repair_replaces_failed_views_from_other_bases_without_solving_again():
 
 
 def test_a_costly_repair_is_only_the_incumbent_while_the_loop_solves_on():
-    """The repair (bases 1 and 2: 56) costs more than 1.05 x the round's bound (base 0: 36): the
+    """The repair (bases 1 and 2: 56) costs more than 1.05 x the round's solve (base 0: 36): the
     loop solves again; the second solve's bound (56) reaches the repair's cost, so the repair is
     returned without checking the second answer."""
     problem, checker = _base_zero_fails()

@@ -236,7 +236,7 @@ class JointOptions:
         solve again).
     repair_gap : float
         A repaired answer is taken only if it costs at most ``1 + repair_gap`` times the round's
-        proven lower bound; a costlier one is kept as the incumbent while the loop solves again
+        solve (the answer it repairs); a costlier one is kept as the incumbent while the loop solves again
         (and returned if no solve does better). Measured on the bundled tank, seed 0: 20 of 43
         views failed in the first round and their repair cost 552 s against the solve's 392 s;
         solving on gave 472 s.

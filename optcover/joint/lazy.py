@@ -113,7 +113,7 @@ class LazyVerification:
         recomputed from what it uses.
     repair_gap : float
         A repaired answer is returned only if it costs at most ``1 + repair_gap`` times the
-        round's proven lower bound; else it is kept as the incumbent and the loop solves again.
+        round's solve (the answer it repairs, unverified); else it is kept as the incumbent and the loop solves again.
         The loop returns the incumbent when a solve's bound reaches its cost (no answer left is
         cheaper), when a verified solve costs more, or at ``max_rounds``.
     alike : callable, optional
@@ -322,7 +322,7 @@ class LazyVerification:
     def _round_repair(self, solution, assignment, checks, unserved, incumbent):
         """A round's repair of its ``unserved`` views: ``(taken, incumbent)``. ``taken`` is the
         repaired answer ``(solution, problem, assignment, checks)`` when it costs at most
-        ``1 + repair_gap`` times the round's bound, else None; ``incumbent`` ``(cost, solution,
+        ``1 + repair_gap`` times the round's solve, else None; ``incumbent`` ``(cost, solution,
         problem, assignment, checks)`` the cheaper of the given one and a costlier repair."""
         budget = self.repair_checks * len(unserved)
         fixed, fixed_checks = dict(assignment), dict(checks)
@@ -330,7 +330,7 @@ class LazyVerification:
         if not self._repair(current, solution.bases, fixed, fixed_checks, budget):
             return None, incumbent
         cost = _cost(current, fixed)
-        if cost <= (1.0 + self.repair_gap) * solution.lower_bound + 1e-9:
+        if cost <= (1.0 + self.repair_gap) * solution.objective + 1e-9:
             log.info(
                 "lazy verification round %d: %d views without a verified base replaced by "
                 "verified views from the chosen bases", self.rounds, len(unserved),
@@ -338,8 +338,8 @@ class LazyVerification:
             return (solution, current, fixed, fixed_checks), incumbent
         log.info(
             "lazy verification round %d: repairing its %d views without a verified base costs "
-            "%.6g against a bound of %.6g: solving again", self.rounds, len(unserved), cost,
-            solution.lower_bound,
+            "%.6g against the solve's %.6g: solving again", self.rounds, len(unserved), cost,
+            solution.objective,
         )  # fmt: skip
         if incumbent is None or cost < incumbent[0]:
             incumbent = (cost, solution, current, fixed, fixed_checks)
