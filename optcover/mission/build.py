@@ -7,8 +7,9 @@ Per stop (a base, in route order), :class:`MissionBuilder`:
 1. collects each view's IK branches (:func:`optcover.mission.branches.ik_branches`; the verified
    configuration first), each free of collision from every pose of the parking tolerance (the
    centre and its 8 corners, :func:`optcover.robot.tolerance.tolerance_corners`);
-2. orders the views and picks a branch each (:func:`optcover.mission.order.order_stop`, edge cost
-   the straight segment's time under the velocity and acceleration limits);
+2. orders the views and picks a branch each over all their branches
+   (:func:`optcover.mission.order.order_stop`, edge cost the straight segment's time under the
+   velocity and acceleration limits);
 3. plans every motion drive pose -> view 1 -> ... -> drive pose: the straight segment when
    every configuration of it (:func:`optcover.mission.sweep.segment_samples`, at most
    ``resolution_m`` of robot motion apart) is free from all 9 base poses
@@ -23,8 +24,10 @@ Per stop (a base, in route order), :class:`MissionBuilder`:
    turning in place at ``turn_rate`` into the leg's first segment, between its segments and to the
    stop's yaw.
 
-A view whose motions cannot be planned (not to and from the drive pose) fails with
-:attr:`~optcover.plan.reasons.PairFailure.NO_MOTION`; the stop is then built again without it.
+Only the motions the order executes are planned (:meth:`MissionBuilder._sequence`). One that
+cannot be planned goes through the drive pose instead; a branch that cannot reach the drive pose
+either is dropped and the stop ordered again, and a view left without branches fails with
+:attr:`~optcover.plan.reasons.PairFailure.NO_MOTION`.
 Failed pairs are returned (``MissionResult.failed``) for the planner to forbid and solve again: a
 mission never holds a missing or unverified motion.
 
