@@ -413,10 +413,13 @@ def test_a_costly_repair_loses_to_a_cheaper_verified_solve():
     problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
     checker = ScriptedChecker(bad={(4, 0)})
     solve, _ = _solver()
-    plan = LazyVerification(problem, checker, solve, max_rounds=10, repair_checks=5).run()
+    lazy = LazyVerification(problem, checker, solve, max_rounds=10, repair_checks=5)
+    plan = lazy.run()
     assert plan.rounds == 2
     assert plan.bases.tolist() == [2] and sorted(plan.assignment) == [0, 1, 2, 3]
     assert problem.objective(plan.views, plan.bases) == 36.0
+    # the repair passed over is kept for the polish: views 2, 3 at base 0, 0 and 1 at base 1
+    assert lazy.alternative.assignment == {0: 1, 1: 1, 2: 0, 3: 0}
 
 
 def _row_instance(seed):

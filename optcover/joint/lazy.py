@@ -113,8 +113,8 @@ class LazyVerification:
         recomputed from what it uses.
     repair_gap : float
         A repaired answer is returned only if it costs at most ``1 + repair_gap`` times the
-        round's solve (the answer it repairs, unverified); else it is kept as the incumbent and the loop solves again.
-        The loop returns the incumbent when a solve's bound reaches its cost (no answer left is
+        round's solve (the answer it repairs, unverified); else it is kept as the incumbent and
+        the loop solves again. The loop returns the incumbent when a solve's bound reaches its cost (no answer left is
         cheaper), when a verified solve costs more, or at ``max_rounds``.
     alike : callable, optional
         ``alike(view, base, result) -> iterable of (view, base)``: pairs a failed check says
@@ -169,6 +169,9 @@ class LazyVerification:
         self.rounds = 0
         self.repair_checks = int(repair_checks)
         self.repair_gap = float(repair_gap)
+        #: the cheapest repaired answer a run passed over for a cheaper verified solve (or None):
+        #: another start for the polish, whose bases it may choose better from
+        self.alternative: VerifiedPlan | None = None
 
     def _result(self, view: int, base: int):
         key = (view, base)
@@ -300,6 +303,8 @@ class LazyVerification:
                 answer = (solution, self._current(), assignment, checks)
                 if incumbent is not None and incumbent[0] < _cost(answer[1], assignment):
                     answer = incumbent[1:]  # the verified solve costs more than a repair
+                elif incumbent is not None:  # a second start for the polish
+                    self.alternative = self._answer(*incumbent[1:], stopped=False)
                 return self._answer(*answer, stopped=False)
             log.info(
                 "lazy verification round %d: %d of %d views have no verified base (failed this "

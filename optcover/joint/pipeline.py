@@ -247,6 +247,19 @@ def _verified_answer(problem, lazy, solver, solve, check, nearest, alike, yaws, 
             result, check, solver.exact, options.joint.polish_rounds, order=nearest, alike=alike,
             max_drops=options.joint.polish_drops,
         )  # fmt: skip
+        if lazy.alternative is not None:  # a repair the loop passed over: polished too
+            other = polish(
+                lazy.alternative, check, solver.exact, options.joint.polish_rounds,
+                order=nearest, alike=alike, max_drops=options.joint.polish_drops,
+            )  # fmt: skip
+            lazy.alternative = None
+            if (
+                other.problem.objective(other.views, other.bases)
+                < polished.problem.objective(polished.views, polished.bases) - 1e-9
+            ):
+                log.info("polish: the repaired answer the lazy verification passed over polishes "
+                         "cheaper")  # fmt: skip
+                polished = other
         # the main solve's bound and record stay; the plan uses the polished assignment
         result = dataclasses.replace(result, assignment=polished.assignment, checks=polished.checks)
         timings["polish"] = timings.get("polish", 0.0) + time.perf_counter() - t0
