@@ -296,6 +296,8 @@ class LazyVerification:
                     solution, assignment, checks, unserved, incumbent
                 )
                 if taken is not None:
+                    if incumbent is not None:  # a second start for the polish
+                        self.alternative = self._answer(*incumbent[1:], stopped=False)
                     return self._answer(*taken, stopped=False)
             if not unserved:
                 # the model as it now stands (less this round's failed pairs): what it cannot
