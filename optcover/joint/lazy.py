@@ -219,6 +219,11 @@ class LazyVerification:
             self.set_aside.update(p for p in fresh if p not in self.results)
             self._forbid(fresh)
 
+    def take_alternative(self) -> VerifiedPlan | None:
+        """The repaired answer the last run passed over (:attr:`alternative`), handed out once."""
+        alternative, self.alternative = self.alternative, None
+        return alternative
+
     def current(self) -> JointProblem:
         """The model less every pair forbidden so far (a fresh problem; the loop's own is kept)."""
         return self._current()
@@ -263,6 +268,7 @@ class LazyVerification:
         it solves once more without the newly failed pairs (the rounds count on)."""
         warm = None
         incumbent = None  # (cost, solution, problem, assignment, checks): a costly repair
+        self.alternative = None
         while True:
             self.rounds += 1
             problem = self._current()

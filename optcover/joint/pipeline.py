@@ -247,12 +247,12 @@ def _verified_answer(problem, lazy, solver, solve, check, nearest, alike, yaws, 
             result, check, solver.exact, options.joint.polish_rounds, order=nearest, alike=alike,
             max_drops=options.joint.polish_drops,
         )  # fmt: skip
-        if lazy.alternative is not None:  # a repair the loop passed over: polished too
+        alternative = lazy.take_alternative()
+        if alternative is not None:  # a repair the loop passed over: polished too
             other = polish(
-                lazy.alternative, check, solver.exact, options.joint.polish_rounds,
+                alternative, check, solver.exact, options.joint.polish_rounds,
                 order=nearest, alike=alike, max_drops=options.joint.polish_drops,
             )  # fmt: skip
-            lazy.alternative = None
             if (
                 other.problem.objective(other.views, other.bases)
                 < polished.problem.objective(polished.views, polished.bases) - 1e-9
