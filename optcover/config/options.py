@@ -232,14 +232,10 @@ class JointOptions:
         distance of a minimum base cover's bases (:mod:`optcover.joint.solver`).
     repair_checks : int
         Pair checks a lazy-verification round may spend, per view that failed, replacing the
-        failed views by views the chosen bases verifiably serve, before solving again (0: always
-        solve again).
+        failed views by views the chosen bases verifiably serve (0: always solve again).
     repair_gap : float
-        A repaired answer is taken only if it costs at most ``1 + repair_gap`` times the round's
-        solve (the answer it repairs); a costlier one is kept as the incumbent while the loop solves again
-        (and returned if no solve does better). Measured on the bundled tank, seed 0: 20 of 43
-        views failed in the first round and their repair cost 552 s against the solve's 392 s;
-        solving on gave 472 s.
+        A repair is taken within ``1 + repair_gap`` times the round's solve; a costlier one is the
+        incumbent while the loop solves on (tank, seed 0: 552 s against 392 s; solving on: 460 s).
     mip_max_nodes : int
         Branch-and-bound nodes each joint MIP (and each set-cover ILP of the joint planner) may
         explore: a work limit, so the same options give the same plan on any machine. A solve

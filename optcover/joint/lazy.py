@@ -112,10 +112,8 @@ class LazyVerification:
         solve again instead). A repaired answer keeps the solve's bases; its objective is
         recomputed from what it uses.
     repair_gap : float
-        A repaired answer is returned only if it costs at most ``1 + repair_gap`` times the
-        round's solve (the answer it repairs, unverified); else it is kept as the incumbent and
-        the loop solves again. The loop returns the incumbent when a solve's bound reaches its cost (no answer left is
-        cheaper), when a verified solve costs more, or at ``max_rounds``.
+        A repair is returned only within ``1 + repair_gap`` times the round's solve; else it is the
+        incumbent, returned when a bound reaches it, a verified solve costs more, or at the end.
     alike : callable, optional
         ``alike(view, base, result) -> iterable of (view, base)``: pairs a failed check says
         are likely to fail too (in the planner: the same capability-map cell, for failures that
@@ -333,10 +331,9 @@ class LazyVerification:
                 return self._answer(solution, self._current(), assignment, checks, stopped=True)
 
     def _round_repair(self, solution, assignment, checks, unserved, incumbent):
-        """A round's repair of its ``unserved`` views: ``(taken, incumbent)``. ``taken`` is the
-        repaired answer ``(solution, problem, assignment, checks)`` when it costs at most
-        ``1 + repair_gap`` times the round's solve, else None; ``incumbent`` ``(cost, solution,
-        problem, assignment, checks)`` the cheaper of the given one and a costlier repair."""
+        """A round's repair: ``(taken, incumbent)``; ``taken`` the repaired ``(solution, problem,
+        assignment, checks)`` within ``repair_gap`` of the solve, else None and ``incumbent``
+        ``(cost, solution, problem, assignment, checks)`` the cheaper of it and the given one."""
         budget = self.repair_checks * len(unserved)
         fixed, fixed_checks = dict(assignment), dict(checks)
         current = self._current()
