@@ -12,11 +12,15 @@ def test_plan_on_bundled_tank_writes_plan_and_pictures(tmp_path, capsys):
     # the planner and its outputs on the bundled tank; the mission stage (minutes here) is tested
     # on small structures (test_mission_*.py, test_scene_robot.py). A smaller pool and base grid
     # and a 10 s limit on each solve keep it under a minute (the default options: 2-3 minutes,
-    # measured in the README's Quickstart); nothing below depends on how far the solves got
+    # measured in the README's Quickstart); nothing below depends on how far the solves got, so
+    # the lazy verification takes any repair rather than solving on (joint.repair_gap)
     out = tmp_path / "out"
+    fast = tmp_path / "fast.toml"
+    fast.write_text("[joint]\nrepair_gap = 1000.0\n")
     code = main([
         "plan", "--out", str(out), "--samples", "150", "--no-progress", "--no-mission",
         "--candidates-per-patch", "32", "--base-step", "0.3", "--time-limit", "10",
+        "--config", str(fast),
     ])  # fmt: skip
     assert code == 0
     for name in ("plan.json", "plan_3d.png", "plan_top.png", "scene.html"):
