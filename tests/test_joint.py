@@ -354,13 +354,16 @@ def test_a_pair_failed_after_the_answer_is_served_again_from_the_same_bases():
     problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
     solve, _ = _solver()
     target = problem.seen(np.array([0, 3]))  # the answer: views 0 and 3 at base 0
-    lazy = LazyVerification(problem, ScriptedChecker(bad=set()), solve, max_rounds=10)
+    lazy = LazyVerification(problem, ScriptedChecker(bad=set()), solve, 10, repair_gap=1.0)
     lazy.fail({(0, 0): Answer(False)})  # view 0's motion failed at base 0
-    fixed = solve_with_bases(lazy.current(), [0], target, ScriptedChecker(bad=set()), solve, 10)
+    less = reach.copy()
+    less[0, 0] = False  # the model less the failed pair
+    reduced = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(less), 4.0, 20.0)
+    fixed = solve_with_bases(reduced, [0], target, ScriptedChecker(bad=set()), solve, 10)
     assert fixed is not None and fixed.assignment == {1: 0, 2: 0, 3: 0}
     assert (fixed.problem.seen(fixed.views) >= target).all()
     # with view 2 failing its check too, base 0 cannot see point 1 any more: None
-    fixed = solve_with_bases(lazy.current(), [0], target, ScriptedChecker(bad={(2, 0)}), solve, 10)
+    fixed = solve_with_bases(reduced, [0], target, ScriptedChecker(bad={(2, 0)}), solve, 10)
     assert fixed is None
     # the cheaper repair: only what view 0 alone saw is covered again, from base 0 first
     checks = {0: Answer(True), 3: Answer(True)}
@@ -368,10 +371,14 @@ def test_a_pair_failed_after_the_answer_is_served_again_from_the_same_bases():
                                                                             2: ANY})  # fmt: skip
     assert checks == {0: Answer(True), 3: Answer(True)}  # its arguments are not changed
     # view 2 failing too: view 4 from base 1 covers point 1 (a base that verifies joins)
-    other = LazyVerification(problem, ScriptedChecker(bad={(2, 0)}), solve, max_rounds=10)
+    other = LazyVerification(problem, ScriptedChecker(bad={(2, 0)}), solve, 10, repair_gap=1.0)
     other.fail({(0, 0): Answer(False)})
     assignment, _ = other.repair({0: 0, 3: 0}, checks, [0])
     assert assignment == {3: 0, 1: 0, 4: 1}
+    # within the default 5 %: neither repair (32 and 52 against 28) is taken
+    strict = LazyVerification(problem, ScriptedChecker(bad=set()), solve, max_rounds=10)
+    strict.fail({(0, 0): Answer(False)})
+    assert strict.repair({0: 0, 3: 0}, checks, [0]) is None
     # no repair budget: None
     none = LazyVerification(problem, ScriptedChecker(bad=set()), solve, 10, repair_checks=0)
     none.fail({(0, 0): Answer(False)})

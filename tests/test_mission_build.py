@@ -124,9 +124,9 @@ def test_a_branch_that_cannot_reach_the_drive_pose_is_dropped_lazily(robot):
 
     stop = StopInput(9, np.zeros(2), 0.0, (4, 6, 8), np.zeros((3, 3)), np.zeros((3, 3)),
                      np.zeros((3, robot.nv)))  # fmt: skip
-    failed = {}
     branches = {0: np.array([near, far]), 1: np.array([other]), 2: np.array([lost])}
-    order, sequence, configs, paths, left = builder._sequence(stop, branches, motion, failed)
+    order, sequence, configs, paths, left, failed = builder._sequence(stop, branches, motion)
+    assert [len(b) for b in branches.values()] == [2, 1, 1]  # its argument is not changed
     assert sorted(sequence) == [0, 1]  # view 8 (index 2) has no branch left
     assert failed == {(8, 9): blocked}
     by_view = dict(zip(sequence, configs, strict=True))

@@ -514,7 +514,9 @@ def test_a_collision_mesh_is_its_convex_hull(tmp_path):
     body = trimesh.Trimesh(shape.vertices, shape.faces)
     assert body.is_convex and body.is_volume
     assert body.volume == pytest.approx(ell.convex_hull.volume, rel=1e-6)  # STL: float32
-    assert body.volume > 1.4 * 0.005  # the L's two boxes, overlapping, hold 0.005 m^3 at most
+    # the L (two 0.003 m^3 boxes overlapping by 0.001) holds 0.005 m^3; its hull, 0.1 m thick
+    # over 0.3 x 0.3 m less a 0.2 x 0.2 m half-square corner, 0.007 m^3
+    assert body.volume == pytest.approx(0.007, rel=1e-6)
     assert body.contains(ell.vertices * 0.999).all()
 
 

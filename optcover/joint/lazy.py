@@ -222,10 +222,6 @@ class LazyVerification:
         alternative, self.alternative = self.alternative, None
         return alternative
 
-    def current(self) -> JointProblem:
-        """The model less every pair forbidden so far (a fresh problem; the loop's own is kept)."""
-        return self._current()
-
     def _current(self) -> JointProblem:
         """The model less every pair forbidden so far."""
         if self._pending:
@@ -307,7 +303,7 @@ class LazyVerification:
                 # the model as it now stands (less this round's failed pairs): what it cannot
                 # cover any more is what the robot failed on
                 answer = (solution, self._current(), assignment, checks)
-                if incumbent is not None and incumbent[0] < _cost(answer[1], assignment):
+                if incumbent is not None and incumbent[0] < answer[1].cost(assignment):
                     answer = incumbent[1:]  # the verified solve costs more than a repair
                 elif incumbent is not None:  # a second start for the polish
                     self.alternative = self._answer(*incumbent[1:], stopped=False)
@@ -339,7 +335,7 @@ class LazyVerification:
         current = self._current()
         if not self._repair(current, solution.bases, fixed, fixed_checks, budget):
             return None, incumbent
-        cost = _cost(current, fixed)
+        cost = current.cost(fixed)
         if cost <= (1.0 + self.repair_gap) * solution.objective + 1e-9:
             log.info(
                 "lazy verification round %d: %d views without a verified base replaced by "
@@ -358,8 +354,9 @@ class LazyVerification:
     def repair(self, assignment: dict, checks: dict, dropped) -> tuple[dict, dict] | None:
         """An answer without the ``dropped`` views (pairs that failed after it, already
         :meth:`fail`-ed), what they alone saw covered again by other verified views, from the
-        answer's bases first, within ``repair_checks`` new checks per dropped view (as a round
-        repairs): ``(assignment, checks)``, new dicts; None if that does not cover it.
+        answer's bases first, within ``repair_checks`` new checks per dropped view, and costing
+        at most ``1 + repair_gap`` times the answer (as a round repairs): ``(assignment,
+        checks)``, new dicts; None if no such repair covers it.
 
         Parameters
         ----------
@@ -373,7 +370,10 @@ class LazyVerification:
         kept_checks = {v: checks[v] for v in kept}
         bases = np.array(sorted(set(assignment.values())), dtype=int)
         budget = self.repair_checks * max(len(dropped), 1)
-        if budget <= 0 or not self._repair(self._current(), bases, kept, kept_checks, budget):
+        current = self._current()
+        if budget <= 0 or not self._repair(current, bases, kept, kept_checks, budget):
+            return None
+        if current.cost(kept) > (1.0 + self.repair_gap) * current.cost(assignment) + 1e-9:
             return None
         return kept, kept_checks
 
@@ -475,12 +475,6 @@ class LazyVerification:
             stopped=stopped,
             failure_pairs=dict(sorted(pairs.items(), key=lambda kv: (-kv[1], kv[0]))),
         )
-
-
-def _cost(problem: JointProblem, assignment: dict) -> float:
-    """The objective of an assignment ``view -> base`` in ``problem``."""
-    views = np.array(sorted(assignment), dtype=int)
-    return problem.objective(views, np.array(sorted(set(assignment.values())), dtype=int))
 
 
 def _kind(result):

@@ -299,22 +299,15 @@ def _repaired(problem, lazy, result, failed, yaws, verifier, timings):
     if not len(result.bases):
         return None
     t0 = time.perf_counter()
-    before = result.problem.objective(result.views, result.bases)
+    before = result.problem.cost(result.assignment)
     repaired = lazy.repair(result.assignment, result.checks, {v for v, _ in failed})
     timings["solve_verify"] = timings.get("solve_verify", 0.0) + time.perf_counter() - t0
     if repaired is None:
         return None
-    cost = result.problem.objective(
-        np.array(sorted(repaired[0]), dtype=int), np.array(sorted(set(repaired[0].values())))
-    )
-    if cost > (1.0 + problem.options.joint.repair_gap) * before + 1e-9:
-        log.info("mission: the repair costs %.6g against %.6g before: solving again", cost, before)
-        return None
     result = dataclasses.replace(result, assignment=repaired[0], checks=repaired[1])
     log.info(
         "mission: repaired: %d views from %d bases serve every point (objective %.6g -> %.6g)",
-        len(result.views), len(result.bases), before,
-        result.problem.objective(result.views, result.bases),
+        len(result.views), len(result.bases), before, result.problem.cost(result.assignment),
     )  # fmt: skip
     return (result, *_refined_and_routed(problem, result, yaws, verifier, timings))
 

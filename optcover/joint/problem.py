@@ -124,6 +124,10 @@ class JointProblem:
     def objective(self, views, bases) -> float:
         return float(self.view_cost * len(views) + self.base_cost * len(bases))
 
+    def cost(self, assignment: dict) -> float:
+        """The objective of an assignment ``view -> base``."""
+        return self.objective(assignment, set(assignment.values()))
+
     def seen(self, views) -> np.ndarray:
         """``(n_points,)`` bool: the points some of ``views`` see."""
         seen = np.zeros(self.n_points, dtype=bool)

@@ -28,8 +28,8 @@ Only the motions the order executes are planned (:meth:`MissionBuilder._sequence
 cannot be planned goes through the drive pose instead; a branch that cannot reach the drive pose
 either is dropped and the stop ordered again, and a view left without branches fails with
 :attr:`~optcover.plan.reasons.PairFailure.NO_MOTION`.
-Failed pairs are returned (``MissionResult.failed``) for the planner to forbid and solve again: a
-mission never holds a missing or unverified motion.
+Failed pairs are returned (``MissionResult.failed``) for the planner to forbid, then repair or
+solve again: a mission never holds a missing or unverified motion.
 
 Work limits only (IK seeds, planner iterations): the same inputs and options give the same mission.
 """
@@ -46,7 +46,7 @@ import numpy as np
 
 from ..config.constraints import validate
 from ..config.stages import MissionOptions
-from ..errors import ConfigError
+from ..errors import ConfigError, InternalError
 from ..plan.reasons import PairFailure, Reason
 from ..robot.tolerance import tolerance_corners
 from .record import DRIVE, Mission, Motion, Stop, Trajectory
@@ -328,7 +328,8 @@ class MissionBuilder:
                 self._segments[key] = bool(checker.all_free(planner.samples(qa, qb)))
             return self._segments[key]
 
-        order, sequence, configs, paths, branches = self._sequence(stop, branches, motion, failed)
+        order, sequence, configs, paths, branches, lost = self._sequence(stop, branches, motion)
+        failed.update(lost)
         motions = [Motion(a, b, path, method, self._time(path)) for a, b, path, method in paths]
         k = len(sequence)
         result = Stop(
@@ -358,21 +359,22 @@ class MissionBuilder:
         }
         return result, failed, stats
 
-    def _sequence(self, stop: StopInput, branches: dict, motion, failed: dict):
+    def _sequence(self, stop: StopInput, branches: dict, motion):
         """The executed order of a stop: ``(StopOrder, views' indices in order, their
-        configurations, [(from, to, path, method), ...], the branches left {index: list})``,
-        drive pose to drive pose.
+        configurations, [(from, to, path, method), ...], the branches left {index: list}, the
+        failed pairs {(view, base): Reason})``, drive pose to drive pose.
 
         The views are ordered over all their branches (:func:`~.order.order_stop`), then the
         order's motions are planned. A motion that cannot be planned goes through the drive pose
         instead; a branch that cannot reach the drive pose then is dropped and the stop ordered
-        again, and a view left without branches fails (``failed`` gains its pair, with the
-        failed motion's reason). Only the motions a mission executes are planned: a branch is
+        again, and a view left without branches fails (its pair, with the failed motion's
+        reason). Only the motions a mission executes are planned: a branch is
         tested against the drive pose only where a motion needs it (lazily)."""
         from .order import order_stop
 
         drive = self.drive_values
         branches = {i: list(b) for i, b in branches.items()}
+        failed: dict = {}
         while True:
             live = sorted(i for i in branches if branches[i])
             order = order_stop(
@@ -395,11 +397,16 @@ class MissionBuilder:
                     paths.append((ends[a], ends[a + 1], np.vstack([out.path, back.path[1:]]),
                                   "planned"))  # fmt: skip
                     continue
+                before = len(dropped)
                 for end, res_end in ((a, out), (a + 1, back)):
                     if not res_end.ok and owner[end] is not None:
                         dropped.setdefault(owner[end], res_end.failure)
+                if len(dropped) == before and not any(owner[e] in dropped for e in (a, a + 1)):
+                    raise InternalError(
+                        f"stop {stop.base}: motion {a} failed with no branch to drop"
+                    )
             if not dropped:
-                return order, sequence, configs, paths, branches
+                return order, sequence, configs, paths, branches, failed
             for (i, b), reason in sorted(dropped.items(), key=lambda d: (d[0][0], -d[0][1])):
                 del branches[i][b]  # highest branch first: the lower indices stay valid
                 if not branches[i]:

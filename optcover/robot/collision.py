@@ -213,9 +213,10 @@ def _check(
 
     if self_collision and len(model._pair_index):
         exact = model.fcl_solids()  # a link inside another's hull collides
-        for i in indices:
-            T = transforms[i]
-            exact[i].setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
+        if exact is not objs:  # else placed above (primitives only, no margin)
+            for i in indices:
+                T = transforms[i]
+                exact[i].setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
         chosen = np.zeros(len(model.shapes), dtype=bool)
         chosen[indices] = True
         a, b = model._pair_index[:, 0], model._pair_index[:, 1]

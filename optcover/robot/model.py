@@ -420,6 +420,8 @@ class RobotModel:
         (:meth:`fcl_objects`) and test containment in closed bodies apart."""
         import fcl
 
+        if not any(s.kind == "mesh" for s in self.shapes):
+            return self.fcl_objects(0.0)  # primitives are solids already
         if "solids" not in self._objects:
             self._objects["solids"] = [
                 fcl.CollisionObject(_fcl_geometry(s, 0.0, solid=True), fcl.Transform())
