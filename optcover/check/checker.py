@@ -39,8 +39,9 @@ What plan.json states about the world, and where it is checked:
   pipeline's ``bases[i].margin`` (a capability-map probe) and ``refine`` figures; ``objective``'s
   ``lower_bound`` beyond ``0 <= bound <= value`` (it holds for the candidate pool, which the plan
   does not hold); ``uncoverable_reason``; ``mesh.watertight``, ``mesh.below_floor``,
-  ``mesh.point_spacing_m``; ``verification`` and ``stats`` counts; ``timings_s``; ``route.complete``
-  and the legs' clearance from the structure (the roadmap's, not re-measured); the machine paths
+  ``mesh.point_spacing_m``; ``verification`` counts and its ``collision_body`` (the planner's
+  collision model; ``collision`` re-checks against every face); ``stats`` counts;
+  ``timings_s``; ``route.complete`` and the legs' clearance from the structure (the roadmap's, not re-measured); the machine paths
   ``mesh.path``, ``robot.urdf``, ``robot.spec``, ``robot.package_dirs``.
 """
 

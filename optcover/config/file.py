@@ -105,6 +105,7 @@ HELP = {
     # [verification]
     "verification.collision_margin": "inflate the robot's collision shapes by this much (m)",
     "verification.screening_restarts": "IK restarts of a quick first look at a new candidate",
+    "verification.collision_faces": "above this many faces, collide with a coarser copy (the robot inflated by its deviation); empty: never",
     # [placement]: the sequential path's bases
     "placement.objective": "max_margin (largest reach margin) or standoff (behind the viewpoints)",
     "placement.standoff": "preferred distance behind the viewpoints' centroid (m); empty: half the reach",

@@ -77,11 +77,18 @@ class VerifyOptions:
         Fail a pair whose configuration puts a robot link between the camera and one of the
         view's points (:mod:`optcover.robot.occlusion`; the joint pipeline, and the mission's
         choice of IK branch).
+    collision_faces : int or None
+        A structure of more faces is tested for collision against a coarser copy of at most
+        this many (vertex clustering, :func:`optcover.structure.reduce.covering_copy`), with the
+        robot inflated by the copy's measured deviation from the mesh: conservative, and about
+        490 bytes of collision BVH a face instead of every face's (511 MB at a million faces).
+        None: always the mesh itself.
     """
 
     collision_margin: float = option(0.0, Number(low=0, high=1.0))
     screening_restarts: int = option(2, Integer(0, 10_000))
     sight_lines: bool = option(True, Boolean())
+    collision_faces: int | None = option(300_000, Integer(1000, optional=True))
 
 
 @dataclass(frozen=True)

@@ -506,6 +506,7 @@ def _assemble(
         verification = {
             "ik": True,
             "collision": True,
+            "collision_body": verifier.collision_body(),
             "verified": len(viewpoints),
             "rounds": result.rounds,
             "pairs_checked": result.n_checks,

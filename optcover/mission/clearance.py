@@ -21,7 +21,8 @@ so):
    The closed-body containment of a point of every shape is tested for every sample at once
    (:class:`~optcover.structure.inside.InsideQuery`): a shape clear of every surface lies
    wholly inside or wholly outside each closed body.
-2. **Exact distances of the shapes level 1 left near** (python-fcl, at the centre pose): a
+2. **Exact distances of the shapes level 1 left near** (python-fcl, at the centre pose, less
+   the structure's :attr:`~optcover.robot.collision.Structure.deviation`): a
    shape farther than ``sqrt(3) margin`` plus its displacement bound is free from every pose;
    a nearer one is checked exactly from each of the 9 poses (only that shape). A sample proved
    free this way is a **certificate** for the other samples of the call: joint motion moves
@@ -310,11 +311,14 @@ class ToleranceChecker:
         for n, k in enumerate(shapes):
             T = self._base @ frames[k] @ shapes_[k].origin
             objs[k].setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
-            d = float(
-                fcl.distance(
-                    objs[k], self.structure.object, fcl.DistanceRequest(), fcl.DistanceResult()
+            d = (
+                float(
+                    fcl.distance(
+                        objs[k], self.structure.object, fcl.DistanceRequest(), fcl.DistanceResult()
+                    )
                 )
-            )
+                - self.structure.deviation
+            )  # a lower bound when the BVH is a coarser copy
             out[n] = d
             if not d > SQRT3 * self.margin + grow[k]:
                 close.append(k)
@@ -330,7 +334,7 @@ class ToleranceChecker:
         (python-fcl), and their anchor points against its closed bodies."""
         import fcl
 
-        objs = self.model.fcl_objects(self.margin)
+        objs = self.model.fcl_objects(self.margin + self.structure.deviation)
         shapes_ = self.model.shapes
         request = fcl.CollisionRequest()
         points = []

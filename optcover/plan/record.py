@@ -121,7 +121,10 @@ says radians):
   uncoverable point, as ``{"values": [distinct strings], "codes": packed int32 array}``: point
   ``uncoverable[i]``'s reason is ``values[codes[i]]``), ``area_fraction`` (covered area / total area).
 - ``verification``: ``ik`` and ``collision`` (whether viewpoints were verified by the robot model),
-  ``verified``, ``rounds``, ``ik_checks``; the sequential pipeline's ``dropped_candidates``,
+  ``collision_body`` (``faces`` in the structure's collision BVH, ``mesh_faces``, and
+  ``deviation_m``: above ``verification.collision_faces`` faces the BVH is a coarser copy of
+  the mesh within this distance of every point of it, and every collision test inflated the
+  robot by it; 0: the mesh itself), ``verified``, ``rounds``, ``ik_checks``; the sequential pipeline's ``dropped_candidates``,
   ``dropped_reasons``; the joint pipeline's ``pairs_checked``, ``pairs_forbidden`` (failed pairs
   the model may no longer use), ``pairs_set_aside`` (pairs never checked but no longer used either:
   in the capability-map cell of a pair that failed on IK or on the robot's own links or the floor,

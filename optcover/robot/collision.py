@@ -17,6 +17,7 @@ import numpy as np
 
 from ..errors import MeshError, RobotError
 from ..structure.inside import InsideQuery
+from ..structure.reduce import covering_copy
 from ..structure.surface import closed_bodies
 from .checks import as_configuration, as_scalar, check_model
 from .frames import base_transform
@@ -26,6 +27,10 @@ if TYPE_CHECKING:  # annotations only: the model checks its home pose with this 
     from .model import RobotModel
 
 logger = logging.getLogger(__name__)
+
+#: A mesh shape grows by a cube of half-side ``margin`` (:meth:`RobotModel.fcl_objects`): its
+#: corners reach ``sqrt(3) margin`` out.
+SQRT3 = math.sqrt(3.0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,6 +51,13 @@ class Structure:
         Axis-aligned bounding box of the mesh (min, max corners).
     inside : InsideQuery
         Whether points lie inside one of :attr:`closed_bodies` (the answers remembered).
+    bvh_faces : int
+        Faces in the BVH (the mesh's, or its copy's).
+    deviation : float, metres
+        The BVH holds a coarser copy of the mesh (:func:`optcover.structure.reduce.covering_copy`)
+        within this distance of every point of it; 0: the mesh itself. Every test against the
+        BVH inflates the robot by it (a shape farther than ``deviation`` from the copy misses
+        the mesh), every distance from it is lowered by it: the answers err towards collision.
     """
 
     mesh: Any
@@ -54,19 +66,25 @@ class Structure:
     closed_bodies: tuple = field(default_factory=tuple)
     bounds: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
     inside: InsideQuery = field(default_factory=lambda: InsideQuery(()))
+    bvh_faces: int = 0
+    deviation: float = 0.0
 
     def __post_init__(self):
         if tuple(self.inside.bodies) != tuple(self.closed_bodies):  # one query per body set
             object.__setattr__(self, "inside", InsideQuery(self.closed_bodies))
 
 
-def structure_bvh(mesh) -> Structure:
+def structure_bvh(mesh, max_faces: int | None = None) -> Structure:
     """Build the fcl BVH of a structure mesh once, for :func:`in_collision`.
 
     Parameters
     ----------
     mesh : trimesh.Trimesh
         The structure, in world coordinates (metres).
+    max_faces : int or None
+        Above this many faces, the BVH holds a coarser copy of the mesh within a measured
+        distance of it (:attr:`Structure.deviation`; python-fcl takes about 490 bytes a face);
+        None: always the mesh itself. The closed bodies are always the mesh's own.
 
     Raises
     ------
@@ -83,9 +101,10 @@ def structure_bvh(mesh) -> Structure:
     vertices = np.asarray(mesh.vertices, dtype=float)
     if not np.all(np.isfinite(vertices)):
         raise MeshError("structure mesh has non-finite vertices")
+    copy = covering_copy(vertices, mesh.faces, max_faces)
     bvh = fcl.BVHModel()
-    bvh.beginModel(len(vertices), len(mesh.faces))
-    bvh.addSubModel(vertices, np.asarray(mesh.faces, dtype=np.int64))
+    bvh.beginModel(len(copy.vertices), len(copy.faces))
+    bvh.addSubModel(copy.vertices, copy.faces)
     bvh.endModel()
     obj = fcl.CollisionObject(bvh, fcl.Transform())
     bodies = closed_bodies(mesh)  # the one definition of a closed body (structure/surface.py)
@@ -97,6 +116,8 @@ def structure_bvh(mesh) -> Structure:
         closed_bodies=bodies,
         bounds=np.array(mesh.bounds, dtype=float),
         inside=InsideQuery(bodies),
+        bvh_faces=int(len(copy.faces)),
+        deviation=copy.deviation,
     )
 
 
@@ -114,8 +135,9 @@ class CollisionReport:
         ``"inside structure"`` (the link lies in a closed body), ``"floor"`` or another link's
         name (self-collision; such a pair is listed in both orders).
     min_distance : float or None, metres
-        Smallest distance between the robot and the structure, if asked for and nothing
-        collides; None otherwise.
+        Smallest distance between the robot, its shapes inflated by the margin, and the
+        structure (a lower bound of it when the structure's BVH is a coarser copy,
+        :attr:`Structure.deviation`), if asked for and nothing collides; None otherwise.
     """
 
     collides: bool
@@ -169,7 +191,9 @@ def _check(
     import fcl
 
     contacts: list[tuple[str, str]] = []
-    objs = model.fcl_objects(margin)
+    # against the structure's BVH, the shapes grow by its copy's deviation too
+    deviation = structure.deviation if structure is not None else 0.0
+    objs = model.fcl_objects(margin + deviation)
     for i in indices:
         T = transforms[i]
         objs[i].setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
@@ -183,7 +207,7 @@ def _check(
 
     if structure is not None:
         centres = np.array([transforms[i][:3, 3] for i in indices]).reshape(-1, 3)
-        reach = model._radii[indices] + margin
+        reach = model._radii[indices] + SQRT3 * (margin + deviation)  # a mesh grows by a cube
         lo, hi = structure.bounds
         # bounding spheres that miss the structure's box cannot touch it
         near = np.all((centres + reach[:, None] >= lo) & (centres - reach[:, None] <= hi), axis=1)

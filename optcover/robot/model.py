@@ -396,14 +396,15 @@ class RobotModel:
         """python-fcl collision objects of :attr:`shapes`, inflated by ``margin`` metres (cached).
 
         Boxes grow by ``2 margin`` along each edge, cylinders and spheres by ``margin`` in radius
-        (cylinders also ``2 margin`` in length); meshes (fcl BVH models) are not inflated.
+        (cylinders also ``2 margin`` in length); a mesh (its convex hull) becomes the hull of its
+        vertices moved by ``+-margin`` along each axis (its sum with a cube of half-side
+        ``margin``, which holds the ball: every point within ``margin`` of the mesh, and none
+        farther than ``sqrt(3) margin``).
         """
         import fcl
 
         margin = float(margin)
         if margin not in self._objects:
-            if margin > 0 and any(s.kind == "mesh" for s in self.shapes):
-                logger.warning("collision meshes of the robot are not inflated by the margin")
             objs = [
                 fcl.CollisionObject(_fcl_geometry(s, margin), fcl.Transform()) for s in self.shapes
             ]
@@ -450,11 +451,25 @@ def _fcl_geometry(s: LinkShape, margin: float, solid: bool = False):
     if solid:
         faces = np.hstack([np.full((len(s.faces), 1), 3), s.faces]).ravel()
         return fcl.Convex(np.asarray(s.vertices, dtype=float), len(s.faces), faces)
+    vertices, faces = np.asarray(s.vertices, dtype=float), np.asarray(s.faces, dtype=np.int64)
+    if margin > 0:
+        vertices, faces = _cube_sum(vertices, margin)
     geom = fcl.BVHModel()
-    geom.beginModel(len(s.vertices), len(s.faces))
-    geom.addSubModel(s.vertices, s.faces)
+    geom.beginModel(len(vertices), len(faces))
+    geom.addSubModel(vertices, faces)
     geom.endModel()
     return geom
+
+
+def _cube_sum(vertices: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """The convex hull of ``vertices (n, 3)`` moved to each corner of a cube of half-side
+    ``margin`` (m): ``(vertices, faces)`` of the hull, which holds every point within ``margin``
+    of the vertices' hull."""
+    import trimesh
+
+    corners = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T * margin
+    hull = trimesh.convex.convex_hull((vertices[:, None, :] + corners[None]).reshape(-1, 3))
+    return np.asarray(hull.vertices, dtype=float), np.asarray(hull.faces, dtype=np.int64)
 
 
 def _joint_layout(model):

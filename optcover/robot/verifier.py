@@ -80,8 +80,19 @@ class Verifier:
         """The structure's fcl BVH (:func:`optcover.robot.structure_bvh`), built on first use: a
         run whose checks all run on workers never builds it here."""
         if self._structure is None:
-            self._structure = self.robot.structure_bvh(self._mesh)
+            self._structure = self.robot.structure_bvh(self._mesh, self.options.collision_faces)
         return self._structure
+
+    def collision_body(self) -> dict:
+        """What the structure's collision checks test against, for the plan's record:
+        ``{"faces": in the BVH, "mesh_faces": of the mesh, "deviation_m": by which every test
+        inflates the robot}`` (:attr:`~optcover.robot.collision.Structure.deviation`)."""
+        s = self.structure
+        return {
+            "faces": int(s.bvh_faces),
+            "mesh_faces": int(len(self._mesh.faces)),
+            "deviation_m": float(s.deviation),
+        }
 
     @property
     def spec(self):

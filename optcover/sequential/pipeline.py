@@ -355,6 +355,7 @@ def _assemble(
         verification = {
             "ik": True,
             "collision": True,
+            "collision_body": verifier.collision_body(),
             "verified": len(checks),
             "rounds": rounds,
             "dropped_candidates": len(dropped),

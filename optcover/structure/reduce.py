@@ -1,0 +1,152 @@
+"""A coarser copy of a large mesh that stays within a known distance of it, for collision BVHs.
+
+A collision test against a mesh of millions of faces needs a BVH of as many (python-fcl: about
+490 bytes a face, 511 MB at a million). The robot does not need that detail to stay clear: a copy
+``M'`` such that every point of the structure ``M`` lies within ``deviation`` of ``M'`` is enough,
+when the robot is tested against ``M'`` inflated by ``deviation`` (if a shape is farther than
+``deviation`` from ``M'``, it misses ``M``). The copy is conservative, never exact: it may call a
+configuration colliding that a test against ``M`` would pass, never the reverse.
+
+The copy is made by **vertex clustering** (Rossignac and Borrel): vertices are merged per cubic
+cell into their mean, and each face is mapped to the face of its vertices' cells. A point
+``p = sum l_i v_i`` of a face then maps to ``p' = sum l_i r(v_i)`` on its image, at most
+``max |v - r(v)|`` away (the ``deviation``, measured, not the cell's diagonal). An image that is
+a proper triangle is a face of the copy; one that collapsed to an edge or a point lies on the
+copy when that edge or point is an edge or a vertex of a proper face, and otherwise the original
+face is kept as it is. So the bound holds for every point, whatever the mesh.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+__all__ = ["CoveringCopy", "cluster_vertices", "covering_copy"]
+
+#: Growth of the cell between attempts of :func:`covering_copy`.
+CELL_GROWTH = 1.25
+
+
+@dataclass(frozen=True)
+class CoveringCopy:
+    """A mesh whose surface lies within ``deviation`` of every point of another's.
+
+    Attributes
+    ----------
+    vertices : (k, 3) float, metres
+    faces : (f, 3) int64
+    deviation : float, metres
+        Every point of the original surface lies within this distance of this copy's surface
+        (0: the copy is the original).
+    cell : float, metres
+        The clustering cell (0: none).
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    deviation: float
+    cell: float
+
+
+def cluster_vertices(vertices, faces, cell: float) -> CoveringCopy:
+    """The vertex-clustered copy of a mesh at ``cell`` (see the module docstring).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float, metres
+    faces : (m, 3) int
+    cell : float, metres
+        Side of the cubic cells whose vertices merge (> 0).
+
+    Returns
+    -------
+    CoveringCopy
+        Proper faces first (each distinct one once), then the original faces whose collapsed
+        image does not lie on them; ``deviation`` the largest distance a vertex moved.
+    """
+    vertices = np.asarray(vertices, dtype=float).reshape(-1, 3)
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if not cell > 0:
+        raise ValueError(f"cell must be positive, got {cell!r}")
+    key = np.floor((vertices - vertices.min(axis=0)) / cell).astype(np.int64)
+    _, cluster, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    cluster = cluster.ravel()
+    k = len(counts)
+    reps = np.stack([np.bincount(cluster, vertices[:, d], k) for d in range(3)], axis=1)
+    reps /= counts[:, None]
+    moved = np.linalg.norm(vertices - reps[cluster], axis=1)
+    image = cluster[faces]  # (m, 3)
+    a, b, c = image[:, 0], image[:, 1], image[:, 2]
+    proper = (a != b) & (b != c) & (a != c)
+    kept = image[proper]
+    _, first = np.unique(np.sort(kept, axis=1), axis=0, return_index=True)
+    kept = kept[np.sort(first)]
+    # a collapsed image lies on the copy if it is a vertex (point) or an edge (segment) of it
+    on_vertex = np.zeros(k, dtype=bool)
+    on_vertex[kept.ravel()] = True
+    edges = np.sort(np.concatenate([kept[:, [0, 1]], kept[:, [1, 2]], kept[:, [2, 0]]]), axis=1)
+    edge_keys = np.unique(edges[:, 0] * k + edges[:, 1])
+    point = ~proper & (a == b) & (b == c)
+    segment = ~proper & ~point
+    lost = np.zeros(len(faces), dtype=bool)
+    lost[point] = ~on_vertex[a[point]]
+    ends = np.sort(image[segment], axis=1)  # (s, 3): the two distinct clusters are min and max
+    lost[segment] = ~np.isin(ends[:, 0] * k + ends[:, 2], edge_keys)
+    extra = faces[lost]
+    used, inverse = np.unique(extra.ravel(), return_inverse=True)
+    out_vertices = np.vstack([reps, vertices[used]])
+    out_faces = np.vstack([kept, k + inverse.reshape(-1, 3)]) if len(extra) else kept
+    # a kept original face moved nothing; the bound over every vertex still holds
+    deviation = float(moved[np.unique(faces[~lost].ravel())].max()) if (~lost).any() else 0.0
+    return CoveringCopy(out_vertices, out_faces.astype(np.int64), deviation, float(cell))
+
+
+def covering_copy(vertices, faces, max_faces: int | None) -> CoveringCopy:
+    """The mesh itself when it has at most ``max_faces`` faces (or ``max_faces`` is None), else
+    its vertex-clustered copy (:func:`cluster_vertices`) at the smallest cell tried, growing by
+    :data:`CELL_GROWTH` from the side at which ``max_faces`` squares tile the surface, that
+    leaves at most ``max_faces`` faces.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float, metres
+    faces : (m, 3) int
+    max_faces : int or None
+
+    Returns
+    -------
+    CoveringCopy
+    """
+    vertices = np.asarray(vertices, dtype=float).reshape(-1, 3)
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if max_faces is None or len(faces) <= max_faces:
+        return CoveringCopy(vertices, faces, 0.0, 0.0)
+    tri = vertices[faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    del tri
+    cell = math.sqrt(max(float(area.sum()), 1e-12) / max_faces)
+    extent = float(np.linalg.norm(np.ptp(vertices, axis=0)))
+    best = None
+    while cell <= 2 * extent:
+        copy = cluster_vertices(vertices, faces, cell)
+        if best is None or len(copy.faces) < len(best.faces):
+            best = copy
+        if len(copy.faces) <= max_faces:
+            break
+        cell *= CELL_GROWTH
+    else:  # the faces that keep their own shape do not fit: the fewest found
+        log.warning(
+            "collision copy of the structure: no cell leaves at most %d faces; %d kept",
+            max_faces, len(best.faces),
+        )  # fmt: skip
+    log.info(
+        "collision copy of the structure: %d of %d faces (cells of %.4f m), every point of the "
+        "surface within %.4f m of it",
+        len(best.faces), len(faces), best.cell, best.deviation,
+    )  # fmt: skip
+    return best
