@@ -699,3 +699,24 @@ def test_points_lost_to_set_aside_pairs_say_so():
         Uncoverable.ROBOT,
         Uncoverable.LAZY_STOPPED,
     ]
+
+
+@pytest.mark.parametrize("block", [1, 3, 1000])
+def test_with_rows_empties_the_other_columns_in_any_block_size(block):
+    from optcover.joint.problem import JointProblem, row_products
+    from optcover.joint.rows import with_rows
+
+    rng = np.random.default_rng(block)
+    matrix = sparse.random(10, 8, density=0.4, format="csr", random_state=block).astype(bool)
+    reach = sparse.csr_matrix(np.ones((10, 2), dtype=bool))
+    problem = JointProblem(matrix, reach, 4.0, 20.0)
+    rows = [1, 4, 6]
+    sub = with_rows(problem, rows, block=block)
+    dense = matrix.toarray()
+    expected = np.zeros_like(dense)
+    expected[:, rows] = dense[:, rows]
+    assert sub.matrix.dtype == bool and np.array_equal(sub.matrix.toarray(), expected)
+    assert np.array_equal(problem.matrix.toarray(), dense)  # the problem's own is unchanged
+    x = rng.random(8)
+    assert np.allclose(row_products(matrix, x, block=block), dense.astype(float) @ x)
+    assert np.array_equal(problem.seen([0, 9]), dense[[0, 9]].any(axis=0))

@@ -3,6 +3,7 @@ import pytest
 import trimesh
 
 from optcover.errors import MeshError, OptcoverError
+from optcover.structure.patches import patch_count, surface_patches
 from optcover.structure.surface import inspection_points, load_surface
 
 
@@ -238,8 +239,28 @@ def test_many_faces_switch_to_patch_points_automatically():
     small = load_surface(mesh=mesh, max_points=n_faces)  # not more than allowed: per face
     large = load_surface(mesh=mesh, max_points=200)
     assert small.point_spacing is None and small.n_points == n_faces
-    assert large.point_spacing == pytest.approx(np.sqrt(6.0 / 200))
-    assert 200 <= large.n_points < 2 * 200 < n_faces
+    assert abs(large.n_points / 200 - 1) <= 0.1 and large.n_points < n_faces  # 210: whole cells
+
+
+@pytest.mark.parametrize("max_points", [500, 1000, 3000])
+def test_the_automatic_spacing_keeps_the_points_near_max_points(max_points):
+    # a sphere's patches span several normal bins: the side at which its area makes max_points
+    # squares makes far more patches (1.5 to 2.3 times); the searched side lands near it
+    sphere = trimesh.creation.icosphere(subdivisions=5, radius=0.5)  # 20480 faces
+    sphere.apply_translation([0.0, 0.0, 1.0])
+    surface = load_surface(mesh=sphere, max_points=max_points)
+    assert abs(surface.n_points / max_points - 1) <= 0.05
+    first = load_surface(mesh=sphere, point_spacing=np.sqrt(sphere.area / max_points))
+    assert first.n_points > 1.1 * max_points  # what the first guess alone made
+
+
+@pytest.mark.parametrize("size", [0.01, 0.1, 0.7])
+def test_patch_count_counts_the_patches(size):
+    rng = np.random.default_rng(0)
+    points = rng.uniform(-1, 1, size=(3000, 3))
+    normals = rng.normal(size=(3000, 3))
+    normals /= np.linalg.norm(normals, axis=1)[:, None]
+    assert patch_count(points, normals, size) == len(surface_patches(points, normals, size)[1])
 
 
 @pytest.mark.parametrize(

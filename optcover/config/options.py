@@ -365,8 +365,8 @@ class PlannerOptions:
         the patch's area (None: one per face; see :mod:`optcover.surface`).
     max_points : int or None
         Without ``point_spacing``, a mesh with more faces than this gets one inspection point per
-        patch, the patch side chosen for about this many squares (``plan.mesh.point_spacing_m``
-        says which); None: one per face, however many.
+        patch, the patch side searched for about this many patches, within 5 %
+        (``plan.mesh.point_spacing_m`` says which); None: one per face, however many.
     clearance : float, metres
         A candidate closer than this to the surface is dropped.
     roadmap_samples : int

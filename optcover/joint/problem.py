@@ -117,9 +117,7 @@ class JointProblem:
     @cached_property
     def coverable(self) -> np.ndarray:
         """Points some usable view sees, sorted."""
-        seen = np.zeros(self.n_points, dtype=bool)
-        seen[self.matrix.tocsr()[self.usable].indices] = True
-        return np.flatnonzero(seen)
+        return np.flatnonzero(self.seen(self.usable))
 
     def objective(self, views, bases) -> float:
         return float(self.view_cost * len(views) + self.base_cost * len(bases))
@@ -129,11 +127,13 @@ class JointProblem:
         return self.objective(assignment, set(assignment.values()))
 
     def seen(self, views) -> np.ndarray:
-        """``(n_points,)`` bool: the points some of ``views`` see."""
+        """``(n_points,)`` bool: the points some of ``views`` see (in blocks of
+        :data:`ROW_BLOCK` views: no copy of the whole matrix)."""
         seen = np.zeros(self.n_points, dtype=bool)
         views = np.asarray(views, dtype=int)
-        if len(views):
-            seen[self.matrix.tocsr()[views].indices] = True
+        matrix = self.matrix.tocsr()
+        for a in range(0, len(views), ROW_BLOCK):
+            seen[matrix[views[a : a + ROW_BLOCK]].indices] = True
         return seen
 
     def serving(self, view: int, bases) -> np.ndarray:
@@ -146,10 +146,7 @@ class JointProblem:
         """Raise :class:`InternalError` unless the views cover every coverable point and each has a
         chosen base that may serve it."""
         views = np.asarray(views, dtype=int)
-        seen = np.zeros(self.n_points, dtype=bool)
-        if len(views):
-            seen[self.matrix.tocsr()[views].indices] = True
-        missing = np.setdiff1d(self.coverable, np.flatnonzero(seen))
+        missing = np.setdiff1d(self.coverable, np.flatnonzero(self.seen(views)))
         if len(missing):
             raise InternalError(
                 f"joint solution leaves {len(missing)} coverable points uncovered (e.g. point "
@@ -315,6 +312,23 @@ def _prune(problem: JointProblem, views, bases):
     return views, bases[need]
 
 
+#: Rows of a sparse boolean matrix taken at once by :func:`row_products` and
+#: :meth:`JointProblem.seen` (scipy's product copies the rows it multiplies as floats: 320 MB for
+#: the 40 M nonzeros of the 1 M-face bunny's pool at once).
+ROW_BLOCK = 8192
+
+
+def row_products(matrix, x, block: int = ROW_BLOCK) -> np.ndarray:
+    """``matrix @ x`` as float64 ``(m,)``, for a sparse ``matrix (m, n)`` (CSR, boolean) and
+    ``x (n,)``, in blocks of ``block`` rows."""
+    matrix = matrix.tocsr()
+    x = np.asarray(x, dtype=np.float64)
+    out = np.empty(matrix.shape[0])
+    for a in range(0, matrix.shape[0], block):
+        out[a : a + block] = matrix[a : a + block] @ x
+    return out
+
+
 def greedy_completion(problem: JointProblem, views=(), bases=()) -> tuple[np.ndarray, np.ndarray]:
     """A feasible answer that keeps what is still feasible of ``(views, bases)``.
 
@@ -330,7 +344,7 @@ def greedy_completion(problem: JointProblem, views=(), bases=()) -> tuple[np.nda
     chosen = np.zeros(problem.n_bases, dtype=bool)
     bases = np.asarray(bases, dtype=int)
     chosen[bases[(bases >= 0) & (bases < problem.n_bases)]] = True
-    served = (reach @ chosen.astype(np.float64)) > 0
+    served = row_products(reach, chosen) > 0
     views = np.asarray(views, dtype=int)
     views = np.unique(views[(views >= 0) & (views < problem.n_views)])
     views = list(views[served[views]])
@@ -340,7 +354,7 @@ def greedy_completion(problem: JointProblem, views=(), bases=()) -> tuple[np.nda
         uncovered[matrix[views].indices] = False
     point_bases = by_base = None
     while uncovered.any():
-        gain = np.where(served, matrix @ uncovered.astype(np.float64), 0.0)
+        gain = np.where(served, row_products(matrix, uncovered), 0.0)
         best = int(np.argmax(gain))
         if gain[best] > 0:
             views.append(best)

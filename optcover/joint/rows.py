@@ -33,7 +33,7 @@ from collections.abc import Callable
 import numpy as np
 from scipy import sparse
 
-from .problem import JointProblem, JointSolution, bound_status, greedy_completion
+from .problem import ROW_BLOCK, JointProblem, JointSolution, bound_status, greedy_completion
 
 log = logging.getLogger(__name__)
 
@@ -68,13 +68,20 @@ def representatives(points, normals, candidates, matrix, cell: float) -> np.ndar
     return np.sort(candidates[order[first]])
 
 
-def with_rows(problem: JointProblem, rows) -> JointProblem:
-    """The model with only ``rows`` as points to cover (the other columns emptied)."""
-    keep = np.zeros(problem.n_points, dtype=np.float64)
-    keep[np.asarray(rows, dtype=int)] = 1.0
-    matrix = (problem.matrix.tocsr().astype(np.float64) @ sparse.diags(keep)).astype(bool).tocsr()
-    matrix.eliminate_zeros()
-    return JointProblem(matrix, problem.reach, problem.view_cost, problem.base_cost)
+def with_rows(problem: JointProblem, rows, block: int = ROW_BLOCK) -> JointProblem:
+    """The model with only ``rows`` as points to cover (the other columns emptied), built in
+    blocks of ``block`` views (no float copy of the matrix)."""
+    keep = np.zeros(problem.n_points, dtype=bool)
+    keep[np.asarray(rows, dtype=int)] = True
+    full = problem.matrix.tocsr()
+    parts = []
+    for a in range(0, full.shape[0], block):
+        block_ = full[a : a + block]  # a copy: the problem's matrix stays as it is
+        block_.data = keep[block_.indices]
+        block_.eliminate_zeros()
+        parts.append(block_)
+    matrix = sparse.vstack(parts, format="csr") if parts else full.copy()
+    return JointProblem(matrix.astype(bool), problem.reach, problem.view_cost, problem.base_cost)
 
 
 class RowGeneration:

@@ -64,3 +64,19 @@ def surface_patches(points, normals, size: float) -> tuple[np.ndarray, np.ndarra
     by = np.lexsort((gap, labels))  # per patch, nearest first
     starts = np.searchsorted(labels[by], np.arange(n))
     return labels, by[starts]
+
+
+def patch_count(points, normals, size: float) -> int:
+    """The number of patches :func:`surface_patches` makes of ``points (n, 3)`` (metres) with
+    unit ``normals (n, 3)`` at cells of ``size`` metres, without labelling them."""
+    points = np.asarray(points, dtype=float)
+    if len(points) == 0:
+        return 0
+    cells = np.floor((points - points.min(axis=0)) / size).astype(np.int64)
+    direction = np.argmax(np.asarray(normals, dtype=float) @ _BINS.T, axis=1)
+    span = cells.max(axis=0) + 1
+    if float(np.prod(span.astype(float))) * len(_BINS) < 2.0**62:  # one integer per patch
+        key = ((cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]) * len(_BINS)
+        return int(len(np.unique(key + direction)))
+    return int(len(np.unique(np.column_stack([cells, direction]), axis=0)))
+

@@ -20,6 +20,7 @@ structure above the floor. :func:`inside_closed_bodies` is the one test of "insi
 from __future__ import annotations
 
 import logging
+import math
 import numbers
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -222,10 +223,42 @@ def patch_points(points, normals, areas, face_index, spacing: float):
     return (points[representative], normals[representative], patch_area, face_index[representative])
 
 
-def auto_spacing(areas, max_points: int) -> float:
-    """The patch side, metres, at which the surface's area splits into about ``max_points``
-    squares (patches of several normal bins make somewhat more points)."""
-    return float(np.sqrt(float(np.sum(areas)) / max(1, int(max_points))))
+#: Patch sides :func:`auto_spacing` tries, and how near ``max_points`` it stops.
+SPACING_STEPS = 6
+SPACING_TOLERANCE = 0.05
+
+
+def auto_spacing(points, normals, areas, max_points: int) -> float:
+    """The patch side, metres, at which the surface makes about ``max_points`` patches
+    (:func:`~optcover.structure.patches.surface_patches`).
+
+    The search starts where the area splits into ``max_points`` squares (a patch spans several
+    normal bins where the surface bends, so that side makes more: 2.3 times as many on the 1 M-face
+    bunny) and scales the side by the square root of the count's excess, up to
+    :data:`SPACING_STEPS` sides, stopping within :data:`SPACING_TOLERANCE` of ``max_points``; the
+    side whose count is nearest ``max_points`` (by ratio) is returned.
+
+    Parameters
+    ----------
+    points, normals : (n, 3) float
+        Per-face points (metres) and unit normals.
+    areas : (n,) float, m^2
+    max_points : int
+    """
+    from .patches import patch_count
+
+    target = max(1, int(max_points))
+    side = float(np.sqrt(float(np.sum(areas)) / target))
+    best = None
+    for _ in range(SPACING_STEPS):
+        count = max(patch_count(points, normals, side), 1)
+        miss = abs(math.log(count / target))
+        if best is None or miss < best[1]:
+            best = (side, miss)
+        if abs(count / target - 1) <= SPACING_TOLERANCE:
+            break
+        side *= math.sqrt(count / target)
+    return best[0]
 
 
 def load_surface(
@@ -298,7 +331,7 @@ def load_surface(
     points, normals, areas, face_index = inspection_points(clean, max_edge=max_edge)
     spacing = point_spacing
     if spacing is None and max_points is not None and len(points) > max_points:
-        spacing = auto_spacing(areas, max_points)
+        spacing = auto_spacing(points, normals, areas, max_points)
         log.info(
             "%s: %d faces, more than max_points %d: one inspection point per %.3g m patch",
             label, len(points), max_points, spacing,
