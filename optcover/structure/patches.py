@@ -69,14 +69,24 @@ def surface_patches(points, normals, size: float) -> tuple[np.ndarray, np.ndarra
 def patch_count(points, normals, size: float) -> int:
     """The number of patches :func:`surface_patches` makes of ``points (n, 3)`` (metres) with
     unit ``normals (n, 3)`` at cells of ``size`` metres, without labelling them."""
+    return patch_counter(points, normals)(size)
+
+
+def patch_counter(points, normals):
+    """``count(size) -> int``: :func:`patch_count` of these points at any cell size, their normal
+    bins and offsets computed once (a search over sizes)."""
     points = np.asarray(points, dtype=float)
     if len(points) == 0:
-        return 0
-    cells = np.floor((points - points.min(axis=0)) / size).astype(np.int64)
+        return lambda size: 0
+    offset = points - points.min(axis=0)
     direction = np.argmax(np.asarray(normals, dtype=float) @ _BINS.T, axis=1)
-    span = cells.max(axis=0) + 1
-    if float(np.prod(span.astype(float))) * len(_BINS) < 2.0**62:  # one integer per patch
-        key = ((cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]) * len(_BINS)
-        return int(len(np.unique(key + direction)))
-    return int(len(np.unique(np.column_stack([cells, direction]), axis=0)))
 
+    def count(size: float) -> int:
+        cells = np.floor(offset / size).astype(np.int64)
+        span = cells.max(axis=0) + 1
+        if float(np.prod(span.astype(float))) * len(_BINS) < 2.0**62:  # one integer per patch
+            key = ((cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]) * len(_BINS)
+            return int(len(np.unique(key + direction)))
+        return int(len(np.unique(np.column_stack([cells, direction]), axis=0)))
+
+    return count

@@ -245,13 +245,14 @@ def auto_spacing(points, normals, areas, max_points: int) -> float:
     areas : (n,) float, m^2
     max_points : int
     """
-    from .patches import patch_count
+    from .patches import patch_counter
 
     target = max(1, int(max_points))
     side = float(np.sqrt(float(np.sum(areas)) / target))
+    counter = patch_counter(points, normals)
     best = None
     for _ in range(SPACING_STEPS):
-        count = max(patch_count(points, normals, side), 1)
+        count = max(counter(side), 1)
         miss = abs(math.log(count / target))
         if best is None or miss < best[1]:
             best = (side, miss)
