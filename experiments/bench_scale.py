@@ -33,7 +33,7 @@ from common import OUT, benchmark_mesh, write_csv
 HERE = Path(__file__).resolve().parent
 #: The plan's stages in the order they run (``timings_s`` keys).
 STAGES = ("load", "capability_map", "roadmap", "candidates", "solve_verify", "polish", "refine",
-          "route")  # fmt: skip
+          "route", "mission")  # fmt: skip
 
 
 def bunny(level: int):
@@ -128,6 +128,13 @@ def one(level: int, workers: int) -> dict:
         row[f"rss_{stage}_mb"] = round(max(own) / 2**20) if own else ""
     row["workers_peak_rss_mb"] = round(max((s[2] for s in sampler.samples), default=0) / 2**20)
     row["views"], row["bases"] = plan.n_viewpoints, plan.n_bases
+    row["points"] = int(len(plan.points["positions"]))
+    row["area_fraction"] = round(float(plan.coverage["area_fraction"]), 4)
+    body = plan.extra.get("verification", {}).get("collision_body", {})
+    row["collision_faces"], row["deviation_mm"] = (
+        body.get("faces", ""),
+        round(1000 * body.get("deviation_m", 0.0), 1),
+    )
     row["mission_s"] = round(plan.extra["mission"]["time_s"], 1)
     row["digest"] = digest[:16]
     row["load_avg"] = round(os.getloadavg()[0], 1)
