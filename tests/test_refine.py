@@ -189,3 +189,18 @@ def test_a_base_that_already_tolerates_the_most_stays():
 def test_bad_options_name_the_field():
     with pytest.raises(ConfigError, match="refine.radius"):
         run([base([0.55, 0.0], [[1.15, 0.0, 1.0]])], radius=-0.1)
+
+
+def test_a_fine_mesh_footprint_keeps_a_triangulation_of_its_outline():
+    import shapely
+    import trimesh
+
+    from optcover.floorspace.footprint import TRIANGULATE_ABOVE, footprint
+
+    sphere = trimesh.creation.icosphere(subdivisions=6, radius=0.5)  # 81,920 faces
+    sphere.apply_translation([0.0, 0.0, 0.4])
+    fp = footprint(sphere, 0.5)
+    assert len(fp.triangles) < TRIANGULATE_ABOVE  # not one per projected face
+    pieces = shapely.union_all(shapely.polygons(fp.triangles))
+    assert shapely.area(shapely.symmetric_difference(pieces, fp.geometry)) < 1e-9
+    assert fp.geometry.area == pytest.approx(np.pi * 0.5**2, rel=1e-3)

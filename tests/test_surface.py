@@ -270,3 +270,29 @@ def test_patch_count_counts_the_patches(size):
 def test_bad_point_spacing_or_max_points_is_refused(key, value):
     with pytest.raises(MeshError, match=key):
         load_surface(mesh=_fine_box(), **{key: value})
+
+
+def test_closed_parts_are_those_trimesh_split_repairs_and_closes():
+    # two boxes; a box without two faces (a hole of four edges: trimesh fills it); a cylinder
+    # without its top (a loop of twelve edges: no repair closes it, and it is not copied out)
+    from optcover.structure.surface import _closed_parts, _unclosable
+
+    a, b = trimesh.creation.box(), trimesh.creation.box()
+    b.apply_translation([3.0, 0.0, 0.0])
+    quad = trimesh.creation.box()
+    quad.apply_translation([6.0, 0.0, 0.0])
+    quad.update_faces(np.arange(len(quad.faces))[2:])
+    cup = trimesh.creation.cylinder(0.5, 1.0, sections=12)
+    cup.apply_translation([9.0, 0.0, 0.0])
+    cup.update_faces(~(cup.face_normals[:, 2] > 0.9))
+    mesh = trimesh.util.concatenate([a, b, quad, cup])
+    assert not mesh.is_watertight
+    ours = sorted((len(p.faces), round(v, 9)) for p, v in _closed_parts(mesh))
+    theirs = sorted(
+        (len(p.faces), round(float(p.volume), 9))
+        for p in mesh.split(only_watertight=False)
+        if p.is_watertight
+    )
+    assert ours == theirs == [(12, 1.0), (12, 1.0), (12, 1.0)]
+    hopeless = _unclosable(mesh)
+    assert hopeless.sum() == 12 and not hopeless[: 3 * 12 - 2].any()  # the cup's rim faces

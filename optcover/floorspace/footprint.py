@@ -164,6 +164,10 @@ class Footprint:
         return shapely.distance(self.geometry, lines)
 
 
+#: Projected triangles above which (and above 4 per corner of the outline) :func:`footprint`
+#: keeps a triangulation of the outline as its convex pieces instead.
+TRIANGULATE_ABOVE = 20_000
+
 #: Half-width given to walls seen edge-on (segments) and to faces that touch the cut plane at a point,
 #: as a fraction of the structure's extent.
 WALL_WIDTH = 1e-7
@@ -221,6 +225,11 @@ def footprint(mesh, height: float) -> Footprint:
             wide = shapely.buffer(thin, WALL_WIDTH * extent, quad_segs=2)
             geometry = _fill_slits(shapely.union_all([geometry, *wide]), extent)
     shapely.prepare(geometry)
+    if len(tris) > TRIANGULATE_ABOVE and len(tris) > 4 * shapely.get_num_coordinates(geometry):
+        # a fine mesh projects to far more triangles than its footprint's outline has corners:
+        # the placement's half-planes come from a triangulation of the outline instead (the
+        # same footprint; the 4 M-face bunny: 1.5 M triangles for 5,620 corners)
+        return Footprint(geometry, Footprint.from_geometry(geometry).triangles, float(height))
     return Footprint(geometry, tris, float(height))
 
 

@@ -125,8 +125,21 @@ FLAT_VOLUME = 1e-9
 
 
 def _closed_parts(mesh) -> list:
-    """``(part, signed volume)`` of each watertight connected component of ``mesh`` (0 if flat)."""
-    parts = [mesh] if mesh.is_watertight else mesh.split(only_watertight=False)
+    """``(part, signed volume)`` of each watertight connected component of ``mesh`` (0 if flat),
+    after trimesh's repair of triangle and quad holes (``mesh.split``'s). Components that no
+    repair can close (:func:`_unclosable`) are not copied out first: a million-face scan's split
+    copies the whole mesh to find it open."""
+    import trimesh
+
+    if mesh.is_watertight:
+        parts = [mesh]
+    else:
+        components = trimesh.graph.connected_components(
+            edges=mesh.face_adjacency, nodes=np.arange(len(mesh.faces)), min_len=1
+        )
+        hopeless = _unclosable(mesh)
+        components = [c for c in components if not hopeless[c].any()]
+        parts = mesh.submesh(components, only_watertight=False, repair=True) if components else []
     out = []
     with np.errstate(all="ignore"):  # a flat closed part (two faces back to back) has no volume
         for p in parts:
@@ -136,6 +149,35 @@ def _closed_parts(mesh) -> list:
             size = float(p.area) * float(np.linalg.norm(np.ptp(p.vertices, axis=0)))
             out.append((p, 0.0 if not abs(volume) > FLAT_VOLUME * size else volume))
     return out
+
+
+def _unclosable(mesh) -> np.ndarray:
+    """``(m,) bool``: faces of ``mesh`` on a hole that trimesh's repair cannot fill, so that their
+    connected component stays open: a hole whose boundary is a simple loop of more than four
+    edges (``fill_holes`` fills loops of three and four; the faces it adds lie on other loops,
+    which share no edge with a simple one)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    edges = np.asarray(mesh.edges_sorted, dtype=np.int64)  # (3m, 2): edge k of face k // 3
+    n = len(mesh.vertices)
+    key = edges[:, 0] * n + edges[:, 1]
+    _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
+    boundary = np.flatnonzero(counts[inverse.ravel()] == 1)  # edges of one face only
+    bad = np.zeros(len(mesh.faces), dtype=bool)
+    if len(boundary) == 0:
+        return bad
+    a, b = edges[boundary, 0], edges[boundary, 1]
+    graph = coo_matrix((np.ones(len(a)), (a, b)), shape=(n, n))
+    _, label = connected_components(graph, directed=False)
+    loop = label[a]  # the boundary loop (component) of each boundary edge
+    size = np.bincount(loop)
+    degree = np.bincount(np.concatenate([a, b]), minlength=n)
+    odd = np.zeros(len(size), dtype=bool)  # a loop with a vertex of another degree than 2
+    odd[loop[(degree[a] != 2) | (degree[b] != 2)]] = True
+    long_simple = (size > 4) & ~odd
+    bad[boundary[long_simple[loop]] // 3] = True
+    return bad
 
 
 def _warn_inside_out(parts, name) -> None:
