@@ -28,8 +28,8 @@ log = logging.getLogger(__name__)
 
 __all__ = ["CoveringCopy", "cluster_vertices", "covering_copy"]
 
-#: Growth of the cell between attempts of :func:`covering_copy`.
-CELL_GROWTH = 1.25
+#: Least growth of the cell between attempts of :func:`covering_copy`.
+CELL_GROWTH = 1.05
 
 
 @dataclass(frozen=True)
@@ -73,8 +73,13 @@ def cluster_vertices(vertices, faces, cell: float) -> CoveringCopy:
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     if not cell > 0:
         raise ValueError(f"cell must be positive, got {cell!r}")
-    key = np.floor((vertices - vertices.min(axis=0)) / cell).astype(np.int64)
-    _, cluster, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    cells = np.floor((vertices - vertices.min(axis=0)) / cell).astype(np.int64)
+    span = cells.max(axis=0) + 1 if len(cells) else np.ones(3, dtype=np.int64)
+    if float(np.prod(span.astype(float))) < 2.0**62:  # one integer per cell: a fast unique
+        key = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
+        _, cluster, counts = np.unique(key, return_inverse=True, return_counts=True)
+    else:
+        _, cluster, counts = np.unique(cells, axis=0, return_inverse=True, return_counts=True)
     cluster = cluster.ravel()
     k = len(counts)
     reps = np.stack([np.bincount(cluster, vertices[:, d], k) for d in range(3)], axis=1)
@@ -84,7 +89,12 @@ def cluster_vertices(vertices, faces, cell: float) -> CoveringCopy:
     a, b, c = image[:, 0], image[:, 1], image[:, 2]
     proper = (a != b) & (b != c) & (a != c)
     kept = image[proper]
-    _, first = np.unique(np.sort(kept, axis=1), axis=0, return_index=True)
+    ordered = np.sort(kept, axis=1)
+    if float(k) ** 3 < 2.0**62:
+        _, first = np.unique((ordered[:, 0] * k + ordered[:, 1]) * k + ordered[:, 2],
+                             return_index=True)  # fmt: skip
+    else:
+        _, first = np.unique(ordered, axis=0, return_index=True)
     kept = kept[np.sort(first)]
     # a collapsed image lies on the copy if it is a vertex (point) or an edge (segment) of it
     on_vertex = np.zeros(k, dtype=bool)
@@ -108,9 +118,9 @@ def cluster_vertices(vertices, faces, cell: float) -> CoveringCopy:
 
 def covering_copy(vertices, faces, max_faces: int | None) -> CoveringCopy:
     """The mesh itself when it has at most ``max_faces`` faces (or ``max_faces`` is None), else
-    its vertex-clustered copy (:func:`cluster_vertices`) at the smallest cell tried, growing by
-    :data:`CELL_GROWTH` from the side at which ``max_faces`` squares tile the surface, that
-    leaves at most ``max_faces`` faces.
+    its vertex-clustered copy (:func:`cluster_vertices`) at the first cell tried that leaves at
+    most ``max_faces`` faces: from the side at which ``max_faces`` squares tile the surface, grown
+    by the square root of the faces' excess (at least :data:`CELL_GROWTH`).
 
     Parameters
     ----------
@@ -138,7 +148,8 @@ def covering_copy(vertices, faces, max_faces: int | None) -> CoveringCopy:
             best = copy
         if len(copy.faces) <= max_faces:
             break
-        cell *= CELL_GROWTH
+        # faces go as the inverse square of the cell: aim at max_faces, a little beyond
+        cell *= max(CELL_GROWTH, math.sqrt(len(copy.faces) / max_faces) * 1.02)
     else:  # the faces that keep their own shape do not fit: the fewest found
         log.warning(
             "collision copy of the structure: no cell leaves at most %d faces; %d kept",
