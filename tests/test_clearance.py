@@ -126,3 +126,39 @@ def test_segments_agree_with_the_exact_check_of_every_sample(setup):
         agreed[exact] += 1
     assert agreed[True] >= 3 and agreed[False] >= 3  # both kinds of segment were tried
     assert checker.counts["certified"] > 0, (checker.counts, agreed)  # the certificates were used
+
+
+@pytest.fixture(scope="module")
+def coarse():
+    """A fine sphere in the arm's way, collided as a coarser copy (the large-mesh path): the
+    copy's chords cut inside the sphere, so only its deviation keeps the checks conservative."""
+    model = RobotModel.from_spec(None)
+    ball = trimesh.creation.icosphere(subdivisions=4, radius=0.6)
+    ball.apply_translation((1.0, 0.0, 0.9))
+    structure = structure_bvh(ball, max_faces=300)
+    assert structure.copy is not None and structure.deviation > 0.02
+    return model, structure_bvh(ball), structure, StructureDistance(structure)
+
+
+def test_the_distance_field_of_a_coarse_copy_is_a_lower_bound(coarse):
+    _, exact, structure, field = coarse
+    rng = np.random.default_rng(0)
+    points = rng.uniform([-0.5, -1.5, 0], [2.5, 1.5, 2], (2000, 3))
+    _, true, _ = trimesh.proximity.closest_point_naive(exact.mesh, points)
+    assert np.all(field.lower_bound(points) <= true + 1e-9)
+
+
+def test_no_colliding_configuration_is_called_free_against_a_coarse_copy(coarse):
+    model, exact, structure, field = coarse
+    poses = tolerance_corners(CENTRE[:2], CENTRE[2], 0.05, 3.0)
+    checker = ToleranceChecker(model, structure, poses, 0.0, field)
+    lo, hi, _ = joint_bounds(model)
+    rng = np.random.default_rng(1)
+    values = rng.uniform(np.maximum(lo, -3.1), np.minimum(hi, 3.1), (1500, model.nv))
+    free = np.array(
+        [not in_collision_at_poses(model, model.configuration(v), poses, exact).collides
+         for v in values]
+    )  # fmt: skip
+    valid = np.array([checker.valid(v) for v in values])
+    assert not np.any(valid & ~free)  # conservative against the mesh itself
+    assert valid.sum() > 0.8 * free.sum()  # and not much more so

@@ -24,7 +24,9 @@ class StructureDistance:
     point; the Euclidean distance transform then gives, at each grid point ``g``, the distance
     ``e(g)`` to the nearest marked point. Any surface point ``s`` is within ``pitch`` of a
     vertex, itself within ``h = pitch sqrt(3) / 2`` of its marked point, and a query point ``x``
-    within ``h`` of its nearest grid point ``g``, so ``|x - s| >= e(g) - 2 h - pitch``. Outside
+    within ``h`` of its nearest grid point ``g``, so ``|x - s| >= e(g) - 2 h - pitch`` (less the
+    :attr:`~optcover.robot.collision.Structure.deviation` of a structure collided as a coarser
+    copy, whose surface it then marks: every surface point is that near the copy's). Outside
     the grid (and wherever it is larger) the distance to the structure's bounding box is used.
     The surface only: a point inside a closed body is far from it (see
     :class:`ToleranceChecker` for the containment test).
@@ -50,10 +52,14 @@ class StructureDistance:
         self.pitch = float(pitch)
         self.lo = lo
         self.shape = tuple(int(math.ceil(v)) + 1 for v in (hi - lo) / self.pitch)
-        mesh = structure.mesh
+        # a structure collided as a coarser copy: the copy's surface, and its deviation more slack
+        copy = structure.copy
+        source = (copy.vertices, copy.faces) if copy is not None else (
+            structure.mesh.vertices, structure.mesh.faces)  # fmt: skip
+        deviation = copy.deviation if copy is not None else 0.0
         vertices, _ = trimesh.remesh.subdivide_to_size(
-            np.asarray(mesh.vertices, dtype=float),
-            np.asarray(mesh.faces, dtype=np.int64),
+            np.asarray(source[0], dtype=float),
+            np.asarray(source[1], dtype=np.int64),
             max_edge=self.pitch,
             max_iter=30,
         )
@@ -62,7 +68,7 @@ class StructureDistance:
         idx = np.clip(idx, 0, np.array(self.shape) - 1)
         occupied[idx[:, 0], idx[:, 1], idx[:, 2]] = True
         edt = distance_transform_edt(~occupied, sampling=self.pitch)
-        slack = math.sqrt(3) * self.pitch + self.pitch
+        slack = math.sqrt(3) * self.pitch + self.pitch + deviation
         self.field = (edt - slack).astype(np.float32)
         self.slack = slack
         log.debug(

@@ -53,6 +53,9 @@ class Structure:
         Whether points lie inside one of :attr:`closed_bodies` (the answers remembered).
     bvh_faces : int
         Faces in the BVH (the mesh's, or its copy's).
+    copy : CoveringCopy or None
+        The coarser copy the BVH holds (:func:`~optcover.structure.reduce.covering_copy`); None:
+        the mesh itself.
     deviation : float, metres
         The BVH holds a coarser copy of the mesh (:func:`optcover.structure.reduce.covering_copy`)
         within this distance of every point of it; 0: the mesh itself. Every test against the
@@ -68,6 +71,7 @@ class Structure:
     inside: InsideQuery = field(default_factory=lambda: InsideQuery(()))
     bvh_faces: int = 0
     deviation: float = 0.0
+    copy: Any = None
 
     def __post_init__(self):
         if tuple(self.inside.bodies) != tuple(self.closed_bodies):  # one query per body set
@@ -118,6 +122,7 @@ def structure_bvh(mesh, max_faces: int | None = None) -> Structure:
         inside=InsideQuery(bodies),
         bvh_faces=int(len(copy.faces)),
         deviation=copy.deviation,
+        copy=copy if copy.deviation > 0 or copy.cell > 0 else None,
     )
 
 
