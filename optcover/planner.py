@@ -236,6 +236,7 @@ def _robot(surface, options, progress, executor=None):
             seed=options.seed,
             ik_options=options.ik,
             tolerance=parking_tolerance(options),
+            drive=options.mission.enabled,
         )
         model = verifier.model
     else:

@@ -535,6 +535,8 @@ def test_alike_pairs_by_map_cell_and_by_neighbouring_base():
     # a collision with the structure: the same view from the neighbouring base poses only
     assert set(alike(1, 1, failed(PairFailure.COLLISION))) == {(1, 0), (1, 2)}
     assert set(alike(1, 0, failed(PairFailure.COLLISION))) == {(1, 1)}
+    # the drive pose collides at the base: every other view of that base pose
+    assert set(alike(1, 2, failed(PairFailure.DRIVE_POSE))) == {(0, 2), (2, 2)}
     assert list(alike(1, 0, Answer(ok=False))) == []  # no kind: nothing alike
 
 

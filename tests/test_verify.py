@@ -93,3 +93,41 @@ def test_a_parking_tolerance_is_verified_at_every_corner_on_the_centres_branch(f
             # and stays on the centre's branch: a few centimetres of base move a joint little
             assert np.max(np.abs(q - check.q)) < 0.5
     assert verified >= 2
+
+
+def test_a_base_whose_drive_pose_collides_within_the_tolerance_serves_no_view(far, reachable):
+    from optcover.mission.clearance import ToleranceChecker
+    from optcover.robot.tolerance import tolerance_corners
+
+    model = far.model
+    drive = model.drive_pose
+
+    def hits(wall_x, x_offset):  # a wall across x = wall_x (2 m wide, 2 m tall), base moved in x
+        wall = Verifier(None, _box([0.1, 4.0, 4.0], [wall_x + 0.05, 0.0, 1.0]), seed=0).structure
+        return in_collision(model, drive, BASE + [x_offset, 0.0], YAW, wall).collides
+
+    # the wall's x where the drive pose, at the centre, just touches it (bisection)
+    lo, hi = 0.0, 2.0
+    assert hits(lo, 0.0) and not hits(hi, 0.0)
+    for _ in range(20):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if hits(mid, 0.0) else (lo, mid)
+    wall_x = hi + 0.02  # clear of the centre's drive pose by 2 cm; 5 cm off the base touches
+    assert not hits(wall_x, 0.0) and hits(wall_x, 0.05)
+    mesh = _box([0.1, 4.0, 4.0], [wall_x + 0.05, 0.0, 1.0])
+    position, direction = reachable[0]
+    drives = Verifier(None, mesh, seed=0, tolerance=(0.05, 3.0), drive=True)
+    check = drives.check(0, BASE, YAW, position, direction)
+    assert not check.ok and check.failure.kind is PairFailure.DRIVE_POSE
+    assert np.array_equal(check.q, drive)  # failed before IK
+    # the mission's own test agrees: the drive pose is not free from every pose
+    poses = tolerance_corners(BASE, YAW, 0.05, 3.0)
+    checker = ToleranceChecker(model, drives.structure, poses)
+    assert not checker.valid(model.joint_values(drive))
+    # without the requirement, or without the tolerance, the same pair is not refused for it
+    for verifier in (
+        Verifier(None, mesh, seed=0, tolerance=(0.05, 3.0)),
+        Verifier(None, mesh, seed=0, drive=True),
+    ):
+        check = verifier.check(0, BASE, YAW, position, direction)
+        assert check.ok or check.failure.kind is not PairFailure.DRIVE_POSE

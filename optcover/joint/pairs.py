@@ -77,6 +77,8 @@ def alike_pairs(capmap, pool, grid: BaseGrid, yaws):
     - A collision with the structure (it depends on where the pair stands): the same view from
       the base poses within one grid step of the failed one, at the same yaw (the arm takes
       nearly the same configuration there).
+    - The drive pose colliding at the base (:attr:`~optcover.reasons.PairFailure.DRIVE_POSE`,
+      whatever the view): every pair of that base pose (they fail alike, for certain).
 
     Parameters
     ----------
@@ -98,12 +100,16 @@ def alike_pairs(capmap, pool, grid: BaseGrid, yaws):
     order = np.argsort(cells, kind="stable")
     by_cell = cells[order]
     near = 1.01 * float(grid.step)
+    columns = reach.tocsc()
 
     def alike(view, base, result):
         failure = getattr(result, "failure", None)
         if not isinstance(failure, Reason):
             return ()
         lo, hi = indptr[view], indptr[view + 1]
+        if failure.kind is PairFailure.DRIVE_POSE:
+            served = columns.indices[columns.indptr[base] : columns.indptr[base + 1]]
+            return [(int(v), int(base)) for v in served if v != view]
         if failure.kind is PairFailure.COLLISION:
             row = bases[lo:hi]
             close = np.linalg.norm(grid.xy[row] - grid.xy[base], axis=1) <= near

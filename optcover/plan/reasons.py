@@ -26,6 +26,7 @@ class PairFailure(enum.Enum):
     SELF_COLLISION = "every IK solution found collides with the robot itself or the floor"
     NO_BASE = "no base position reaches it"
     NO_MOTION = "no collision-free arm motion found"
+    DRIVE_POSE = "the arm's drive pose collides where the base parks"
     TOLERANCE = "IK or collision fails when the base parks off its goal within the tolerance"
     SELF_OCCLUSION = "the robot's own links hide the view's points from its camera"
 

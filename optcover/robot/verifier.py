@@ -43,6 +43,12 @@ class Verifier:
         (:func:`~optcover.robot.tolerance.parking_tolerance` of the planner's options).
     seed : int
         Seed of the IK restarts (each check derives its own stream from it).
+    drive : bool
+        A pair passes only if the arm's drive pose (``RobotModel.drive_pose``: the mission's
+        motions start and end there) is collision-free from every pose of the tolerance at its
+        base, else it fails with :attr:`~optcover.plan.reasons.PairFailure.DRIVE_POSE` before
+        IK (full checks only; once per base pose): the mission's requirement, tested where it
+        is cheap.
     """
 
     def __init__(
@@ -53,6 +59,7 @@ class Verifier:
         seed: int = 0,
         ik_options: IKOptions | None = None,
         tolerance: tuple = (0.0, 0.0),
+        drive: bool = False,
     ):
         from .. import robot
 
@@ -67,6 +74,8 @@ class Verifier:
         self.track_options = replace(self.ik_options, restarts=0)
         self.tolerance = (float(tolerance[0]), float(tolerance[1]))
         self.seed = int(seed)
+        self.drive = bool(drive)
+        self._drive: dict = {}  # base pose -> Reason (the drive pose collides) or None
         self._cache: dict = {}
         self._ahead: dict = {}  # answers computed ahead (prefetch), taken by check()
         self._mesh = mesh
@@ -140,6 +149,13 @@ class Verifier:
         tol = self.tolerance
         held = not quick and (tol[0] > 0 or tol[1] > 0)
         poses = tolerance_corners(base_xy, yaw, *tol)
+        blocked = None if quick or not self.drive else self._drive_blocked(base_xy, yaw, poses)
+        if blocked is not None:
+            q = np.array(self.model.drive_pose, dtype=float)
+            return ViewpointCheck(
+                ok=False, q=q, position_error_m=float("inf"), angle_error_deg=float("inf"),
+                collision_free=False, failure=blocked, q_full=self.model.full_configuration(q),
+            )  # fmt: skip
 
         def clear(q) -> bool:  # with a tolerance: the same joint values free from every pose
             if held:
@@ -207,6 +223,27 @@ class Verifier:
             + ", ".join(contacts),
             links=contact_pairs(report.contacts),
         )
+
+    def _drive_blocked(self, base_xy, yaw, poses) -> Reason | None:
+        """Whether the drive pose collides from one of ``poses`` (those of the base pose
+        ``base_xy, yaw``): the :attr:`PairFailure.DRIVE_POSE` failure, or None; remembered per
+        base pose."""
+        from .collision import in_collision_at_poses
+
+        key = (*np.round(np.asarray(base_xy, dtype=float), 9), round(float(yaw), 9))
+        if key not in self._drive:
+            margin = self.options.collision_margin
+            report = in_collision_at_poses(
+                self.model, self.model.drive_pose, poses, self.structure, margin
+            )
+            self._drive[key] = None
+            if report.collides:
+                contacts = sorted({f"{a} with {b}" for a, b in report.contacts})[:3]
+                self._drive[key] = Reason(
+                    PairFailure.DRIVE_POSE, ", ".join(contacts),
+                    links=contact_pairs(report.contacts),
+                )  # fmt: skip
+        return self._drive[key]
 
     def _corners(self, q, base_xy, yaw, position, direction):
         """IK and collision from each corner of the parking tolerance:
@@ -285,11 +322,14 @@ class Verifier:
 
             v = np.asarray(self._mesh.vertices, dtype=float)
             f = np.asarray(self._mesh.faces, dtype=np.int64)
-            payload = (self.spec, v, f, self.options, self.seed, self.ik_options, self.tolerance)
+            payload = (
+                self.spec, v, f, self.options, self.seed, self.ik_options, self.tolerance,
+                self.drive,
+            )  # fmt: skip
             urdf = hashlib.sha256(Path(self.spec.urdf).read_bytes()).hexdigest()
             parts = (
                 repr(self.spec), urdf, v, f, repr(self.options), self.seed,
-                repr(self.ik_options), self.tolerance,
+                repr(self.ik_options), self.tolerance, self.drive,
             )  # fmt: skip
             self._resource = Resource("verifier", verifier_from, payload, local=self, parts=parts)
         return self._resource
@@ -405,9 +445,11 @@ def verifier_from(payload) -> Verifier:
     """The :class:`Verifier` of :meth:`Verifier.resource`'s payload (on a worker)."""
     import trimesh
 
-    spec, vertices, faces, options, seed, ik_options, tolerance = payload
+    spec, vertices, faces, options, seed, ik_options, tolerance, drive = payload
     mesh = trimesh.Trimesh(vertices, faces, process=False)
-    return Verifier(spec, mesh, options, seed, ik_options=ik_options, tolerance=tolerance)
+    return Verifier(
+        spec, mesh, options, seed, ik_options=ik_options, tolerance=tolerance, drive=drive
+    )
 
 
 def check_block(task, verifier: Verifier) -> list:

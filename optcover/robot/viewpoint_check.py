@@ -23,7 +23,8 @@ class ViewpointCheck:
     q : (nq,) float
         The configuration of the robot model (``RobotModel.model``: arm joints only).
     position_error_m, angle_error_deg : float
-        Forward-kinematics errors of ``q``.
+        Forward-kinematics errors of ``q`` (inf when the check failed before IK: ``q`` is then
+        the drive pose, :attr:`~optcover.plan.reasons.PairFailure.DRIVE_POSE`).
     collision_free : bool
     failure : optcover.reasons.Reason or None
         Why it failed (None when ok): a :class:`~optcover.reasons.PairFailure` with details.
