@@ -249,11 +249,13 @@ class Verifier:
         """IK and collision from each corner of the parking tolerance:
         ``(corner configurations (8, nq), None)`` or ``(None, Reason)`` at the first failure.
 
-        Each corner's answer follows the centre's branch: the base is moved from the centre to
-        the corner in :data:`CORNER_STEPS` steps, IK seeded at each with the previous answer (a
-        base parked a few centimetres off moves the arm a little, not to another branch, which
-        may collide where the centre's does not). Where that fails, IK from the centre's answer
-        with random restarts, the first collision-free answer accepted."""
+        Each corner's answer follows the centre's branch: IK at the corner seeded with the
+        centre's answer, and where that does not give a collision-free answer, the base moved
+        from the centre to the corner in steps, IK seeded at each with the previous answer
+        (:data:`CORNER_STEPS`; a base parked a few centimetres off moves the arm a little, not to
+        another branch, which may collide where the centre's does not). Where that fails too, IK
+        from the centre's answer with random restarts, the first collision-free answer
+        accepted."""
         import math
 
         robot, margin = self.robot, self.options.collision_margin
@@ -267,8 +269,13 @@ class Verifier:
                     self.model, qc, xy, a, self.structure, margin=margin
                 ).collides
 
-            tracked = self._track(q, base_xy, yaw, xy, a, position, direction)
-            if tracked is not None and clear(tracked):
+            for steps in CORNER_STEPS:
+                tracked = self._track(q, base_xy, yaw, xy, a, position, direction, steps)
+                if tracked is not None and clear(tracked):
+                    break
+            else:
+                tracked = None
+            if tracked is not None:
                 out.append(tracked)
                 continue
             rng = np.random.default_rng([self.seed, 7919, k])
@@ -290,14 +297,14 @@ class Verifier:
             out.append(np.array(ik.q, dtype=float))
         return np.array(out), None
 
-    def _track(self, q, base_xy, yaw, xy, a, position, direction):
-        """The centre's answer ``q`` followed to the base pose ``(xy, a)`` in
-        :data:`CORNER_STEPS` IK solves (no random seed), or None if a step does not converge
-        within the IK tolerances."""
+    def _track(self, q, base_xy, yaw, xy, a, position, direction, steps: int):
+        """The centre's answer ``q`` followed to the base pose ``(xy, a)`` in ``steps`` IK
+        solves (no random seed), or None if a step does not converge within the IK
+        tolerances."""
         current = np.asarray(q, dtype=float)
         start = np.asarray(base_xy, dtype=float)
-        for step in range(1, CORNER_STEPS + 1):
-            f = step / CORNER_STEPS
+        for step in range(1, steps + 1):
+            f = step / steps
             ik = self.robot.solve_ik(
                 self.model, start + f * (xy - start), yaw + f * (a - yaw), position, direction,
                 0, self.track_options, q_init=current,
@@ -429,8 +436,9 @@ class Verifier:
         return self.robot.camera_pose(self.model, q, base_xy, yaw)
 
 
-#: IK solves that follow a view's answer from the centre of the parking tolerance to a corner.
-CORNER_STEPS = 4
+#: How a view's answer is followed from the centre of the parking tolerance to a corner: IK
+#: solves seeded with the previous answer, straight to the corner (1), else in 4 steps.
+CORNER_STEPS = (1, 4)
 
 #: Checks per prefetch task (fixed: what a plan holds never depends on the workers).
 CHECK_BLOCK = 8
