@@ -126,3 +126,74 @@ def test_segments_agree_with_the_exact_check_of_every_sample(setup):
         agreed[exact] += 1
     assert agreed[True] >= 3 and agreed[False] >= 3  # both kinds of segment were tried
     assert checker.counts["certified"] > 0, (checker.counts, agreed)  # the certificates were used
+
+
+def test_box_gaps_never_exceed_the_true_gap(setup):
+    """The gap of a self-collision pair with a box (the box itself against the other shape's
+    capsule) is a lower bound of the exact distance between the two shapes."""
+    import fcl
+
+    model, structure, field = setup
+    checker = ToleranceChecker(model, structure, tolerance_corners((0, 0), 0, 0.05, 3.0))
+    assert len(checker._boxed)  # the bundled robot's base plate is a box
+    lo, hi, _ = joint_bounds(model)
+    rng = np.random.default_rng(3)
+    values = rng.uniform(np.maximum(lo, -3.1), np.minimum(hi, 3.1), (200, model.nv))
+    local, frames = checker._capsules(values)
+    gaps = checker._box_gaps(local, frames)  # (n, b)
+    objs, shapes = model.fcl_solids(), model.shapes
+    tight = 0
+    for n in range(len(values)):
+        for b, (_, box, other) in enumerate(checker._boxed):
+            for k in (box, other):
+                T = frames[n, k] @ shapes[k].origin
+                objs[k].setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
+            request = fcl.DistanceRequest()
+            true = fcl.distance(objs[box], objs[other], request, fcl.DistanceResult())
+            if true > 0:  # fcl gives no depth for shapes that overlap
+                assert gaps[n, b] <= true + 1e-9
+                tight += gaps[n, b] > true - 0.02 - 2 * checker.radius[other]
+    assert tight > 0
+
+
+def test_a_long_free_segment_is_vouched_for_by_few_samples(setup):
+    """Far from everything, the samples level 1 proves free vouch for their neighbours: most of
+    a long free segment is not checked on its own, and the answer is the exact one."""
+    from optcover.mission.sweep import segment_samples, sweep_radii
+
+    model, structure, field = setup
+    poses = tolerance_corners((-3.0, 0.0), math.pi, 0.05, 3.0)  # the structure behind the base
+    checker = ToleranceChecker(model, structure, poses, 0.0, field)
+    qa = model.joint_values(model.drive_pose)
+    qb = qa.copy()
+    qb[0] += 1.0  # the arm's first joint turns, folded
+    samples = segment_samples(qa, qb, sweep_radii(model), 0.01)
+    exact = all(
+        not in_collision_at_poses(model, model.configuration(v), poses, structure).collides
+        for v in samples
+    )
+    assert exact and checker.all_free(samples)
+    assert checker.counts["certified"] > len(samples) / 2
+    assert checker.counts["level1"] + checker.counts["certified"] == len(samples)
+
+
+def test_a_colliding_segment_is_refused_after_a_few_samples(setup):
+    """A segment through the structure is found colliding in its first chunk of samples."""
+    from optcover.mission.clearance import CHUNK
+    from optcover.mission.sweep import segment_samples, sweep_radii
+
+    model, structure, field = setup
+    poses = tolerance_corners(CENTRE[:2], CENTRE[2], 0.05, 3.0)
+    checker = ToleranceChecker(model, structure, poses, 0.0, field)
+    lo, hi, _ = joint_bounds(model)
+    rng = np.random.default_rng(4)
+    while True:  # a colliding configuration and a free one
+        a, b = rng.uniform(np.maximum(lo, -3.1), np.minimum(hi, 3.1), (2, model.nv))
+        if not checker.valid(a) and checker.valid(b):
+            break
+    checker.counts.update(level1=0, level2=0, certified=0, exact=0)
+    checker._memo.clear()
+    samples = segment_samples(b, a, sweep_radii(model), 0.01)
+    assert len(samples) > 4 * CHUNK
+    assert not checker.all_free(samples)
+    assert sum(checker.counts.values()) <= CHUNK

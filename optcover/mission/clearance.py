@@ -17,17 +17,19 @@ so):
    horizontal distance from the base axis, plus its radius; the base turns about its own
    origin). The floor (a planar move of the base does not change heights) and self-collision
    (the arm relative to the base does not change either) are tested on the capsules too
-   (segment-segment distances; the exact shapes, python-fcl, for capsule pairs that may touch).
+   (segment-segment distances; a box against the other capsule's axis, where a pair has one;
+   the exact shapes, python-fcl, for pairs that may touch).
    The closed-body containment of a point of every shape is tested for every sample at once
    (:class:`~optcover.structure.inside.InsideQuery`): a shape clear of every surface lies
    wholly inside or wholly outside each closed body.
 2. **Exact distances of the shapes level 1 left near** (python-fcl, at the centre pose): a
    shape farther than ``sqrt(3) margin`` plus its displacement bound is free from every pose;
    a nearer one is checked exactly from each of the 9 poses (only that shape). A sample proved
-   free this way is a **certificate** for the other samples of the call: joint motion moves
-   each shape by at most its sweep bound (:func:`~optcover.mission.sweep.shape_sweep_radii`),
-   so a sample whose joint values are close enough to a certificate's is free without a check
-   of its own (:meth:`ToleranceChecker.all_free`).
+   free this way, or by level 1, is a **certificate** for the other samples of the call: joint
+   motion moves each shape by at most its sweep bound
+   (:func:`~optcover.mission.sweep.shape_sweep_radii`), so a sample whose joint values are
+   close enough to a certificate's is free without a check of its own
+   (:meth:`ToleranceChecker.all_free`, which takes a call's samples in chunks, coarse to fine).
 3. **The exact check** at the 9 poses (:func:`~optcover.robot.collision.in_collision_at_poses`),
    for the samples whose capsules may touch the floor or the robot itself.
 
@@ -58,6 +60,16 @@ __all__ = ["ToleranceChecker"]
 
 #: Most answers a :class:`ToleranceChecker` remembers.
 MEMO_SIZE = 1_000_000
+
+#: Samples of a call :meth:`ToleranceChecker.all_free` checks first (then chunks as large as all
+#: before them).
+CHUNK = 16
+
+#: Points of a capsule's axis whose distance to a box bounds their gap (:meth:`_box_gaps`).
+BOX_SAMPLES = 17
+
+#: Sample-certificate pairs :meth:`ToleranceChecker._vouched` compares at once (memory).
+VOUCH_BLOCK = 4096
 
 SQRT3 = math.sqrt(3.0)
 
@@ -98,8 +110,8 @@ class ToleranceChecker:
     Attributes
     ----------
     counts : dict
-        ``level1``, ``level2``, ``certified`` (by a level-2 certificate), ``exact``:
-        configurations each level decided.
+        ``level1``, ``level2``, ``certified`` (by a sample proved free, :meth:`all_free`),
+        ``exact``: configurations each level decided.
     shapes_checked_at_poses : int
         Shapes level 2 checked exactly from every pose.
     """
@@ -138,6 +150,16 @@ class ToleranceChecker:
             radius[i] = r
         self.ends, self.radius = ends, radius
         self.pairs = np.array(model.self_collision_pairs, dtype=np.int64).reshape(-1, 2)
+        # pairs with a box: the gap from the box itself (its capsule is loose: a flat base
+        # plate's reaches far above it), the other shape's capsule axis sampled
+        boxed = [
+            (p, *sorted((a, b), key=lambda x: (shapes[x].kind != "box", -radius[x])))
+            for p, (a, b) in enumerate(self.pairs)
+            if "box" in (shapes[a].kind, shapes[b].kind)
+        ]
+        self._boxed = np.array(boxed, dtype=np.int64).reshape(-1, 3)  # (pair, box, other)
+        self._half = np.array([np.asarray(shapes[b].size, float) / 2 for _, b, _ in boxed])
+        self._half = self._half.reshape(-1, 3)
         self.bodies = [] if structure is None else list(structure.closed_bodies)
         # fractions along each capsule's axis at which the distance field is read
         pitch = distance.pitch if distance is not None else 1.0
@@ -153,6 +175,7 @@ class ToleranceChecker:
             ]
         )
         self.owner = np.concatenate([np.full(len(f), i) for i, f in enumerate(self.fractions)])
+        self._first = np.cumsum([0] + [len(f) for f in self.fractions[:-1]])  # each shape's first
         self.along = np.concatenate(self.fractions)
         self._memo: dict[bytes, bool] = {}
         self.counts = {"level1": 0, "level2": 0, "certified": 0, "exact": 0}
@@ -165,6 +188,11 @@ class ToleranceChecker:
             ]
         ).reshape(-1, 3)
         self.shape_radii = shape_sweep_radii(model)  # (nv, k)
+        # how fast the gap of each self-collision pair can change per unit of each joint: the
+        # gap depends only on the joints that move one of its shapes and not the other
+        R, (a, b) = self.shape_radii, self.pairs.T
+        only = (R[:, a] > 0) != (R[:, b] > 0)  # (nv, pairs)
+        self._reach = np.hstack([R, np.where(only, R[:, a] + R[:, b], 0.0)])  # (nv, k + pairs)
         self._base = np.eye(4)
         self._base[:3, :3], self._base[:3, 3] = self.R, self.t
         self._pose_transforms = [base_transform(p[:2], p[2]) for p in self.poses]
@@ -227,16 +255,23 @@ class ToleranceChecker:
         floor_self = np.ones(n, dtype=bool)
         # floor: heights do not depend on the base's planar pose
         low = local[..., 2].min(axis=2) - r[None] - self.margin  # (n, k)
-        floor_self &= np.all((low >= 0) | ~self.moving[None], axis=1)
+        low[:, ~self.moving] = np.inf
+        floor_self &= np.all(low >= 0, axis=1)
+        gaps = np.full((n, 0), np.inf)
         if len(self.pairs):
             i, j = self.pairs[:, 0], self.pairs[:, 1]
             d = segment_distances(local[:, i, 0], local[:, i, 1], local[:, j, 0], local[:, j, 1])
-            near = ~(d > r[i] + r[j])  # (n, pairs): capsules that may touch: the exact shapes
+            gaps = d - r[i] - r[j]
+            if len(self._boxed):
+                gaps[:, self._boxed[:, 0]] = np.maximum(
+                    gaps[:, self._boxed[:, 0]], self._box_gaps(local, frames)
+                )
+            near = ~(gaps > 0)  # (n, pairs): shapes that may touch: the exact shapes
             for s in np.flatnonzero(floor_self & near.any(axis=1)):
                 floor_self[s] = not self._self_contact(frames[s], np.flatnonzero(near[s]))
         if self.structure is None:
             inf = np.full((n, k), np.inf)
-            return _Pass(floor_self, floor_self, inf, np.zeros((n, k)), frames)
+            return _Pass(floor_self, floor_self, inf, np.zeros((n, k)), frames, low, gaps)
         # the largest displacement any point of a capsule suffers at a corner of the tolerance
         rho = np.linalg.norm(local[..., :2], axis=3).max(axis=2) + r[None]  # (n, k)
         grow = self.shift + self.turn * rho
@@ -248,12 +283,29 @@ class ToleranceChecker:
                 world[:, self.owner, 1] - world[:, self.owner, 0]
             )  # (n, m, 3)
             lb = self.distance.lower_bound(pts.reshape(-1, 3)).reshape(n, -1)
-            per = np.full((n, k), np.inf)
-            np.minimum.at(per, (slice(None), self.owner), lb)
+            per = np.minimum.reduceat(lb, self._first, axis=1)  # (n, k): each shape's points
             lower = per - self.spacing[None] / 2 - r[None]  # of each shape's distance
         clear = lower > self.margin + grow
         free = floor_self & np.all(clear, axis=1)
-        return _Pass(free, floor_self, lower, grow, frames)
+        return _Pass(free, floor_self, lower, grow, frames, low, gaps)
+
+    def _box_gaps(self, local: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        """``(n, b)`` metres: a lower bound of the gap between the box and the other shape of
+        each self-collision pair with a box (:attr:`_boxed`), from the capsule end points
+        ``local (n, k, 2, 3)`` and link frames ``frames (n, k, 4, 4)`` (base frame): the box's
+        distance to :data:`BOX_SAMPLES` points of the other capsule's axis, less half their
+        spacing along it (the distance moves no faster than the point) and the capsule's
+        radius."""
+        _, box, other = self._boxed.T
+        T = frames[:, box] @ self.origins[box]  # (n, b, 4, 4): the boxes' poses
+        rel = local[:, other] - T[:, :, None, :3, 3]  # (n, b, 2, 3)
+        ends = np.einsum("nbji,nbej->nbei", T[..., :3, :3], rel)  # in the box's frame
+        t = np.linspace(0.0, 1.0, BOX_SAMPLES)[None, None, :, None]
+        axis = ends[:, :, 1:] - ends[:, :, :1]  # (n, b, 1, 3)
+        out = np.maximum(np.abs(ends[:, :, :1] + t * axis) - self._half[None, :, None], 0.0)
+        d = np.sqrt(np.einsum("nbti,nbti->nbt", out, out)).min(axis=2)
+        spacing = np.linalg.norm(axis[:, :, 0], axis=2) / (BOX_SAMPLES - 1)
+        return d - spacing / 2 - self.radius[other][None]
 
     def level1(self, samples) -> np.ndarray:
         """``(n,) bool``: the samples level 1 proves clear of the floor, the robot itself and
@@ -365,73 +417,139 @@ class ToleranceChecker:
         """Whether every configuration of ``samples (n, nv)`` is free from every pose of the
         tolerance.
 
-        Level 1 is vectorised over them, and the closed-body containment of every shape tested
-        at once. The samples level 1 leaves open are taken in bisection order (a collision in a
-        long run is found early), each decided by level 2 (or 3, where the floor or the robot
-        itself may touch); a sample level 2 proves free is a **certificate** for the others: a
-        straight joint-space move from it to another sample ``j`` moves no point of shape ``s``
-        more than ``sum_v R[v, s] |q_j - q_i|_v`` (:func:`~optcover.mission.sweep.shape_sweep_radii`),
-        so shape ``s`` stays clear of the structure at ``j``, from every pose, when its distance at
-        the certificate exceeds that move plus the margin (times sqrt 3, as an inflated box's
-        corners reach) and its displacement bound at ``j``; and it stays on the side of every
-        closed body it was on. Stops at the first collision."""
+        The samples are taken in bisection order (both ends, then midpoints of ever smaller
+        intervals: a collision in a long run is found early), in chunks (:data:`CHUNK` first,
+        then each as large as all before it: a collision is found at a fraction of the cost of
+        the whole). Per chunk, level 1 is vectorised over its samples, and the closed-body
+        containment of every shape tested at once; each sample level 1 leaves open is decided
+        by level 2 (or 3, where the floor or the robot itself may touch).
+
+        A sample proved free is a **certificate** for the later samples of the call: a straight
+        joint-space move from it to another sample ``j`` moves no point of shape ``s`` more than
+        ``m_s = sum_v R[v, s] |q_j - q_i|_v`` (:func:`~optcover.mission.sweep.shape_sweep_radii`).
+
+        - A sample level 2 proved free vouches for shape ``s`` at a sample ``j`` of its chunk or
+          a later one whose level 1 left it open: it stays clear of the structure from every
+          pose when its distance at the certificate exceeds ``m_s`` plus the margin (times sqrt
+          3, as an inflated box's corners reach) and its displacement bound at ``j``.
+        - Any sample proved free (level 1 or 2) vouches for the whole of a sample ``j`` of a
+          later chunk, which level 1 then skips, when every shape's ``m_s`` is below its slack
+          there: its height above the floor less the margin, and its clearance of the structure
+          (the distance bound less the margin and its displacement bound) over ``1 + turn``
+          (moving ``m_s`` also takes it at most ``m_s`` farther from the base axis, which adds
+          ``turn m_s`` to its displacement at a corner); and when the gap of each
+          self-collision pair exceeds the most it can shrink: the gap depends only on the joints
+          that move one of its shapes and not the other (the rest move both rigidly), each
+          moving that shape's points ``R[v, s] |q_j - q_i|_v`` at most.
+
+        Either way each shape stays clear of every surface all along the move, so on the side
+        of every closed body it was on. Stops at the first collision. The answer does not
+        depend on the order: a sample is free when a level or a certificate proves it, and
+        collides only when an exact check says so."""
         samples = np.asarray(samples, dtype=float).reshape(-1, self.model.nv)
         keys = [s.tobytes() for s in samples]
         known = [self._memo.get(k) for k in keys]
         if any(v is False for v in known):
             return False
-        todo = np.array([i for i, v in enumerate(known) if v is None], dtype=np.int64)
-        if len(todo) == 0:
-            return True
-        S = samples[todo]
+        order = np.array([i for i in _bisection(len(samples)) if known[i] is None], dtype=int)
+        certificates: list = []  # level 2's: (joint values (nv,), distance bound (k,)), metres
+        vouch = ([], [])  # any sample proved free: joint values (nv,), slack (k,) metres
+        done, size = 0, CHUNK
+        while done < len(order):
+            chunk = order[done : done + size]
+            done += len(chunk)
+            size = done
+            if vouch[0]:
+                covered = self._vouched(samples[chunk], vouch)
+                for i in chunk[covered]:
+                    self.counts["certified"] += 1
+                    self._remember(keys[i], True)
+                chunk = chunk[~covered]
+            if len(chunk) and not self._chunk_free(
+                samples[chunk], [keys[i] for i in chunk], certificates, vouch
+            ):
+                return False
+        return True
+
+    def _vouched(self, S: np.ndarray, vouch) -> np.ndarray:
+        """``(m,) bool``: the samples ``S (m, nv)`` some certificate of ``vouch`` (joint values,
+        slack per shape) proves free (:meth:`all_free`)."""
+        values, slack = np.array(vouch[0]), np.array(vouch[1])  # (c, nv), (c, k + pairs)
+        out = np.zeros(len(S), dtype=bool)
+        step = max(1, VOUCH_BLOCK // len(values))
+        for a in range(0, len(S), step):
+            moved = np.abs(S[a : a + step, None] - values[None]) @ self._reach  # (b, c, k + p)
+            out[a : a + step] = np.all(moved < slack[None], axis=2).any(axis=1)
+        return out
+
+    def _slack(self, p: _Pass, r: int, bound: np.ndarray, limit: np.ndarray) -> np.ndarray:
+        """``(k + pairs,)`` metres: how far each shape of sample ``r`` of a level-1 pass ``p``
+        (proved free) may move, and the gap of each self-collision pair change, with every
+        sample it reaches free (:meth:`all_free`), for a structure distance ``bound (k,)``
+        that must exceed ``limit (k,)``."""
+        return np.concatenate(
+            [np.minimum(p.low[r], (bound - limit) / (1.0 + self.turn)), p.gaps[r]]
+        )
+
+    def _chunk_free(self, S: np.ndarray, keys: list, certificates: list, vouch) -> bool:
+        """:meth:`all_free` over one chunk ``S (m, nv)`` (``keys``: their bytes), in its order;
+        its samples proved free join ``vouch``, those level 2 proved ``certificates`` (those of
+        the chunks before it certify its samples too)."""
         p = self._level1(S)
         if self.structure is not None and self.bodies:
             inside = self.structure.inside(self._anchors(p.frames).reshape(-1, 3))
-            inside = inside.reshape(len(todo), -1).any(axis=1)
+            inside = inside.reshape(len(S), -1).any(axis=1)
             if inside.any():
                 self.counts["level1"] += 1
-                self._remember(keys[todo[int(np.flatnonzero(inside)[0])]], False)
+                self._remember(keys[int(np.flatnonzero(inside)[0])], False)
                 return False
         self.counts["level1"] += int(p.free.sum())
         for r in np.flatnonzero(p.free):
-            self._remember(keys[todo[r]], True)
+            self._remember(keys[r], True)
+            vouch[0].append(S[r])
+            vouch[1].append(self._slack(p, r, p.lower[r], self.margin + p.grow[r]))
         open_ = ~p.free
         if not open_.any():
             return True
-        limit = SQRT3 * self.margin + p.grow  # (n, k): what each shape's distance must exceed
-        order = {int(i): r for r, i in enumerate(todo)}
-        for i in _bisection(len(samples)):
-            r = order.get(i)
-            if r is None or not open_[r]:
+        limit = SQRT3 * self.margin + p.grow  # (m, k): what each shape's distance must exceed
+        clear = p.lower > self.margin + p.grow  # (m, k): shapes level 1 proved clear
+
+        def certify(values, bound) -> None:  # the open samples a certificate proves free
+            rest = np.flatnonzero(open_ & p.floor_self)
+            if len(rest) == 0:
+                return
+            moved = np.abs(S[rest] - values) @ self.shape_radii  # (m', k)
+            ok = np.all((bound[None] - moved > limit[rest]) | clear[rest], axis=1)
+            for c in rest[ok]:
+                open_[c] = False
+                self.counts["certified"] += 1
+                self._remember(keys[c], True)
+
+        for values, bound in certificates:
+            certify(values, bound)
+        for r in range(len(S)):
+            if not open_[r]:
                 continue
             open_[r] = False
             if not p.floor_self[r]:
                 free = self.exact(S[r])
-                self._remember(keys[i], free)
+                self._remember(keys[r], free)
                 if not free:
                     return False
                 continue
-            near = np.flatnonzero(~(p.lower[r] > self.margin + p.grow[r]))
+            near = np.flatnonzero(~clear[r])
             self.counts["level2"] += 1
             distances = self._shapes_free(p.frames[r], p.grow[r], near)
             if distances is None:
-                self._remember(keys[i], False)
+                self._remember(keys[r], False)
                 return False
-            self._remember(keys[i], True)
-            rest = np.flatnonzero(open_ & p.floor_self)
-            if len(rest) == 0:
-                continue
+            self._remember(keys[r], True)
             bound = p.lower[r].copy()
             bound[near] = np.maximum(bound[near], distances)
-            moved = np.abs(S[rest] - S[r]) @ self.shape_radii  # (m, k)
-            ok = np.all(
-                (bound[None] - moved > limit[rest]) | (p.lower[rest] > self.margin + p.grow[rest]),
-                axis=1,
-            )
-            for c in rest[ok]:
-                open_[c] = False
-                self.counts["certified"] += 1
-                self._remember(keys[todo[c]], True)
+            certificates.append((S[r], bound))
+            vouch[0].append(S[r])
+            vouch[1].append(self._slack(p, r, bound, limit[r]))
+            certify(S[r], bound)
         return True
 
 
@@ -456,13 +574,17 @@ class _Pass:
     (clear of the floor and the robot itself); ``lower (n, k)``, a lower bound of each shape's
     distance to the structure's surface at the centre pose (m); ``grow (n, k)``, the most any
     of its points moves at a pose of the tolerance (m); ``frames (n, k, 4, 4)``, each shape's
-    link frame in the base frame."""
+    link frame in the base frame; ``low (n, k)``, the height of each shape's capsule above the
+    floor less the margin (inf for a shape fixed to the base; m); ``gaps (n, pairs)``, the gap
+    between the capsules of each self-collision pair (m)."""
 
     free: np.ndarray
     floor_self: np.ndarray
     lower: np.ndarray
     grow: np.ndarray
     frames: np.ndarray
+    low: np.ndarray
+    gaps: np.ndarray
 
 
 def _bisection(n: int) -> list[int]:

@@ -74,13 +74,13 @@ class StructureDistance:
         structure's surface."""
         points = np.asarray(points, dtype=float).reshape(-1, 3)
         gap = np.maximum(self.box_lo - points, 0.0) + np.maximum(points - self.box_hi, 0.0)
-        out = np.linalg.norm(gap, axis=1)
+        out = np.sqrt(np.einsum("ij,ij->i", gap, gap))
         idx = np.rint((points - self.lo) / self.pitch).astype(np.int64)
-        inside = np.all((idx >= 0) & (idx < np.array(self.shape)), axis=1)
-        if inside.any():
-            i = idx[inside]
-            out[inside] = np.maximum(out[inside], self.field[i[:, 0], i[:, 1], i[:, 2]])
-        return out
+        shape = np.array(self.shape)
+        inside = np.all((idx >= 0) & (idx < shape), axis=1)
+        np.clip(idx, 0, shape - 1, out=idx)  # read anywhere, kept only inside
+        field = self.field.ravel()[(idx[:, 0] * shape[1] + idx[:, 1]) * shape[2] + idx[:, 2]]
+        return np.where(inside, np.maximum(out, field), out)
 
 
 def segment_distances(p0, p1, q0, q1) -> np.ndarray:
