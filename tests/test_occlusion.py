@@ -13,8 +13,7 @@ from optcover.plan.reasons import PairFailure
 from optcover.robot import RobotModel, camera_pose, load_robot_spec
 from optcover.robot.collision import shape_transforms
 from optcover.robot.frames import base_transform
-from optcover.robot.occlusion import SightCheck, hidden_points
-from optcover.robot.viewpoint_check import ViewpointCheck
+from optcover.robot.occlusion import SightCheck, hidden_points, sight_failure
 
 BASE, YAW = np.array([0.4, -0.2]), 0.5
 
@@ -53,20 +52,39 @@ def test_the_camera_housing_does_not_count(robot):
     assert robot.spec.camera_frame not in links
 
 
-def test_a_sight_check_fails_an_ok_pair_whose_points_are_hidden(robot):
+def test_a_configuration_that_hides_a_claimed_point_fails_the_sight_check(robot):
     q = np.array(robot.home)
     camera, direction = camera_pose(robot, q, BASE, YAW)
     points = np.array([camera + 1.5 * direction, _behind(robot, q, "base_link")])
     matrix = sparse.csr_matrix(np.array([[True, False], [True, True]]))
     sight = SightCheck(robot, points, matrix)
-    ok = ViewpointCheck(True, q, 0.0, 0.0, True)
-    assert sight(ok, 0, BASE, YAW) is ok  # view 0 claims only the point ahead
-    failed = sight(ok, 1, BASE, YAW)
-    assert not failed.ok and failed.failure.kind is PairFailure.SELF_OCCLUSION
-    assert ("base_link", "view") in failed.failure.links
-    assert "1 of its 2 points" in failed.failure.detail
-    bad = ViewpointCheck(False, q, 1.0, 0.0, True)
-    assert sight(bad, 1, BASE, YAW) is bad  # a failed pair stays as it failed
+    assert sight_failure(robot, q, BASE, YAW, sight.targets(0)) is None  # only the point ahead
+    failure = sight_failure(robot, q, BASE, YAW, sight.targets(1))
+    assert failure.kind is PairFailure.SELF_OCCLUSION
+    assert ("base_link", "view") in failure.links
+    assert "1 of its 2 points" in failure.detail
+
+
+def test_the_verifier_fails_a_pair_whose_answer_hides_its_points(robot):
+    import trimesh
+
+    from optcover.robot.verifier import Verifier
+
+    far = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
+    far.apply_translation((8.0, 0.0, 0.5))
+    verifier = Verifier(None, far, seed=0, tolerance=(0.05, 3.0))
+    q = np.array(robot.home)
+    position, direction = camera_pose(robot, q, BASE, YAW)
+    plain = verifier.check(0, BASE, YAW, position, direction, q_init=q)
+    assert plain.ok, plain.reason
+    behind = _behind(robot, plain.q, "base_link")
+    hidden = verifier.check(1, BASE, YAW, position, direction, q_init=q, targets=behind[None])
+    assert not hidden.ok and hidden.failure.kind is PairFailure.SELF_OCCLUSION
+    assert hidden.tolerance_q is None  # refused before the tolerance's corners
+    assert np.allclose(hidden.q, plain.q)  # the same answer, screened after IK
+    ahead = position + 1.5 * direction
+    seen = verifier.check(2, BASE, YAW, position, direction, q_init=q, targets=ahead[None])
+    assert seen.ok and seen.tolerance_q is not None
 
 
 ERD = importlib.util.find_spec("example_robot_data") is not None or any(

@@ -131,14 +131,17 @@ def alike_pairs(capmap, pool, grid: BaseGrid, yaws):
     return alike
 
 
-def pair_prefetcher(verifier, executor, pool):
+def pair_prefetcher(verifier, executor, pool, sight=None):
     """``prefetch(requests)`` of ``(view, base_xy (2,), yaw, q_init)``: the verifier's checks of
-    pool views computed ahead on ``executor`` (:meth:`optcover.robot.verifier.Verifier.prefetch`)."""
+    pool views computed ahead on ``executor`` (:meth:`optcover.robot.verifier.Verifier.prefetch`),
+    with the points each view claims when ``sight`` (a
+    :class:`~optcover.robot.occlusion.SightCheck`) is given."""
 
     def prefetch(requests):
         verifier.prefetch(
-            [(v, xy, yaw, pool.positions[v], pool.directions[v], q, False)
-             for v, xy, yaw, q in requests], executor,
+            [(v, xy, yaw, pool.positions[v], pool.directions[v], q, False,
+              None if sight is None else sight.targets(v)) for v, xy, yaw, q in requests],
+            executor,
         )  # fmt: skip
 
     return prefetch

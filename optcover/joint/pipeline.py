@@ -142,13 +142,13 @@ def solve_joint_plan(problem) -> Plan:
         sight = sight_check(problem)
 
         def check(view, base):
-            result = verifier.check(
-                view, grid.xy[base], yaws[base], pool.positions[view], pool.directions[view]
-            )
-            return result if sight is None else sight(result, view, grid.xy[base], yaws[base])
+            return verifier.check(
+                view, grid.xy[base], yaws[base], pool.positions[view], pool.directions[view],
+                targets=None if sight is None else sight.targets(view),
+            )  # fmt: skip
 
         if executor is not None and executor.parallel:
-            ahead = pair_prefetcher(verifier, executor, pool)
+            ahead = pair_prefetcher(verifier, executor, pool, sight)
 
             def prefetch(pairs):
                 ahead([(v, grid.xy[b], yaws[b], None) for v, b in pairs])
@@ -340,13 +340,13 @@ def _refine(problem, result: VerifiedPlan, yaws, verifier):
         sight = sight_check(problem)
 
         def check(view, xy, yaw, q_init):
-            result = verifier.check(
-                view, xy, yaw, pool.positions[view], pool.directions[view], q_init=q_init
-            )
-            return result if sight is None else sight(result, view, xy, yaw)
+            return verifier.check(
+                view, xy, yaw, pool.positions[view], pool.directions[view], q_init=q_init,
+                targets=None if sight is None else sight.targets(view),
+            )  # fmt: skip
 
         if problem.executor is not None and problem.executor.parallel:
-            prefetch = pair_prefetcher(verifier, problem.executor, pool)
+            prefetch = pair_prefetcher(verifier, problem.executor, pool, sight)
 
     else:
 

@@ -18,7 +18,9 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["END", "OWN_RADIUS", "START", "SightCheck", "hidden_points", "sight_line"]
+__all__ = [
+    "END", "OWN_RADIUS", "START", "SightCheck", "hidden_points", "sight_failure", "sight_line",
+]  # fmt: skip
 
 #: Sight lines start this far ahead of the camera (m): the lens housing is not in the way.
 START = 0.03
@@ -106,13 +108,30 @@ def sight_line(a: np.ndarray, b: np.ndarray, radius: float = LINE_RADIUS):
     return fcl.CollisionObject(fcl.Cylinder(radius, length), fcl.Transform(R, (a + b) / 2))
 
 
-class SightCheck:
-    """Verifier answers screened for the robot's own links in the camera's way.
+def sight_failure(model, q, base_xy, yaw, targets):
+    """The :attr:`~optcover.plan.reasons.PairFailure.SELF_OCCLUSION` failure of a configuration
+    ``q`` that hides some of ``targets`` (:func:`hidden_points`, same arguments), or None."""
+    from ..plan.reasons import PairFailure, Reason
 
-    A pair whose answer is ok but whose configuration hides one of the view's points (the
-    points its row of the visibility matrix claims) becomes a
-    :attr:`~optcover.plan.reasons.PairFailure.SELF_OCCLUSION` failure: the lazy verification then
-    serves the view from another base, as for any failed check.
+    hidden, links = hidden_points(model, q, base_xy, yaw, targets)
+    if not hidden.any():
+        return None
+    return Reason(
+        PairFailure.SELF_OCCLUSION,
+        f"{', '.join(links)} in the way of {int(hidden.sum())} of its {len(hidden)} points",
+        links=tuple((link, "view") for link in links),
+    )
+
+
+class SightCheck:
+    """The points each view claims, for the screen of the robot's own links in the camera's way.
+
+    A pair whose configuration hides one of the view's points (the points its row of the
+    visibility matrix claims) fails with
+    :attr:`~optcover.plan.reasons.PairFailure.SELF_OCCLUSION` (:func:`sight_failure`; the
+    verifier tests it, :meth:`optcover.robot.verifier.Verifier.check` given the view's
+    :meth:`targets`): the lazy verification then serves the view from another base, as for any
+    failed check.
 
     The screen runs after IK, on the answer IK found, rather than inside IK's acceptance test:
     measured on the bundled tank's default plan, IK that looked on for an answer hiding nothing
@@ -137,23 +156,3 @@ class SightCheck:
         """The points view ``view`` claims, ``(k, 3)``."""
         row = self.matrix.indices[self.matrix.indptr[view] : self.matrix.indptr[view + 1]]
         return self.points[row]
-
-    def __call__(self, result, view: int, base_xy, yaw):
-        """``result`` (a :class:`~optcover.robot.viewpoint_check.ViewpointCheck`), or a failed
-        copy of it when its configuration hides some of the view's points."""
-        import dataclasses
-
-        from ..plan.reasons import PairFailure, Reason
-
-        if not result.ok:
-            return result
-        targets = self.targets(int(view))
-        hidden, links = hidden_points(self.model, result.q, base_xy, yaw, targets)
-        if not hidden.any():
-            return result
-        failure = Reason(
-            PairFailure.SELF_OCCLUSION,
-            f"{', '.join(links)} in the way of {int(hidden.sum())} of its {len(targets)} points",
-            links=tuple((link, "view") for link in links),
-        )
-        return dataclasses.replace(result, ok=False, failure=failure)

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..config.stages import IKOptions, VerifyOptions
 from ..plan.reasons import PairFailure, Reason, contact_pairs
+from .occlusion import sight_failure
 from .tolerance import tolerance_corners
 from .viewpoint_check import ViewpointCheck
 
@@ -110,12 +111,16 @@ class Verifier:
         self._params = params
 
     def check(
-        self, key: int, base_xy, yaw, position, direction, q_init=None, quick: bool = False
-    ) -> ViewpointCheck:
+        self, key: int, base_xy, yaw, position, direction, q_init=None, quick: bool = False,
+        targets=None,
+    ) -> ViewpointCheck:  # fmt: skip
         """IK and collision for viewpoint ``key`` (a stable id, e.g. its candidate index).
 
         ``quick`` tries fewer IK restarts (screening). Answers are cached per pose; a quick failure
-        is not taken as the answer of a full check.
+        is not taken as the answer of a full check. ``targets`` ``(k, 3)`` (metres, world): the
+        points the view claims; a full check whose answer hides one of them fails
+        (:func:`~optcover.robot.occlusion.sight_failure`, tested before the tolerance's corners).
+        A key always comes with the same targets (or always without).
         """
         import time
 
@@ -136,13 +141,15 @@ class Verifier:
             self.seconds += seconds
             return result
         t0 = time.perf_counter()
-        result = self._compute(key, base_xy, yaw, position, direction, q_init, quick)
+        result = self._compute(key, base_xy, yaw, position, direction, q_init, quick, targets)
         self._cache[cache_key] = result
         self.n_checks += 1
         self.seconds += time.perf_counter() - t0
         return result
 
-    def _compute(self, key, base_xy, yaw, position, direction, q_init, quick) -> ViewpointCheck:
+    def _compute(
+        self, key, base_xy, yaw, position, direction, q_init, quick, targets=None
+    ) -> ViewpointCheck:
         """The check itself, uncached: a pure function of its arguments (and the model)."""
         base_xy = np.asarray(base_xy, dtype=float)
         robot, margin = self.robot, self.options.collision_margin
@@ -189,6 +196,8 @@ class Verifier:
             failure = parked  # IK's answers all collide from some pose of the tolerance
         elif not ik.ok:
             failure = Reason(PairFailure.JOINT_LIMITS)
+        elif targets is not None and not quick:  # before the corners: cheaper, and often fails
+            failure = sight_failure(self.model, ik.q, base_xy, yaw, targets)
         else:
             failure = None
         corner_q = None
@@ -351,8 +360,8 @@ class Verifier:
         Parameters
         ----------
         requests : iterable of tuple
-            ``(key, base_xy, yaw, position, direction, q_init, quick)``, the arguments of
-            :meth:`check`.
+            ``(key, base_xy, yaw, position, direction, q_init, quick, targets)``, the arguments
+            of :meth:`check`.
         executor : optcover.parallel.Executor
             Nothing is done unless it runs tasks elsewhere (``executor.parallel``).
 
@@ -366,7 +375,7 @@ class Verifier:
         from ..parallel import blocks
 
         todo, seen = [], set()
-        for key, base_xy, yaw, position, direction, q_init, quick in requests:
+        for key, base_xy, yaw, position, direction, q_init, quick, targets in requests:
             base_xy = np.asarray(base_xy, dtype=float)
             pose = (int(key), *np.round(base_xy, 9), round(float(yaw), 9))
             ahead = _ahead_key(pose, quick, q_init)
@@ -378,7 +387,8 @@ class Verifier:
             seen.add(ahead)
             q0 = None if q_init is None else np.asarray(q_init, dtype=float)
             todo.append((ahead, (int(key), base_xy, float(yaw), np.asarray(position, dtype=float),
-                                 np.asarray(direction, dtype=float), q0, bool(quick))))  # fmt: skip
+                                 np.asarray(direction, dtype=float), q0, bool(quick),
+                                 targets)))  # fmt: skip
         if not todo:
             return 0
         tasks = [[args for _, args in todo[a:b]] for a, b in blocks(len(todo), CHECK_BLOCK)]
