@@ -63,7 +63,7 @@ MEMO_SIZE = 1_000_000
 
 #: Samples of a call :meth:`ToleranceChecker.all_free` checks first (then chunks as large as all
 #: before them).
-CHUNK = 16
+CHUNK = 8
 
 #: Points of a capsule's axis whose distance to a box bounds their gap (:meth:`_box_gaps`).
 BOX_SAMPLES = 17
@@ -176,6 +176,11 @@ class ToleranceChecker:
         )
         self.owner = np.concatenate([np.full(len(f), i) for i, f in enumerate(self.fractions)])
         self._first = np.cumsum([0] + [len(f) for f in self.fractions[:-1]])  # each shape's first
+        # the points of the shapes that move with the arm (those fixed to the base are read
+        # once: their distance does not change at one base pose)
+        self._moving_points = np.flatnonzero(self.moving[self.owner])
+        self._moving_first = np.flatnonzero(np.diff(self.owner[self._moving_points], prepend=-1))
+        self._fixed_lower: np.ndarray | None = None  # (k,), of the shapes fixed to the base
         self.along = np.concatenate(self.fractions)
         self._memo: dict[bytes, bool] = {}
         self.counts = {"level1": 0, "level2": 0, "certified": 0, "exact": 0}
@@ -279,15 +284,26 @@ class ToleranceChecker:
             lower = np.full((n, k), -np.inf)
         else:
             world = local @ self.R.T + self.t
-            pts = world[:, self.owner, 0] + self.along[None, :, None] * (
-                world[:, self.owner, 1] - world[:, self.owner, 0]
-            )  # (n, m, 3)
-            lb = self.distance.lower_bound(pts.reshape(-1, 3)).reshape(n, -1)
-            per = np.minimum.reduceat(lb, self._first, axis=1)  # (n, k): each shape's points
-            lower = per - self.spacing[None] / 2 - r[None]  # of each shape's distance
+            if self._fixed_lower is None:
+                self._fixed_lower = self._field_lower(world[:1], slice(None), self._first)[0]
+            lower = np.repeat(self._fixed_lower[None], n, axis=0)
+            lower[:, self.moving] = self._field_lower(
+                world, self._moving_points, self._moving_first
+            )
+            lower -= self.spacing[None] / 2 + r[None]  # of each shape's distance
         clear = lower > self.margin + grow
         free = floor_self & np.all(clear, axis=1)
         return _Pass(free, floor_self, lower, grow, frames, low, gaps)
+
+    def _field_lower(self, world: np.ndarray, points, first: np.ndarray) -> np.ndarray:
+        """The least distance bound (:class:`StructureDistance`) over the field points
+        ``points`` (indices into :attr:`owner`, shape by shape, each shape's first at ``first``)
+        of capsules with end points ``world (n, k, 2, 3)`` (world frame): ``(n, len(first))``,
+        metres, before the spacing and the radius are taken off."""
+        owner, along = self.owner[points], self.along[points]
+        pts = world[:, owner, 0] + along[None, :, None] * (world[:, owner, 1] - world[:, owner, 0])
+        lb = self.distance.lower_bound(pts.reshape(-1, 3)).reshape(len(world), -1)
+        return np.minimum.reduceat(lb, first, axis=1)
 
     def _box_gaps(self, local: np.ndarray, frames: np.ndarray) -> np.ndarray:
         """``(n, b)`` metres: a lower bound of the gap between the box and the other shape of
