@@ -197,3 +197,18 @@ def test_a_colliding_segment_is_refused_after_a_few_samples(setup):
     assert len(samples) > 4 * CHUNK
     assert not checker.all_free(samples)
     assert sum(checker.counts.values()) <= CHUNK
+
+
+def test_surface_samples_leave_no_point_of_the_surface_farther_than_their_spacing():
+    from scipy.spatial import cKDTree
+
+    from optcover.structure.surface import surface_samples
+
+    mesh = trimesh.creation.annulus(r_min=0.3, r_max=0.5, height=0.7)  # long thin faces
+    mesh.vertices[:, 0] *= 3.0
+    for spacing in (0.05, 0.13):
+        samples = surface_samples(mesh.vertices, mesh.faces, spacing)
+        points, _ = trimesh.sample.sample_surface(mesh, 5000, seed=1)
+        gap, _ = cKDTree(samples).query(np.vstack([points, mesh.vertices]))
+        assert gap.max() <= spacing + 1e-12
+        assert len(samples) < 40 * mesh.area / spacing**2  # not wastefully many

@@ -19,11 +19,12 @@ __all__ = ["StructureDistance", "segment_distances"]
 class StructureDistance:
     """A lower bound of the distance from any point to the structure's surface.
 
-    A grid of spacing ``pitch`` over the structure's box grown by ``pad``: the surface is
-    subdivided until no edge is longer than ``pitch`` and every vertex marks its nearest grid
-    point; the Euclidean distance transform then gives, at each grid point ``g``, the distance
+    A grid of spacing ``pitch`` over the structure's box grown by ``pad``: points of the
+    surface no farther than ``pitch`` from any of it
+    (:func:`~optcover.structure.surface.surface_samples`) each mark their nearest grid point;
+    the Euclidean distance transform then gives, at each grid point ``g``, the distance
     ``e(g)`` to the nearest marked point. Any surface point ``s`` is within ``pitch`` of a
-    vertex, itself within ``h = pitch sqrt(3) / 2`` of its marked point, and a query point ``x``
+    sample, itself within ``h = pitch sqrt(3) / 2`` of its marked point, and a query point ``x``
     within ``h`` of its nearest grid point ``g``, so ``|x - s| >= e(g) - 2 h - pitch``. Outside
     the grid (and wherever it is larger) the distance to the structure's bounding box is used.
     The surface only: a point inside a closed body is far from it (see
@@ -39,8 +40,9 @@ class StructureDistance:
     """
 
     def __init__(self, structure: Structure, pitch=None, pad: float = 0.3, max_points=3_000_000):
-        import trimesh
         from scipy.ndimage import distance_transform_edt
+
+        from ..structure.surface import surface_samples
 
         lo, hi = np.asarray(structure.bounds, dtype=float)
         self.box_lo, self.box_hi = lo.copy(), hi.copy()
@@ -51,12 +53,7 @@ class StructureDistance:
         self.lo = lo
         self.shape = tuple(int(math.ceil(v)) + 1 for v in (hi - lo) / self.pitch)
         mesh = structure.mesh
-        vertices, _ = trimesh.remesh.subdivide_to_size(
-            np.asarray(mesh.vertices, dtype=float),
-            np.asarray(mesh.faces, dtype=np.int64),
-            max_edge=self.pitch,
-            max_iter=30,
-        )
+        vertices = surface_samples(mesh.vertices, mesh.faces, self.pitch)
         occupied = np.zeros(self.shape, dtype=bool)
         idx = np.rint((vertices - lo) / self.pitch).astype(np.int64)
         idx = np.clip(idx, 0, np.array(self.shape) - 1)
@@ -66,7 +63,7 @@ class StructureDistance:
         self.field = (edt - slack).astype(np.float32)
         self.slack = slack
         log.debug(
-            "distance field: %s points at %.3f m, %d surface vertices", self.shape, pitch, len(idx)
+            "distance field: %s points at %.3f m, %d surface samples", self.shape, pitch, len(idx)
         )
 
     def lower_bound(self, points) -> np.ndarray:

@@ -9,10 +9,11 @@ nearest grid point is far enough from the surface that the segment between them 
 that grid point's answer, computed once by the definition; a point near the surface is asked of
 the definition directly.
 
-A grid of spacing ``pitch`` over a body's box: the surface subdivided until no edge exceeds
-``pitch``, each vertex marks its nearest grid point, and the Euclidean distance transform gives
-``e(g)``, the distance of grid point ``g`` to the nearest mark. A surface point is within
-``pitch`` of a vertex, a vertex within ``h = pitch sqrt(3) / 2`` of its mark, and a query point
+A grid of spacing ``pitch`` over a body's box: points of the surface no farther than ``pitch``
+from any of it (:func:`~optcover.structure.surface.surface_samples`) each mark their nearest grid
+point, and the Euclidean distance transform gives ``e(g)``, the distance of grid point ``g`` to
+the nearest mark. A surface point is within ``pitch`` of a sample, a sample within
+``h = pitch sqrt(3) / 2`` of its mark, and a query point
 within ``h`` of its grid point, so the surface is farther than ``h`` from ``g`` (and the segment
 from the query point to ``g`` crosses none) when ``e(g) > 2 h + pitch``.
 """
@@ -24,7 +25,7 @@ import math
 
 import numpy as np
 
-from .surface import inside_closed_bodies
+from .surface import inside_closed_bodies, surface_samples
 
 log = logging.getLogger(__name__)
 
@@ -33,7 +34,7 @@ __all__ = ["InsideQuery"]
 #: Grid points per body at most (a bool and an int8 each kept; the distance transform's float64
 #: and index arrays while it is built).
 MAX_CELLS = 4_000_000
-#: Surface points the grid's subdivision may make, about (``body.area / pitch**2``).
+#: Surface points the grid's samples may make, about (``body.area / pitch**2``).
 MAX_VERTICES = 2_000_000
 
 
@@ -41,26 +42,20 @@ class _BodyGrid:
     """One closed body's grid: ``safe`` (the grid point decides its cell) and the answers."""
 
     def __init__(self, body, max_cells: int):
-        import trimesh
         from scipy.ndimage import distance_transform_edt
 
         self.body = body
         lo, hi = (np.asarray(b, dtype=float) for b in body.bounds)
         extent = np.maximum(hi - lo, 1e-6)
         pitch = (float(np.prod(extent)) / max_cells) ** (1 / 3)
-        # a thin body: its surface, not its volume, bounds the subdivision (MAX_VERTICES)
+        # a thin body: its surface, not its volume, bounds the samples (MAX_VERTICES)
         pitch = max(pitch, math.sqrt(float(body.area) / MAX_VERTICES), 1e-4)
         while np.prod(np.ceil((extent + 2 * pitch) / pitch) + 1) > max_cells:  # with the padding
             pitch *= 1.1
         self.pitch = pitch
         self.lo = lo - pitch
         self.shape = tuple(int(math.ceil(v)) + 1 for v in (extent + 2 * pitch) / pitch)
-        vertices, _ = trimesh.remesh.subdivide_to_size(
-            np.asarray(body.vertices, dtype=float),
-            np.asarray(body.faces, dtype=np.int64),
-            max_edge=pitch,
-            max_iter=30,
-        )
+        vertices = surface_samples(body.vertices, body.faces, pitch)
         marks = np.zeros(self.shape, dtype=bool)
         idx = np.clip(
             np.rint((vertices - self.lo) / pitch).astype(np.int64), 0, np.array(self.shape) - 1
@@ -98,7 +93,7 @@ class InsideQuery:
     """Whether points lie inside one of a structure's closed bodies: the answers of
     :func:`~optcover.structure.surface.inside_closed_bodies`, remembered on a grid per body.
 
-    The grids are built on the first query (a body's surface subdivided to the grid's pitch and a
+    The grids are built on the first query (a body's surface sampled at the grid's pitch and a
     distance transform: about a second for the bundled tank); the query object owns them and
     answers only for the bodies it was made with.
 

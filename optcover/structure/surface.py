@@ -160,6 +160,37 @@ def subdivided_faces(mesh, max_edge: float) -> float:
     return float(np.sum(4.0 ** np.minimum(splits, 60)))
 
 
+def surface_samples(vertices, faces, spacing: float) -> np.ndarray:
+    """Points on a triangle mesh such that every point of its surface lies within ``spacing``
+    of one: each face's barycentric grid of ``n = ceil(longest edge / spacing)`` steps a side
+    (its vertices included), whose small triangles have no edge longer than ``spacing`` (a
+    point of a triangle is no farther from a corner than its longest edge). The grids of
+    neighbouring faces repeat their shared edges' points.
+
+    Parameters
+    ----------
+    vertices : (v, 3) float, metres
+    faces : (f, 3) int
+    spacing : float, metres
+
+    Returns
+    -------
+    (m, 3) float, metres
+    """
+    tris = np.asarray(vertices, dtype=float)[np.asarray(faces, dtype=np.int64)]  # (f, 3, 3)
+    longest = np.linalg.norm(tris - np.roll(tris, 1, axis=1), axis=2).max(axis=1, initial=0.0)
+    steps = np.maximum(np.ceil(longest / float(spacing)), 1).astype(np.int64)
+    out = [tris.reshape(-1, 3)]
+    for n in np.unique(steps[steps > 1]):
+        i, j = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij")
+        keep = i + j <= n
+        u, v = i[keep] / n, j[keep] / n  # (g,): barycentric weights of corners 1 and 2
+        t = tris[steps == n]
+        out.append((t[:, None, 0] + u[None, :, None] * (t[:, None, 1] - t[:, None, 0])
+                    + v[None, :, None] * (t[:, None, 2] - t[:, None, 0])).reshape(-1, 3))  # fmt: skip
+    return np.concatenate(out)
+
+
 def inspection_points(mesh, max_edge: float | None = None):
     """Face centroids, unit normals and areas, optionally on a subdivided copy of ``mesh``.
 
