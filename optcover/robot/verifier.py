@@ -164,9 +164,17 @@ class Verifier:
                 collision_free=False, failure=blocked, q_full=self.model.full_configuration(q),
             )  # fmt: skip
 
+        parked: dict = {}  # joint values' bytes -> _parked's answer (IK's test, the failure)
+
+        def parked_at(q) -> Reason | None:
+            key = np.asarray(q, dtype=float).tobytes()
+            if key not in parked:
+                parked[key] = self._parked(q, poses)
+            return parked[key]
+
         def clear(q) -> bool:  # with a tolerance: the same joint values free from every pose
             if held:
-                return self._parked(q, poses) is None
+                return parked_at(q) is None
             return not robot.in_collision(
                 self.model, q, base_xy, yaw, self.structure, margin=margin
             ).collides
@@ -192,8 +200,8 @@ class Verifier:
             structure = any(b in ("structure", "inside structure") for _, b in report.contacts)
             kind = PairFailure.COLLISION if structure else PairFailure.SELF_COLLISION
             failure = Reason(kind, ", ".join(contacts), links=contact_pairs(report.contacts))
-        elif held and (parked := self._parked(ik.q, poses)) is not None:
-            failure = parked  # IK's answers all collide from some pose of the tolerance
+        elif held and (off := parked_at(ik.q)) is not None:
+            failure = off  # IK's answers all collide from some pose of the tolerance
         elif not ik.ok:
             failure = Reason(PairFailure.JOINT_LIMITS)
         elif targets is not None and not quick:  # before the corners: cheaper, and often fails
