@@ -223,8 +223,9 @@ def _robot(surface, options, progress, executor=None):
     """The capability map of the options' robot, and its verifier when ``options.verify``."""
     from .reach.build import capability_map
     from .robot import RobotModel
+    from .robot.derive import robot_spec
     from .robot.tolerance import parking_tolerance
-    from .robot.verifier import Verifier, robot_spec
+    from .robot.verifier import Verifier
 
     spec = robot_spec(options.robot)
     report = None if progress is None else (lambda done, total: progress("reach map", done, total))
@@ -247,7 +248,7 @@ def _robot(surface, options, progress, executor=None):
 
 def _measured_reach(options) -> float:
     from .robot import robot_params
-    from .robot.verifier import robot_spec
+    from .robot.derive import robot_spec
 
     return float(robot_params(robot_spec(options.robot)).arm_reach)
 

@@ -135,16 +135,17 @@ def test_box_gaps_never_exceed_the_true_gap(setup):
 
     model, structure, field = setup
     checker = ToleranceChecker(model, structure, tolerance_corners((0, 0), 0, 0.05, 3.0))
-    assert len(checker._boxed)  # the bundled robot's base plate is a box
+    bounds = checker.bounds
+    assert len(bounds.boxed)  # the bundled robot's base plate is a box
     lo, hi, _ = joint_bounds(model)
     rng = np.random.default_rng(3)
     values = rng.uniform(np.maximum(lo, -3.1), np.minimum(hi, 3.1), (200, model.nv))
-    local, frames = checker._capsules(values)
-    gaps = checker._box_gaps(local, frames)  # (n, b)
+    local, frames = bounds.capsules(values)
+    gaps = bounds.box_gaps(local, frames)  # (n, b)
     objs, shapes = model.fcl_solids(), model.shapes
     tight = 0
     for n in range(len(values)):
-        for b, (_, box, other) in enumerate(checker._boxed):
+        for b, (_, box, other) in enumerate(bounds.boxed):
             for k in (box, other):
                 T = frames[n, k] @ shapes[k].origin
                 objs[k].setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
@@ -152,7 +153,7 @@ def test_box_gaps_never_exceed_the_true_gap(setup):
             true = fcl.distance(objs[box], objs[other], request, fcl.DistanceResult())
             if true > 0:  # fcl gives no depth for shapes that overlap
                 assert gaps[n, b] <= true + 1e-9
-                tight += gaps[n, b] > true - 0.02 - 2 * checker.radius[other]
+                tight += gaps[n, b] > true - 0.02 - 2 * bounds.radius[other]
     assert tight > 0
 
 

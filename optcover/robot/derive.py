@@ -35,7 +35,7 @@ from .spec import RobotSpec, read_robot_spec
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["auto_locks", "complete_spec", "derived_drive_pose", "derived_notes"]
+__all__ = ["auto_locks", "complete_spec", "derived_drive_pose", "derived_notes", "robot_spec"]
 
 _SAMPLES = 150
 _FOLD_SAMPLES = 1000
@@ -470,3 +470,29 @@ def load_robot_spec(path=None) -> RobotSpec:
     if given and spec.drive_pose is not None:
         return spec
     return complete_spec(spec)
+
+
+def robot_spec(robot):
+    """The robot config named by planner options (``RobotParams``), checked against them.
+
+    Raises
+    ------
+    ConfigError
+        The options name a URDF, camera frame or optical axis other than the config's.
+    """
+    from pathlib import Path
+
+    from ..errors import ConfigError
+
+    spec = load_robot_spec(robot.spec)
+    for name, given, model in (
+        ("urdf", robot.urdf and str(Path(robot.urdf).resolve()), str(spec.urdf)),
+        ("camera_frame", robot.camera_frame, spec.camera_frame),
+        ("optical_axis", robot.optical_axis, spec.optical_axis),
+    ):
+        if given and given != model:
+            raise ConfigError(
+                f"robot {name} {given!r} differs from the robot config's {model!r}: choose the robot "
+                "with --robot TOML (robot.spec), which names its URDF, camera frame and optical axis"
+            )
+    return spec

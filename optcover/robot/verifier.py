@@ -488,30 +488,3 @@ def check_block(task, verifier: Verifier) -> list:
         result = verifier._compute(*args)
         out.append((result, time.perf_counter() - t0))
     return out
-
-
-def robot_spec(robot):
-    """The robot config named by planner options (``RobotParams``), checked against them.
-
-    Raises
-    ------
-    ConfigError
-        The options name a URDF, camera frame or optical axis other than the config's.
-    """
-    from pathlib import Path
-
-    from ..errors import ConfigError
-    from . import load_robot_spec
-
-    spec = load_robot_spec(robot.spec)
-    for name, given, model in (
-        ("urdf", robot.urdf and str(Path(robot.urdf).resolve()), str(spec.urdf)),
-        ("camera_frame", robot.camera_frame, spec.camera_frame),
-        ("optical_axis", robot.optical_axis, spec.optical_axis),
-    ):
-        if given and given != model:
-            raise ConfigError(
-                f"robot {name} {given!r} differs from the robot config's {model!r}: choose the robot "
-                "with --robot TOML (robot.spec), which names its URDF, camera frame and optical axis"
-            )
-    return spec

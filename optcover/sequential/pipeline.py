@@ -192,8 +192,9 @@ def _keep_reasons(grown, pool):
 
 
 def _verifier(problem, options):
+    from ..robot.derive import robot_spec
     from ..robot.tolerance import parking_tolerance
-    from ..robot.verifier import Verifier, robot_spec
+    from ..robot.verifier import Verifier
 
     robot = options.robot
     spec = robot_spec(robot)
