@@ -19,11 +19,12 @@ __all__ = ["StructureDistance", "segment_distances"]
 class StructureDistance:
     """A lower bound of the distance from any point to the structure's surface.
 
-    A grid of spacing ``pitch`` over the structure's box grown by ``pad``: the surface is
-    subdivided until no edge is longer than ``pitch`` and every vertex marks its nearest grid
-    point; the Euclidean distance transform then gives, at each grid point ``g``, the distance
+    A grid of spacing ``pitch`` over the structure's box grown by ``pad``: points of the
+    surface no farther than ``pitch`` from any of it
+    (:func:`~optcover.structure.surface.surface_samples`) each mark their nearest grid point;
+    the Euclidean distance transform then gives, at each grid point ``g``, the distance
     ``e(g)`` to the nearest marked point. Any surface point ``s`` is within ``pitch`` of a
-    vertex, itself within ``h = pitch sqrt(3) / 2`` of its marked point, and a query point ``x``
+    sample, itself within ``h = pitch sqrt(3) / 2`` of its marked point, and a query point ``x``
     within ``h`` of its nearest grid point ``g``, so ``|x - s| >= e(g) - 2 h - pitch`` (less the
     :attr:`~optcover.robot.collision.Structure.deviation` of a structure collided as a coarser
     copy, whose surface it then marks: every surface point is that near the copy's). Outside
@@ -41,8 +42,9 @@ class StructureDistance:
     """
 
     def __init__(self, structure: Structure, pitch=None, pad: float = 0.3, max_points=3_000_000):
-        import trimesh
         from scipy.ndimage import distance_transform_edt
+
+        from ..structure.surface import surface_samples
 
         lo, hi = np.asarray(structure.bounds, dtype=float)
         self.box_lo, self.box_hi = lo.copy(), hi.copy()
@@ -57,12 +59,7 @@ class StructureDistance:
         source = (copy.vertices, copy.faces) if copy is not None else (
             structure.mesh.vertices, structure.mesh.faces)  # fmt: skip
         deviation = copy.deviation if copy is not None else 0.0
-        vertices, _ = trimesh.remesh.subdivide_to_size(
-            np.asarray(source[0], dtype=float),
-            np.asarray(source[1], dtype=np.int64),
-            max_edge=self.pitch,
-            max_iter=30,
-        )
+        vertices = surface_samples(source[0], source[1], self.pitch)
         occupied = np.zeros(self.shape, dtype=bool)
         idx = np.rint((vertices - lo) / self.pitch).astype(np.int64)
         idx = np.clip(idx, 0, np.array(self.shape) - 1)
@@ -72,7 +69,7 @@ class StructureDistance:
         self.field = (edt - slack).astype(np.float32)
         self.slack = slack
         log.debug(
-            "distance field: %s points at %.3f m, %d surface vertices", self.shape, pitch, len(idx)
+            "distance field: %s points at %.3f m, %d surface samples", self.shape, pitch, len(idx)
         )
 
     def lower_bound(self, points) -> np.ndarray:
@@ -80,13 +77,13 @@ class StructureDistance:
         structure's surface."""
         points = np.asarray(points, dtype=float).reshape(-1, 3)
         gap = np.maximum(self.box_lo - points, 0.0) + np.maximum(points - self.box_hi, 0.0)
-        out = np.linalg.norm(gap, axis=1)
+        out = np.sqrt(np.einsum("ij,ij->i", gap, gap))
         idx = np.rint((points - self.lo) / self.pitch).astype(np.int64)
-        inside = np.all((idx >= 0) & (idx < np.array(self.shape)), axis=1)
-        if inside.any():
-            i = idx[inside]
-            out[inside] = np.maximum(out[inside], self.field[i[:, 0], i[:, 1], i[:, 2]])
-        return out
+        shape = np.array(self.shape)
+        inside = np.all((idx >= 0) & (idx < shape), axis=1)
+        np.clip(idx, 0, shape - 1, out=idx)  # read anywhere, kept only inside
+        field = self.field.ravel()[(idx[:, 0] * shape[1] + idx[:, 1]) * shape[2] + idx[:, 2]]
+        return np.where(inside, np.maximum(out, field), out)
 
 
 def segment_distances(p0, p1, q0, q1) -> np.ndarray:

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..config.stages import IKOptions, VerifyOptions
 from ..plan.reasons import PairFailure, Reason, contact_pairs
+from .occlusion import sight_failure
 from .tolerance import tolerance_corners
 from .viewpoint_check import ViewpointCheck
 
@@ -43,6 +44,12 @@ class Verifier:
         (:func:`~optcover.robot.tolerance.parking_tolerance` of the planner's options).
     seed : int
         Seed of the IK restarts (each check derives its own stream from it).
+    drive : bool
+        A pair passes only if the arm's drive pose (``RobotModel.drive_pose``: the mission's
+        motions start and end there) is collision-free from every pose of the tolerance at its
+        base, else it fails with :attr:`~optcover.plan.reasons.PairFailure.DRIVE_POSE` before
+        IK (full checks only; once per base pose): the mission's requirement, tested where it
+        is cheap.
     """
 
     def __init__(
@@ -53,6 +60,7 @@ class Verifier:
         seed: int = 0,
         ik_options: IKOptions | None = None,
         tolerance: tuple = (0.0, 0.0),
+        drive: bool = False,
     ):
         from .. import robot
 
@@ -67,6 +75,8 @@ class Verifier:
         self.track_options = replace(self.ik_options, restarts=0)
         self.tolerance = (float(tolerance[0]), float(tolerance[1]))
         self.seed = int(seed)
+        self.drive = bool(drive)
+        self._drive: dict = {}  # base pose -> Reason (the drive pose collides) or None
         self._cache: dict = {}
         self._ahead: dict = {}  # answers computed ahead (prefetch), taken by check()
         self._mesh = mesh
@@ -84,15 +94,10 @@ class Verifier:
         return self._structure
 
     def collision_body(self) -> dict:
-        """What the structure's collision checks test against, for the plan's record:
-        ``{"faces": in the BVH, "mesh_faces": of the mesh, "deviation_m": by which every test
-        inflates the robot}`` (:attr:`~optcover.robot.collision.Structure.deviation`)."""
-        s = self.structure
-        return {
-            "faces": int(s.bvh_faces),
-            "mesh_faces": int(len(self._mesh.faces)),
-            "deviation_m": float(s.deviation),
-        }
+        """What the structure's collision checks test against (``plan.verification``'s
+        ``collision_body``; :attr:`~optcover.robot.collision.Structure.deviation`)."""
+        s, n = self.structure, len(self._mesh.faces)
+        return {"faces": s.bvh_faces, "mesh_faces": n, "deviation_m": float(s.deviation)}
 
     @property
     def spec(self):
@@ -112,12 +117,16 @@ class Verifier:
         self._params = params
 
     def check(
-        self, key: int, base_xy, yaw, position, direction, q_init=None, quick: bool = False
-    ) -> ViewpointCheck:
+        self, key: int, base_xy, yaw, position, direction, q_init=None, quick: bool = False,
+        targets=None,
+    ) -> ViewpointCheck:  # fmt: skip
         """IK and collision for viewpoint ``key`` (a stable id, e.g. its candidate index).
 
         ``quick`` tries fewer IK restarts (screening). Answers are cached per pose; a quick failure
-        is not taken as the answer of a full check.
+        is not taken as the answer of a full check. ``targets`` ``(k, 3)`` (metres, world): the
+        points the view claims; a full check whose answer hides one of them fails
+        (:func:`~optcover.robot.occlusion.sight_failure`, tested before the tolerance's corners).
+        A key always comes with the same targets (or always without).
         """
         import time
 
@@ -138,23 +147,40 @@ class Verifier:
             self.seconds += seconds
             return result
         t0 = time.perf_counter()
-        result = self._compute(key, base_xy, yaw, position, direction, q_init, quick)
+        result = self._compute(key, base_xy, yaw, position, direction, q_init, quick, targets)
         self._cache[cache_key] = result
         self.n_checks += 1
         self.seconds += time.perf_counter() - t0
         return result
 
-    def _compute(self, key, base_xy, yaw, position, direction, q_init, quick) -> ViewpointCheck:
+    def _compute(
+        self, key, base_xy, yaw, position, direction, q_init, quick, targets=None
+    ) -> ViewpointCheck:
         """The check itself, uncached: a pure function of its arguments (and the model)."""
         base_xy = np.asarray(base_xy, dtype=float)
         robot, margin = self.robot, self.options.collision_margin
         tol = self.tolerance
         held = not quick and (tol[0] > 0 or tol[1] > 0)
         poses = tolerance_corners(base_xy, yaw, *tol)
+        blocked = None if quick or not self.drive else self._drive_blocked(base_xy, yaw, poses)
+        if blocked is not None:
+            q = np.array(self.model.drive_pose, dtype=float)
+            return ViewpointCheck(
+                ok=False, q=q, position_error_m=float("inf"), angle_error_deg=float("inf"),
+                collision_free=False, failure=blocked, q_full=self.model.full_configuration(q),
+            )  # fmt: skip
+
+        parked: dict = {}  # joint values' bytes -> _parked's answer (IK's test, the failure)
+
+        def parked_at(q) -> Reason | None:
+            key = np.asarray(q, dtype=float).tobytes()
+            if key not in parked:
+                parked[key] = self._parked(q, poses)
+            return parked[key]
 
         def clear(q) -> bool:  # with a tolerance: the same joint values free from every pose
             if held:
-                return self._parked(q, poses) is None
+                return parked_at(q) is None
             return not robot.in_collision(
                 self.model, q, base_xy, yaw, self.structure, margin=margin
             ).collides
@@ -180,10 +206,12 @@ class Verifier:
             structure = any(b in ("structure", "inside structure") for _, b in report.contacts)
             kind = PairFailure.COLLISION if structure else PairFailure.SELF_COLLISION
             failure = Reason(kind, ", ".join(contacts), links=contact_pairs(report.contacts))
-        elif held and (parked := self._parked(ik.q, poses)) is not None:
-            failure = parked  # IK's answers all collide from some pose of the tolerance
+        elif held and (off := parked_at(ik.q)) is not None:
+            failure = off  # IK's answers all collide from some pose of the tolerance
         elif not ik.ok:
             failure = Reason(PairFailure.JOINT_LIMITS)
+        elif targets is not None and not quick:  # before the corners: cheaper, and often fails
+            failure = sight_failure(self.model, ik.q, base_xy, yaw, targets)
         else:
             failure = None
         corner_q = None
@@ -219,15 +247,38 @@ class Verifier:
             links=contact_pairs(report.contacts),
         )
 
+    def _drive_blocked(self, base_xy, yaw, poses) -> Reason | None:
+        """Whether the drive pose collides from one of ``poses`` (those of the base pose
+        ``base_xy, yaw``): the :attr:`PairFailure.DRIVE_POSE` failure, or None; remembered per
+        base pose."""
+        from .collision import in_collision_at_poses
+
+        key = (*np.round(np.asarray(base_xy, dtype=float), 9), round(float(yaw), 9))
+        if key not in self._drive:
+            margin = self.options.collision_margin
+            report = in_collision_at_poses(
+                self.model, self.model.drive_pose, poses, self.structure, margin
+            )
+            self._drive[key] = None
+            if report.collides:
+                contacts = sorted({f"{a} with {b}" for a, b in report.contacts})[:3]
+                self._drive[key] = Reason(
+                    PairFailure.DRIVE_POSE, ", ".join(contacts),
+                    links=contact_pairs(report.contacts),
+                )  # fmt: skip
+        return self._drive[key]
+
     def _corners(self, q, base_xy, yaw, position, direction):
         """IK and collision from each corner of the parking tolerance:
         ``(corner configurations (8, nq), None)`` or ``(None, Reason)`` at the first failure.
 
-        Each corner's answer follows the centre's branch: the base is moved from the centre to
-        the corner in :data:`CORNER_STEPS` steps, IK seeded at each with the previous answer (a
-        base parked a few centimetres off moves the arm a little, not to another branch, which
-        may collide where the centre's does not). Where that fails, IK from the centre's answer
-        with random restarts, the first collision-free answer accepted."""
+        Each corner's answer follows the centre's branch: IK at the corner seeded with the
+        centre's answer, and where that does not give a collision-free answer, the base moved
+        from the centre to the corner in steps, IK seeded at each with the previous answer
+        (:data:`CORNER_STEPS`; a base parked a few centimetres off moves the arm a little, not to
+        another branch, which may collide where the centre's does not). Where that fails too, IK
+        from the centre's answer with random restarts, the first collision-free answer
+        accepted."""
         import math
 
         robot, margin = self.robot, self.options.collision_margin
@@ -241,8 +292,13 @@ class Verifier:
                     self.model, qc, xy, a, self.structure, margin=margin
                 ).collides
 
-            tracked = self._track(q, base_xy, yaw, xy, a, position, direction)
-            if tracked is not None and clear(tracked):
+            for steps in CORNER_STEPS:
+                tracked = self._track(q, base_xy, yaw, xy, a, position, direction, steps)
+                if tracked is not None and clear(tracked):
+                    break
+            else:
+                tracked = None
+            if tracked is not None:
                 out.append(tracked)
                 continue
             rng = np.random.default_rng([self.seed, 7919, k])
@@ -264,14 +320,14 @@ class Verifier:
             out.append(np.array(ik.q, dtype=float))
         return np.array(out), None
 
-    def _track(self, q, base_xy, yaw, xy, a, position, direction):
-        """The centre's answer ``q`` followed to the base pose ``(xy, a)`` in
-        :data:`CORNER_STEPS` IK solves (no random seed), or None if a step does not converge
-        within the IK tolerances."""
+    def _track(self, q, base_xy, yaw, xy, a, position, direction, steps: int):
+        """The centre's answer ``q`` followed to the base pose ``(xy, a)`` in ``steps`` IK
+        solves (no random seed), or None if a step does not converge within the IK
+        tolerances."""
         current = np.asarray(q, dtype=float)
         start = np.asarray(base_xy, dtype=float)
-        for step in range(1, CORNER_STEPS + 1):
-            f = step / CORNER_STEPS
+        for step in range(1, steps + 1):
+            f = step / steps
             ik = self.robot.solve_ik(
                 self.model, start + f * (xy - start), yaw + f * (a - yaw), position, direction,
                 0, self.track_options, q_init=current,
@@ -296,11 +352,14 @@ class Verifier:
 
             v = np.asarray(self._mesh.vertices, dtype=float)
             f = np.asarray(self._mesh.faces, dtype=np.int64)
-            payload = (self.spec, v, f, self.options, self.seed, self.ik_options, self.tolerance)
+            payload = (
+                self.spec, v, f, self.options, self.seed, self.ik_options, self.tolerance,
+                self.drive,
+            )  # fmt: skip
             urdf = hashlib.sha256(Path(self.spec.urdf).read_bytes()).hexdigest()
             parts = (
                 repr(self.spec), urdf, v, f, repr(self.options), self.seed,
-                repr(self.ik_options), self.tolerance,
+                repr(self.ik_options), self.tolerance, self.drive,
             )  # fmt: skip
             self._resource = Resource("verifier", verifier_from, payload, local=self, parts=parts)
         return self._resource
@@ -315,8 +374,8 @@ class Verifier:
         Parameters
         ----------
         requests : iterable of tuple
-            ``(key, base_xy, yaw, position, direction, q_init, quick)``, the arguments of
-            :meth:`check`.
+            ``(key, base_xy, yaw, position, direction, q_init, quick, targets)``, the arguments
+            of :meth:`check`.
         executor : optcover.parallel.Executor
             Nothing is done unless it runs tasks elsewhere (``executor.parallel``).
 
@@ -330,7 +389,7 @@ class Verifier:
         from ..parallel import blocks
 
         todo, seen = [], set()
-        for key, base_xy, yaw, position, direction, q_init, quick in requests:
+        for key, base_xy, yaw, position, direction, q_init, quick, targets in requests:
             base_xy = np.asarray(base_xy, dtype=float)
             pose = (int(key), *np.round(base_xy, 9), round(float(yaw), 9))
             ahead = _ahead_key(pose, quick, q_init)
@@ -342,7 +401,8 @@ class Verifier:
             seen.add(ahead)
             q0 = None if q_init is None else np.asarray(q_init, dtype=float)
             todo.append((ahead, (int(key), base_xy, float(yaw), np.asarray(position, dtype=float),
-                                 np.asarray(direction, dtype=float), q0, bool(quick))))  # fmt: skip
+                                 np.asarray(direction, dtype=float), q0, bool(quick),
+                                 targets)))  # fmt: skip
         if not todo:
             return 0
         tasks = [[args for _, args in todo[a:b]] for a, b in blocks(len(todo), CHECK_BLOCK)]
@@ -400,8 +460,9 @@ class Verifier:
         return self.robot.camera_pose(self.model, q, base_xy, yaw)
 
 
-#: IK solves that follow a view's answer from the centre of the parking tolerance to a corner.
-CORNER_STEPS = 4
+#: How a view's answer is followed from the centre of the parking tolerance to a corner: IK
+#: solves seeded with the previous answer, straight to the corner (1), else in 4 steps.
+CORNER_STEPS = (1, 4)
 
 #: Checks per prefetch task (fixed: what a plan holds never depends on the workers).
 CHECK_BLOCK = 8
@@ -416,9 +477,11 @@ def verifier_from(payload) -> Verifier:
     """The :class:`Verifier` of :meth:`Verifier.resource`'s payload (on a worker)."""
     import trimesh
 
-    spec, vertices, faces, options, seed, ik_options, tolerance = payload
+    spec, vertices, faces, options, seed, ik_options, tolerance, drive = payload
     mesh = trimesh.Trimesh(vertices, faces, process=False)
-    return Verifier(spec, mesh, options, seed, ik_options=ik_options, tolerance=tolerance)
+    return Verifier(
+        spec, mesh, options, seed, ik_options=ik_options, tolerance=tolerance, drive=drive
+    )
 
 
 def check_block(task, verifier: Verifier) -> list:
@@ -431,30 +494,3 @@ def check_block(task, verifier: Verifier) -> list:
         result = verifier._compute(*args)
         out.append((result, time.perf_counter() - t0))
     return out
-
-
-def robot_spec(robot):
-    """The robot config named by planner options (``RobotParams``), checked against them.
-
-    Raises
-    ------
-    ConfigError
-        The options name a URDF, camera frame or optical axis other than the config's.
-    """
-    from pathlib import Path
-
-    from ..errors import ConfigError
-    from . import load_robot_spec
-
-    spec = load_robot_spec(robot.spec)
-    for name, given, model in (
-        ("urdf", robot.urdf and str(Path(robot.urdf).resolve()), str(spec.urdf)),
-        ("camera_frame", robot.camera_frame, spec.camera_frame),
-        ("optical_axis", robot.optical_axis, spec.optical_axis),
-    ):
-        if given and given != model:
-            raise ConfigError(
-                f"robot {name} {given!r} differs from the robot config's {model!r}: choose the robot "
-                "with --robot TOML (robot.spec), which names its URDF, camera frame and optical axis"
-            )
-    return spec
