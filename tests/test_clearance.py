@@ -249,3 +249,21 @@ def test_no_colliding_configuration_is_called_free_against_a_coarse_copy(coarse)
     valid = np.array([checker.valid(v) for v in values])
     assert not np.any(valid & ~free)  # conservative against the mesh itself
     assert valid.sum() > 0.8 * free.sum()  # and not much more so
+
+
+def test_no_configuration_colliding_with_a_margin_is_called_free(setup):
+    """With a margin, boxes grow by it along each axis (corners sqrt(3) margin out), as the exact
+    check inflates them: level 1 and the samples that vouch for others allow for that much."""
+    model, structure, field = setup
+    poses = tolerance_corners(CENTRE[:2], CENTRE[2], 0.05, 3.0)
+    margin = 0.08
+    checker = ToleranceChecker(model, structure, poses, margin, field)
+    lo, hi, _ = joint_bounds(model)
+    rng = np.random.default_rng(5)
+    values = rng.uniform(np.maximum(lo, -3.1), np.minimum(hi, 3.1), (600, model.nv))
+    free = np.array(
+        [not in_collision_at_poses(model, model.configuration(v), poses, structure, margin).collides
+         for v in values]
+    )  # fmt: skip
+    assert not np.any(checker.level1(values) & ~free)
+    assert [checker.valid(v) for v in values] == free.tolist()

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..robot.collision import Structure
+from ..robot.collision import SQRT3, Structure
 from ..robot.model import RobotModel
 from .distance import StructureDistance, segment_distances
 
@@ -196,7 +196,9 @@ class CapsuleBounds:
         n, k = len(samples), len(r)
         floor_self = np.ones(n, dtype=bool)
         # floor: heights do not depend on the base's planar pose
-        low = local[..., 2].min(axis=2) - r[None] - self.margin  # (n, k)
+        # a box inflated by the margin reaches sqrt(3) margin out at its corners (fcl's and
+        # in_collision's inflation): level 1 allows for that much
+        low = local[..., 2].min(axis=2) - r[None] - SQRT3 * self.margin  # (n, k)
         low[:, ~self.moving] = np.inf
         floor_self &= np.all(low >= 0, axis=1)
         gaps = np.full((n, 0), np.inf)
@@ -228,7 +230,7 @@ class CapsuleBounds:
                 world, self._moving_points, self._moving_first
             )
             lower -= self.spacing[None] / 2 + r[None]  # of each shape's distance
-        clear = lower > self.margin + grow
+        clear = lower > SQRT3 * self.margin + grow
         free = floor_self & np.all(clear, axis=1)
         return Pass(free, floor_self, lower, grow, frames, low, gaps)
 

@@ -47,11 +47,10 @@ Joint values are one per arm joint, ``(nv,)`` (radians, metres), as in
 from __future__ import annotations
 
 import logging
-import math
 
 import numpy as np
 
-from ..robot.collision import Structure, in_collision_at_poses
+from ..robot.collision import SQRT3, Structure, in_collision_at_poses
 from ..robot.frames import base_transform
 from ..robot.model import RobotModel
 from .capsules import CapsuleBounds, Pass
@@ -71,8 +70,6 @@ CHUNK = 8
 
 #: Sample-certificate pairs :meth:`ToleranceChecker._vouched` compares at once (memory).
 VOUCH_BLOCK = 4096
-
-SQRT3 = math.sqrt(3.0)
 
 
 class ToleranceChecker:
@@ -321,12 +318,12 @@ class ToleranceChecker:
         for r in np.flatnonzero(p.free):
             self._remember(keys[r], True)
             vouch[0].append(S[r])
-            vouch[1].append(self._slack(p, r, p.lower[r], self.margin + p.grow[r]))
+            vouch[1].append(self._slack(p, r, p.lower[r], SQRT3 * self.margin + p.grow[r]))
         open_ = ~p.free
         if not open_.any():
             return True
         limit = SQRT3 * self.margin + p.grow  # (m, k): what each shape's distance must exceed
-        clear = p.lower > self.margin + p.grow  # (m, k): shapes level 1 proved clear
+        clear = p.lower > SQRT3 * self.margin + p.grow  # (m, k): shapes level 1 proved clear
 
         def certify(values, bound) -> None:  # the open samples a certificate proves free
             rest = np.flatnonzero(open_ & p.floor_self)
