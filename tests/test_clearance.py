@@ -215,23 +215,41 @@ def test_surface_samples_leave_no_point_of_the_surface_farther_than_their_spacin
         assert len(samples) < 40 * mesh.area / spacing**2  # not wastefully many
 
 
+def _bumpy_wall(n: int = 241) -> trimesh.Trimesh:
+    """A 1.2 m square wall facing the robot at x = 0.9 m, with bumps of 8 mm every 2 cm: a coarser
+    copy smooths them, so the bumps' tips lie outside the copy's surface."""
+    ys, zs = np.meshgrid(np.linspace(-0.6, 0.6, n), np.linspace(0.2, 1.4, n))
+    xs = 0.9 + 0.008 * np.cos(2 * np.pi * ys / 0.02) * np.cos(2 * np.pi * zs / 0.02)
+    idx = np.arange(n * n).reshape(n, n)
+    a, b, c, d = (idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, :-1].ravel(),
+                  idx[1:, 1:].ravel())  # fmt: skip
+    faces = np.concatenate([np.stack([a, b, d], 1), np.stack([a, d, c], 1)])
+    return trimesh.Trimesh(np.stack([xs, ys, zs], -1).reshape(-1, 3), faces, process=False)
+
+
 @pytest.fixture(scope="module")
 def coarse():
-    """A fine sphere in the arm's way, collided as a coarser copy (the large-mesh path): the
-    copy's chords cut inside the sphere, so only its deviation keeps the checks conservative."""
+    """The bumpy wall collided as a coarser copy (the large-mesh path): only the copy's deviation
+    keeps the checks conservative."""
     model = RobotModel.from_spec(None)
-    ball = trimesh.creation.icosphere(subdivisions=4, radius=0.6)
-    ball.apply_translation((1.0, 0.0, 0.9))
-    structure = structure_bvh(ball, max_faces=300)
-    assert structure.copy is not None and structure.deviation > 0.02
-    return model, structure_bvh(ball), structure, StructureDistance(structure)
+    wall = _bumpy_wall()
+    structure = structure_bvh(wall, max_faces=5000)
+    assert structure.copy is not None and structure.deviation > 0.01
+    return model, structure_bvh(wall), structure, StructureDistance(structure)
 
 
 def test_the_distance_field_of_a_coarse_copy_is_a_lower_bound(coarse):
+    import fcl
+
     _, exact, structure, field = coarse
     rng = np.random.default_rng(0)
-    points = rng.uniform([-0.5, -1.5, 0], [2.5, 1.5, 2], (2000, 3))
-    _, true, _ = trimesh.proximity.closest_point_naive(exact.mesh, points)
+    points = rng.uniform([0.6, -0.7, 0.1], [1.2, 0.7, 1.5], (400, 3))  # near the wall
+    dot = fcl.Sphere(1e-9)
+    true = np.array([
+        fcl.distance(fcl.CollisionObject(dot, fcl.Transform(p)), exact.object,
+                     fcl.DistanceRequest(), fcl.DistanceResult())
+        for p in points
+    ])  # fmt: skip
     assert np.all(field.lower_bound(points) <= true + 1e-9)
 
 
@@ -267,3 +285,33 @@ def test_no_configuration_colliding_with_a_margin_is_called_free(setup):
     )  # fmt: skip
     assert not np.any(checker.level1(values) & ~free)
     assert [checker.valid(v) for v in values] == free.tolist()
+
+
+def test_a_link_inside_the_mesh_but_outside_its_copy_collides(coarse):
+    """The base driven towards the wall until a link is among the bumps' tips but not yet at the
+    copy's surface: only the deviation makes the checker see the contact."""
+    model, exact, structure, field = coarse
+    values = model.joint_values(model.home)
+    bare = structure_bvh(trimesh.Trimesh(structure.copy.vertices, structure.copy.faces))
+
+    def hits(x, s):
+        pose = np.array([[x, 0.0, 0.0]])
+        return in_collision_at_poses(model, model.configuration(values), pose, s).collides
+
+    def first_contact(s):
+        lo, hi = -1.5, 1.0  # free, colliding
+        assert not hits(lo, s) and hits(hi, s)
+        for _ in range(40):
+            mid = (lo + hi) / 2
+            lo, hi = (lo, mid) if hits(mid, s) else (mid, hi)
+        return hi
+
+    x_mesh, x_copy = first_contact(exact), first_contact(bare)
+    assert x_copy > x_mesh + 2e-3  # the bumps' tips stand out of the copy
+    x = (x_mesh + x_copy) / 2
+    assert hits(x, exact) and not hits(x, bare)
+    checker = ToleranceChecker(model, structure, np.array([[x, 0.0, 0.0]]), 0.0, field)
+    assert not checker.valid(values)
+    assert in_collision_at_poses(
+        model, model.configuration(values), np.array([[x, 0.0, 0.0]]), structure
+    ).collides

@@ -63,11 +63,12 @@ def test_the_mesh_itself_below_max_faces(sphere):
     assert covering_copy(sphere.vertices, sphere.faces, None).deviation == 0.0
 
 
-def test_the_copy_fits_max_faces(sphere):
-    copy = covering_copy(sphere.vertices, sphere.faces, 1000)
-    assert len(copy.faces) <= 1000 and copy.deviation > 0
-    assert structure_bvh(sphere, 1000).deviation == copy.deviation
-    assert structure_bvh(sphere).deviation == 0.0
+def test_the_copy_fits_max_faces():
+    ball = trimesh.creation.icosphere(subdivisions=5, radius=0.2)  # 20480 faces
+    copy = covering_copy(ball.vertices, ball.faces, 3000)
+    assert len(copy.faces) <= 3000 and 0 < copy.deviation <= 0.02
+    assert structure_bvh(ball, 3000).deviation == copy.deviation
+    assert structure_bvh(ball).deviation == 0.0
 
 
 def test_a_bad_cell_is_refused(sphere):
@@ -114,3 +115,28 @@ def test_the_copy_never_calls_free_what_the_mesh_collides_with():
 def test_collision_faces_is_a_verification_option():
     assert VerifyOptions().collision_faces == 300_000
     assert PlannerOptions().verification.collision_faces == 300_000
+
+
+def test_many_small_parts_never_make_a_copy_far_from_the_mesh():
+    # 400 tiny spheres scattered far apart and a plate: no cell makes few faces without merging
+    # the spheres across metres; the copy stays within MAX_DEVIATION, or is the mesh itself
+    from optcover.structure.reduce import MAX_DEVIATION
+
+    rng = np.random.default_rng(0)
+    parts = [trimesh.creation.box(extents=(10.0, 10.0, 0.01))]
+    for centre in rng.uniform(-5, 5, size=(400, 3)):
+        ball = trimesh.creation.icosphere(subdivisions=1, radius=0.004)
+        ball.apply_translation(centre)
+        parts.append(ball)
+    mesh = trimesh.util.concatenate(parts)
+    copy = covering_copy(mesh.vertices, mesh.faces, 1000)
+    assert copy.deviation <= MAX_DEVIATION
+    points = np.vstack([mesh.vertices[::5]])
+    assert _distance_to_surface(points, copy.vertices, copy.faces).max() <= copy.deviation + 1e-12
+
+
+def test_a_mesh_of_one_point_is_its_own_copy():
+    vertices = np.zeros((3, 3))
+    faces = np.tile([0, 1, 2], (2000, 1))
+    copy = covering_copy(vertices, faces, 1000)
+    assert copy.deviation == 0.0 and len(copy.faces) == 2000

@@ -294,5 +294,29 @@ def test_closed_parts_are_those_trimesh_split_repairs_and_closes():
         if p.is_watertight
     )
     assert ours == theirs == [(12, 1.0), (12, 1.0), (12, 1.0)]
-    hopeless = _unclosable(mesh)
+    components = trimesh.graph.connected_components(
+        edges=mesh.face_adjacency, nodes=np.arange(len(mesh.faces)), min_len=1
+    )
+    hopeless = _unclosable(mesh, components)
     assert hopeless.sum() == 12 and not hopeless[: 3 * 12 - 2].any()  # the cup's rim faces
+
+
+def test_a_hole_closed_within_its_component_is_not_taken_for_a_long_loop():
+    # an octahedron without one face, its hole's edge 0-2 also shared by three faces of another
+    # component: in the whole mesh the hole and those faces make one loop of five edges, but
+    # within the octahedron's component it is a triangle, which trimesh fills (the reviewer's
+    # case)
+    from optcover.structure.surface import _closed_parts
+
+    vertices = np.array(
+        [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1],
+         [0.3, 0.3, 2.0], [0.3, 0.6, 2.5], [0.6, 0.3, 2.5], [0.9, 0.9, 3.0]], dtype=float
+    )  # fmt: skip
+    octahedron = [[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5],
+                  [0, 3, 5]]  # fmt: skip
+    faces = np.array(octahedron[1:] + [[0, 2, 6], [2, 0, 7], [0, 2, 8], [0, 6, 7], [2, 7, 6],
+                                       [0, 8, 9]])  # fmt: skip
+    mesh = trimesh.Trimesh(vertices, faces, process=False)
+    ours = sorted(len(p.faces) for p, _ in _closed_parts(mesh))
+    theirs = sorted(len(p.faces) for p in mesh.split(only_watertight=False) if p.is_watertight)
+    assert ours == theirs and 8 in ours

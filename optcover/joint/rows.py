@@ -81,7 +81,7 @@ def with_rows(problem: JointProblem, rows, block: int = ROW_BLOCK) -> JointProbl
         block_.eliminate_zeros()
         parts.append(block_)
     matrix = sparse.vstack(parts, format="csr") if parts else full.copy()
-    return JointProblem(matrix.astype(bool), problem.reach, problem.view_cost, problem.base_cost)
+    return JointProblem(matrix, problem.reach, problem.view_cost, problem.base_cost)
 
 
 class RowGeneration:

@@ -175,7 +175,9 @@ def _min_z(s: LinkShape, T: np.ndarray, margin: float) -> float:
         return float(c[2] - 0.5 * h * az - r * math.sqrt(max(0.0, 1 - az * az)))
     if s.kind == "sphere":
         return float(c[2] - s.size[0] - margin)
-    return float(np.min(s.vertices @ R[2] + c[2]))
+    # a mesh inflated by the margin is its sum with a cube (RobotModel.fcl_objects): its lowest
+    # corner is margin * (|R[2, 0]| + |R[2, 1]| + |R[2, 2]|) below its lowest vertex
+    return float(np.min(s.vertices @ R[2] + c[2]) - margin * np.abs(R[2]).sum())
 
 
 def _check(

@@ -31,6 +31,14 @@ __all__ = ["CoveringCopy", "cluster_vertices", "covering_copy"]
 #: Least growth of the cell between attempts of :func:`covering_copy`.
 CELL_GROWTH = 1.05
 
+#: The largest deviation (m) :func:`covering_copy` accepts: every collision test inflates the
+#: robot by it. A mesh that cannot be brought to ``max_faces`` within it (many small separate
+#: parts, each kept whole) keeps the fewest faces found within it, or is its own copy.
+MAX_DEVIATION = 0.02
+
+#: Cells :func:`covering_copy` tries between the last within :data:`MAX_DEVIATION` and one past it.
+SPLITS = 4
+
 
 @dataclass(frozen=True)
 class CoveringCopy:
@@ -120,7 +128,9 @@ def covering_copy(vertices, faces, max_faces: int | None) -> CoveringCopy:
     """The mesh itself when it has at most ``max_faces`` faces (or ``max_faces`` is None), else
     its vertex-clustered copy (:func:`cluster_vertices`) at the first cell tried that leaves at
     most ``max_faces`` faces: from the side at which ``max_faces`` squares tile the surface, grown
-    by the square root of the faces' excess (at least :data:`CELL_GROWTH`).
+    by the square root of the faces' excess (at least :data:`CELL_GROWTH`), while the deviation
+    stays within :data:`MAX_DEVIATION` (then the fewest faces found within it, or the mesh
+    itself, with a warning).
 
     Parameters
     ----------
@@ -134,26 +144,45 @@ def covering_copy(vertices, faces, max_faces: int | None) -> CoveringCopy:
     """
     vertices = np.asarray(vertices, dtype=float).reshape(-1, 3)
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    itself = CoveringCopy(vertices, faces, 0.0, 0.0)
     if max_faces is None or len(faces) <= max_faces:
-        return CoveringCopy(vertices, faces, 0.0, 0.0)
+        return itself
     tri = vertices[faces]
     area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
     del tri
-    cell = math.sqrt(max(float(area.sum()), 1e-12) / max_faces)
+    # from the side at which max_faces squares tile the surface, or the largest whose
+    # deviation (at most the cell's diagonal) is sure to stay within the bound
+    cell = min(math.sqrt(max(float(area.sum()), 1e-12) / max_faces), MAX_DEVIATION / math.sqrt(3))
     extent = float(np.linalg.norm(np.ptp(vertices, axis=0)))
-    best = None
-    while cell <= 2 * extent:
+    best, good, halvings = None, None, 0
+    while cell <= 2 * extent:  # past it every vertex is in one cell
         copy = cluster_vertices(vertices, faces, cell)
+        if copy.deviation > MAX_DEVIATION:
+            # coarser cells only grow it (every test inflates the robot that much): back towards
+            # the last cell within the bound, a few times, then stop
+            if good is None or halvings >= SPLITS or cell < good * (1 + CELL_GROWTH) / 2:
+                break
+            cell, halvings = math.sqrt(good * cell), halvings + 1
+            continue
+        good = cell
         if best is None or len(copy.faces) < len(best.faces):
             best = copy
         if len(copy.faces) <= max_faces:
             break
         # faces go as the inverse square of the cell: aim at max_faces, a little beyond
         cell *= max(CELL_GROWTH, math.sqrt(len(copy.faces) / max_faces) * 1.02)
-    else:  # the faces that keep their own shape do not fit: the fewest found
+    if best is None or len(best.faces) >= len(faces):
         log.warning(
-            "collision copy of the structure: no cell leaves at most %d faces; %d kept",
-            max_faces, len(best.faces),
+            "collision copy of the structure: no copy within %.3f m of the mesh has fewer faces "
+            "(small separate parts keep their own); collided with all %d faces",
+            MAX_DEVIATION, len(faces),
+        )  # fmt: skip
+        return itself
+    if len(best.faces) > max_faces:
+        log.warning(
+            "collision copy of the structure: within %.3f m of the mesh, %d faces are the fewest "
+            "(more than %d: small separate parts keep their own)",
+            MAX_DEVIATION, len(best.faces), max_faces,
         )  # fmt: skip
     log.info(
         "collision copy of the structure: %d of %d faces (cells of %.4f m), every point of the "

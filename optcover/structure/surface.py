@@ -137,7 +137,7 @@ def _closed_parts(mesh) -> list:
         components = trimesh.graph.connected_components(
             edges=mesh.face_adjacency, nodes=np.arange(len(mesh.faces)), min_len=1
         )
-        hopeless = _unclosable(mesh)
+        hopeless = _unclosable(mesh, components)
         components = [c for c in components if not hopeless[c].any()]
         parts = mesh.submesh(components, only_watertight=False, repair=True) if components else []
     out = []
@@ -151,29 +151,46 @@ def _closed_parts(mesh) -> list:
     return out
 
 
-def _unclosable(mesh) -> np.ndarray:
+def _unclosable(mesh, components) -> np.ndarray:
     """``(m,) bool``: faces of ``mesh`` on a hole that trimesh's repair cannot fill, so that their
-    connected component stays open: a hole whose boundary is a simple loop of more than four
-    edges (``fill_holes`` fills loops of three and four; the faces it adds lie on other loops,
-    which share no edge with a simple one)."""
+    connected component (``components``: face index arrays, as ``mesh.split`` makes them) stays
+    open: a hole whose boundary, within its component, is a simple loop of more than four edges
+    (``fill_holes`` fills the component's loops of three and four edges; the faces it adds lie
+    on such loops, which share no edge with a simple one). Counted per component: an edge of
+    four faces is a boundary edge of a component holding one of them."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
+    m, n = len(mesh.faces), len(mesh.vertices)
+    label = np.empty(m, dtype=np.int64)
+    for k, c in enumerate(components):
+        label[np.asarray(c, dtype=np.int64)] = k
     edges = np.asarray(mesh.edges_sorted, dtype=np.int64)  # (3m, 2): edge k of face k // 3
-    n = len(mesh.vertices)
     key = edges[:, 0] * n + edges[:, 1]
     _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
-    boundary = np.flatnonzero(counts[inverse.ravel()] == 1)  # edges of one face only
-    bad = np.zeros(len(mesh.faces), dtype=bool)
+    counts = counts[inverse.ravel()]
+    boundary = np.flatnonzero(counts == 1)  # of one face in the whole mesh
+    shared = np.flatnonzero(counts > 2)  # of several: count them within each component
+    if len(shared):
+        rows = np.column_stack([label[shared // 3], key[shared]])
+        _, inv, per = np.unique(rows, axis=0, return_inverse=True, return_counts=True)
+        boundary = np.concatenate([boundary, shared[per[inv.ravel()] == 1]])
+    bad = np.zeros(m, dtype=bool)
     if len(boundary) == 0:
         return bad
-    a, b = edges[boundary, 0], edges[boundary, 1]
-    graph = coo_matrix((np.ones(len(a)), (a, b)), shape=(n, n))
-    _, label = connected_components(graph, directed=False)
-    loop = label[a]  # the boundary loop (component) of each boundary edge
+    comp = label[boundary // 3]
+    # the boundary graph's nodes are (component, vertex): loops of two components never merge
+    nodes, ends = np.unique(
+        np.concatenate([comp * n + edges[boundary, 0], comp * n + edges[boundary, 1]]),
+        return_inverse=True,
+    )
+    a, b = ends[: len(boundary)], ends[len(boundary) :]
+    graph = coo_matrix((np.ones(len(a)), (a, b)), shape=(len(nodes), len(nodes)))
+    _, loop_of = connected_components(graph, directed=False)
+    loop = loop_of[a]  # the boundary loop of each boundary edge
     size = np.bincount(loop)
-    degree = np.bincount(np.concatenate([a, b]), minlength=n)
-    odd = np.zeros(len(size), dtype=bool)  # a loop with a vertex of another degree than 2
+    degree = np.bincount(np.concatenate([a, b]), minlength=len(nodes))
+    odd = np.zeros(len(size), dtype=bool)  # a loop with a node of another degree than 2
     odd[loop[(degree[a] != 2) | (degree[b] != 2)]] = True
     long_simple = (size > 4) & ~odd
     bad[boundary[long_simple[loop]] // 3] = True
