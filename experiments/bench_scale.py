@@ -135,7 +135,9 @@ def one(level: int, workers: int) -> dict:
         body.get("faces", ""),
         round(1000 * body.get("deviation_m", 0.0), 1),
     )
-    row["mission_duration_s"] = round(plan.extra["mission"]["time_s"], 1)  # the plan's, not the stage
+    row["mission_duration_s"] = round(
+        plan.extra["mission"]["time_s"], 1
+    )  # the plan's, not the stage
     row["digest"] = digest[:16]
     row["load_avg"] = round(os.getloadavg()[0], 1)
     row["cores"] = len(os.sched_getaffinity(0))
