@@ -21,6 +21,21 @@ from optcover.robot.tolerance import tolerance_corners
 CENTRE = (-0.15, 0.1, 0.35)
 
 
+def _draws(model, seed: int, n: int) -> np.ndarray:
+    """``n`` joint values drawn uniformly within the limits (revolute ones within +-3.1 rad)."""
+    lo, hi, _ = joint_bounds(model)
+    rng = np.random.default_rng(seed)
+    return rng.uniform(np.maximum(lo, -3.1), np.minimum(hi, 3.1), (n, model.nv))
+
+
+def _free_at(model, values, poses, structure, margin: float = 0.0) -> np.ndarray:
+    """``(n,) bool``: the exact check (every pose) of each of the joint values ``values``."""
+    return np.array([
+        not in_collision_at_poses(model, model.configuration(v), poses, structure, margin).collides
+        for v in values
+    ])  # fmt: skip
+
+
 @pytest.fixture(scope="module")
 def setup():
     model = RobotModel.from_spec(None)
@@ -75,13 +90,8 @@ def test_no_colliding_configuration_is_called_free(setup):
     model, structure, field = setup
     poses = tolerance_corners(CENTRE[:2], CENTRE[2], 0.05, 3.0)
     checker = ToleranceChecker(model, structure, poses, 0.0, field)
-    lo, hi, _ = joint_bounds(model)
-    rng = np.random.default_rng(1)
-    values = rng.uniform(np.maximum(lo, -3.1), np.minimum(hi, 3.1), (300, model.nv))
-    exact = np.array(
-        [not in_collision_at_poses(model, model.configuration(v), poses, structure).collides
-         for v in values]
-    )  # fmt: skip
+    values = _draws(model, 1, 300)
+    exact = _free_at(model, values, poses, structure)
     fast = checker.level1(values)
     assert not np.any(fast & ~exact)
     assert fast.sum() > 0.5 * exact.sum()  # it decides most free configurations itself
@@ -137,9 +147,7 @@ def test_box_gaps_never_exceed_the_true_gap(setup):
     checker = ToleranceChecker(model, structure, tolerance_corners((0, 0), 0, 0.05, 3.0))
     bounds = checker.bounds
     assert len(bounds.boxed)  # the bundled robot's base plate is a box
-    lo, hi, _ = joint_bounds(model)
-    rng = np.random.default_rng(3)
-    values = rng.uniform(np.maximum(lo, -3.1), np.minimum(hi, 3.1), (200, model.nv))
+    values = _draws(model, 3, 200)
     local, frames = bounds.capsules(values)
     gaps = bounds.box_gaps(local, frames)  # (n, b)
     objs, shapes = model.fcl_solids(), model.shapes
@@ -257,13 +265,8 @@ def test_no_colliding_configuration_is_called_free_against_a_coarse_copy(coarse)
     model, exact, structure, field = coarse
     poses = tolerance_corners(CENTRE[:2], CENTRE[2], 0.05, 3.0)
     checker = ToleranceChecker(model, structure, poses, 0.0, field)
-    lo, hi, _ = joint_bounds(model)
-    rng = np.random.default_rng(1)
-    values = rng.uniform(np.maximum(lo, -3.1), np.minimum(hi, 3.1), (1500, model.nv))
-    free = np.array(
-        [not in_collision_at_poses(model, model.configuration(v), poses, exact).collides
-         for v in values]
-    )  # fmt: skip
+    values = _draws(model, 1, 1500)
+    free = _free_at(model, values, poses, exact)
     valid = np.array([checker.valid(v) for v in values])
     assert not np.any(valid & ~free)  # conservative against the mesh itself
     assert valid.sum() > 0.8 * free.sum()  # and not much more so
@@ -276,13 +279,8 @@ def test_no_configuration_colliding_with_a_margin_is_called_free(setup):
     poses = tolerance_corners(CENTRE[:2], CENTRE[2], 0.05, 3.0)
     margin = 0.08
     checker = ToleranceChecker(model, structure, poses, margin, field)
-    lo, hi, _ = joint_bounds(model)
-    rng = np.random.default_rng(5)
-    values = rng.uniform(np.maximum(lo, -3.1), np.minimum(hi, 3.1), (600, model.nv))
-    free = np.array(
-        [not in_collision_at_poses(model, model.configuration(v), poses, structure, margin).collides
-         for v in values]
-    )  # fmt: skip
+    values = _draws(model, 5, 600)
+    free = _free_at(model, values, poses, structure, margin)
     assert not np.any(checker.level1(values) & ~free)
     assert [checker.valid(v) for v in values] == free.tolist()
 
