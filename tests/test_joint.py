@@ -720,5 +720,6 @@ def test_with_rows_empties_the_other_columns_in_any_block_size(block):
     assert sub.matrix.dtype == bool and np.array_equal(sub.matrix.toarray(), expected)
     assert np.array_equal(problem.matrix.toarray(), dense)  # the problem's own is unchanged
     x = rng.random(8)
-    assert np.allclose(row_products(matrix, x, block=block), dense.astype(float) @ x)
+    assert np.allclose(row_products(matrix, x), dense.astype(float) @ x)
+    assert np.array_equal(row_products(matrix, x > 0.5), dense.astype(float) @ (x > 0.5))
     assert np.array_equal(problem.seen([0, 9]), dense[[0, 9]].any(axis=0))

@@ -41,8 +41,9 @@ What plan.json states about the world, and where it is checked:
   does not hold); ``uncoverable_reason``; ``mesh.watertight``, ``mesh.below_floor``,
   ``mesh.point_spacing_m``; ``verification`` counts and its ``collision_body`` (the planner's
   collision model; ``collision`` re-checks against every face); ``stats`` counts;
-  ``timings_s``; ``route.complete`` and the legs' clearance from the structure (the roadmap's, not re-measured); the machine paths
-  ``mesh.path``, ``robot.urdf``, ``robot.spec``, ``robot.package_dirs``.
+  ``timings_s``; ``route.complete`` and the legs' clearance from the structure (the roadmap's,
+  not re-measured); the machine paths ``mesh.path``, ``robot.urdf``, ``robot.spec``,
+  ``robot.package_dirs``.
 """
 
 from __future__ import annotations

@@ -312,20 +312,25 @@ def _prune(problem: JointProblem, views, bases):
     return views, bases[need]
 
 
-#: Rows of a sparse boolean matrix taken at once by :func:`row_products` and
-#: :meth:`JointProblem.seen` (scipy's product copies the rows it multiplies as floats: 320 MB for
-#: the 40 M nonzeros of the 1 M-face bunny's pool at once).
+#: Views taken at once by :meth:`JointProblem.seen` (a fancy index copies the rows it takes).
 ROW_BLOCK = 8192
 
 
-def row_products(matrix, x, block: int = ROW_BLOCK) -> np.ndarray:
+def row_products(matrix, x) -> np.ndarray:
     """``matrix @ x`` as float64 ``(m,)``, for a sparse ``matrix (m, n)`` (CSR, boolean) and
-    ``x (n,)``, in blocks of ``block`` rows."""
+    ``x (n,)``, summed per row over ``x`` gathered at the matrix's columns: no copy of the
+    matrix (scipy's product copies it as floats: 320 MB for the 40 M nonzeros of the 1 M-face
+    bunny's pool, at every step of the greedy completion)."""
     matrix = matrix.tocsr()
-    x = np.asarray(x, dtype=np.float64)
-    out = np.empty(matrix.shape[0])
-    for a in range(0, matrix.shape[0], block):
-        out[a : a + block] = matrix[a : a + block] @ x
+    x = np.asarray(x)
+    out = np.zeros(matrix.shape[0])
+    if matrix.nnz == 0:
+        return out
+    values = x[matrix.indices]  # one byte a nonzero for a boolean x
+    if matrix.data.dtype != bool or not matrix.data.all():  # stored zeros or weights
+        values = values * matrix.data
+    rows = np.diff(matrix.indptr) > 0  # reduceat sums from one start to the next
+    out[rows] = np.add.reduceat(values, matrix.indptr[:-1][rows], dtype=np.float64)
     return out
 
 

@@ -48,6 +48,7 @@ from ..config.constraints import validate
 from ..config.stages import MissionOptions
 from ..errors import ConfigError, InternalError
 from ..plan.reasons import PairFailure, Reason
+from ..robot.frames import pose_key
 from ..robot.tolerance import tolerance_corners
 from .record import DRIVE, Mission, Motion, Stop, Trajectory
 
@@ -194,7 +195,7 @@ class MissionBuilder:
         self.timing_options = _timing_options(TimingOptions, options)
         self.drive_values = model.joint_values(model.drive_pose)
         self._distance = None
-        self._checkers: dict = {}  # _pose_key -> ToleranceChecker (its answers kept)
+        self._checkers: dict = {}  # pose_key -> ToleranceChecker (its answers kept)
         self._stops: dict = {}  # a stop's arm part, kept across re-solves (see build_stop)
         # straight segments checked: (base pose, the segment's two ends unordered) -> free; a
         # segment is free both ways, and a stop built again after a re-solve (other views at the
@@ -217,7 +218,7 @@ class MissionBuilder:
 
         if self._distance is None and self.structure is not None:
             self._distance = StructureDistance(self.structure)
-        key = _pose_key(xy, yaw)
+        key = pose_key(xy, yaw)
         if key not in self._checkers:
             self._checkers[key] = ToleranceChecker(
                 self.model, self.structure, self.poses(xy, yaw), self.margin, self._distance
@@ -317,7 +318,7 @@ class MissionBuilder:
                     cache[key] = planner.plan(qa, qb)
             return cache[key]
 
-        pose = _pose_key(stop.xy, stop.yaw)
+        pose = pose_key(stop.xy, stop.yaw)
 
         def straight(qa, qb) -> bool:
             ends = sorted(
@@ -456,11 +457,6 @@ class MissionBuilder:
             "failed": len(failed),
         }
         return MissionResult(mission, failed, time.perf_counter() - t0, stats)
-
-
-def _pose_key(xy, yaw) -> tuple:
-    """A base pose as a dictionary key (the checkers' and the segments')."""
-    return (*np.round(np.asarray(xy, dtype=float), 9), round(float(yaw), 9))
 
 
 def _joint_ordered(qa, qb, straight):

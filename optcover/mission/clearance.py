@@ -107,12 +107,9 @@ class ToleranceChecker:
         margin: float = 0.0,
         distance: StructureDistance | None = None,
     ):
-        self.model = model
-        self.structure = structure
-        self.poses = np.asarray(poses, dtype=float).reshape(-1, 3)
-        self.margin = float(margin)
-        self.bounds = CapsuleBounds(model, structure, self.poses, margin, distance)
-        self.turn = self.bounds.turn
+        self.bounds = CapsuleBounds(model, structure, poses, margin, distance)
+        self.model, self.structure = model, structure
+        self.poses, self.margin, self.turn = self.bounds.poses, self.bounds.margin, self.bounds.turn
         shapes = model.shapes
         self.bodies = [] if structure is None else list(structure.closed_bodies)
         self._memo: dict[bytes, bool] = {}
@@ -314,16 +311,16 @@ class ToleranceChecker:
                 self.counts["level1"] += 1
                 self._remember(keys[int(np.flatnonzero(inside)[0])], False)
                 return False
+        limit = SQRT3 * self.margin + p.grow  # (m, k): what each shape's distance must exceed
         self.counts["level1"] += int(p.free.sum())
         for r in np.flatnonzero(p.free):
             self._remember(keys[r], True)
             vouch[0].append(S[r])
-            vouch[1].append(self._slack(p, r, p.lower[r], SQRT3 * self.margin + p.grow[r]))
+            vouch[1].append(self._slack(p, r, p.lower[r], limit[r]))
         open_ = ~p.free
         if not open_.any():
             return True
-        limit = SQRT3 * self.margin + p.grow  # (m, k): what each shape's distance must exceed
-        clear = p.lower > SQRT3 * self.margin + p.grow  # (m, k): shapes level 1 proved clear
+        clear = p.lower > limit  # (m, k): shapes level 1 proved clear
 
         def certify(values, bound) -> None:  # the open samples a certificate proves free
             rest = np.flatnonzero(open_ & p.floor_self)

@@ -54,18 +54,15 @@ class StructureDistance:
         self.pitch = float(pitch)
         self.lo = lo
         self.shape = tuple(int(math.ceil(v)) + 1 for v in (hi - lo) / self.pitch)
-        # a structure collided as a coarser copy: the copy's surface, and its deviation more slack
+        # the surface the collision BVH holds (a coarser copy: its deviation more slack)
         copy = structure.copy
-        source = (copy.vertices, copy.faces) if copy is not None else (
-            structure.mesh.vertices, structure.mesh.faces)  # fmt: skip
-        deviation = copy.deviation if copy is not None else 0.0
-        vertices = surface_samples(source[0], source[1], self.pitch)
+        vertices = surface_samples(copy.vertices, copy.faces, self.pitch)
         occupied = np.zeros(self.shape, dtype=bool)
         idx = np.rint((vertices - lo) / self.pitch).astype(np.int64)
         idx = np.clip(idx, 0, np.array(self.shape) - 1)
         occupied[idx[:, 0], idx[:, 1], idx[:, 2]] = True
         edt = distance_transform_edt(~occupied, sampling=self.pitch)
-        slack = math.sqrt(3) * self.pitch + self.pitch + deviation
+        slack = math.sqrt(3) * self.pitch + self.pitch + copy.deviation
         self.field = (edt - slack).astype(np.float32)
         self.slack = slack
         log.debug(

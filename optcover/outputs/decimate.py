@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..structure.reduce import grid_clusters
+
 #: The search for the finest grid that fits stops once the cells of the fitting grid are at most
 #: this factor wider than those of a grid that does not fit.
 PRECISION = 1.2
@@ -113,32 +115,8 @@ def decimate_mesh(mesh, max_faces: int) -> Decimated:
 
 
 def _cluster(vertices, faces, lo, cell: float) -> Decimated:
-    ijk = np.floor((vertices - lo) / cell).astype(np.int64)
-    dims = ijk.max(axis=0) + 1
-    key = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
-    cells, of_vertex = np.unique(key, return_inverse=True)
-    n_cells = len(cells)
-    counts = np.bincount(of_vertex, minlength=n_cells).astype(float)
-    centre = (
-        np.column_stack(
-            [np.bincount(of_vertex, weights=vertices[:, k], minlength=n_cells) for k in range(3)]
-        )
-        / counts[:, None]
-    )
-    corners = of_vertex[faces]
-    a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]
-    alive = np.flatnonzero((a != b) & (b != c) & (a != c))
-    # one drawn face per set of three cells, whichever way the faces on it were wound
-    s = np.sort(corners[alive], axis=1)
-    tri_key = (s[:, 0] * n_cells + s[:, 1]) * n_cells + s[:, 2]
-    _, first, which = np.unique(tri_key, return_index=True, return_inverse=True)
-    order = np.argsort(first, kind="stable")  # drawn faces in the order of the mesh's faces
-    rank = np.empty_like(order)
-    rank[order] = np.arange(len(order))
-    owner = np.full(len(faces), -1, dtype=np.int64)
-    owner[alive] = rank[which.ravel()]
-    drawn = corners[alive[np.sort(first)]]
-    return Decimated(centre, drawn, owner, corners, float(cell))
+    g = grid_clusters(vertices, faces, cell, lo)
+    return Decimated(g.centre, g.corners[g.kept], g.of_face, g.corners, float(cell))
 
 
 def aggregate_min(decimated: Decimated, values, missing: int = -1) -> np.ndarray:

@@ -124,8 +124,8 @@ says radians):
   ``collision_body`` (``faces`` in the structure's collision BVH, ``mesh_faces``, and
   ``deviation_m``: above ``verification.collision_faces`` faces the BVH is a coarser copy of
   the mesh within this distance of every point of it, and every collision test inflated the
-  robot by it; 0: the mesh itself), ``verified``, ``rounds``, ``ik_checks``; the sequential pipeline's ``dropped_candidates``,
-  ``dropped_reasons``; the joint pipeline's ``pairs_checked``, ``pairs_forbidden`` (failed pairs
+  robot by it; 0: the mesh itself), ``verified``, ``rounds``, ``ik_checks``; the sequential
+  pipeline's ``dropped_candidates``, ``dropped_reasons``; the joint pipeline's ``pairs_checked``, ``pairs_forbidden`` (failed pairs
   the model may no longer use), ``pairs_set_aside`` (pairs never checked but no longer used either:
   in the capability-map cell of a pair that failed on IK or on the robot's own links or the floor,
   or the same view from a neighbouring base pose at the same yaw of a pair that collided with the

@@ -51,16 +51,12 @@ class Structure:
         Axis-aligned bounding box of the mesh (min, max corners).
     inside : InsideQuery
         Whether points lie inside one of :attr:`closed_bodies` (the answers remembered).
-    bvh_faces : int
-        Faces in the BVH (the mesh's, or its copy's).
-    copy : CoveringCopy or None
-        The coarser copy the BVH holds (:func:`~optcover.structure.reduce.covering_copy`); None:
-        the mesh itself.
-    deviation : float, metres
-        The BVH holds a coarser copy of the mesh (:func:`optcover.structure.reduce.covering_copy`)
-        within this distance of every point of it; 0: the mesh itself. Every test against the
-        BVH inflates the robot by it (a shape farther than ``deviation`` from the copy misses
-        the mesh), every distance from it is lowered by it: the answers err towards collision.
+    copy : CoveringCopy
+        What the BVH holds (:func:`~optcover.structure.reduce.covering_copy`): the mesh itself
+        (``copy.deviation`` 0), or above ``max_faces`` a coarser copy within ``copy.deviation``
+        of every point of it. Every test against the BVH inflates the robot by the deviation (a
+        shape farther than it from the copy misses the mesh), every distance from the BVH is
+        lowered by it: the answers err towards collision.
     """
 
     mesh: Any
@@ -69,13 +65,16 @@ class Structure:
     closed_bodies: tuple = field(default_factory=tuple)
     bounds: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
     inside: InsideQuery = field(default_factory=lambda: InsideQuery(()))
-    bvh_faces: int = 0
-    deviation: float = 0.0
     copy: Any = None
 
     def __post_init__(self):
         if tuple(self.inside.bodies) != tuple(self.closed_bodies):  # one query per body set
             object.__setattr__(self, "inside", InsideQuery(self.closed_bodies))
+
+    @property
+    def deviation(self) -> float:
+        """Metres by which every test against the BVH inflates the robot (:attr:`copy`)."""
+        return float(self.copy.deviation)
 
 
 def structure_bvh(mesh, max_faces: int | None = None) -> Structure:
@@ -120,9 +119,7 @@ def structure_bvh(mesh, max_faces: int | None = None) -> Structure:
         closed_bodies=bodies,
         bounds=np.array(mesh.bounds, dtype=float),
         inside=InsideQuery(bodies),
-        bvh_faces=int(len(copy.faces)),
-        deviation=copy.deviation,
-        copy=copy if copy.deviation > 0 or copy.cell > 0 else None,
+        copy=copy,
     )
 
 

@@ -37,3 +37,9 @@ def base_transform(base_xy, yaw) -> np.ndarray:
     T[:3, :3] = rotz(yaw)
     T[:2, 3] = xy
     return T
+
+
+def pose_key(xy, yaw) -> tuple:
+    """A base pose ``xy (2,)`` (m), ``yaw`` (rad) as a dictionary key (rounded to 1e-9: the
+    same pose computed two ways is one key)."""
+    return (*np.round(np.asarray(xy, dtype=float), 9), round(float(yaw), 9))

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..config.stages import IKOptions, VerifyOptions
 from ..plan.reasons import PairFailure, Reason, contact_pairs
+from .frames import pose_key
 from .occlusion import sight_failure
 from .tolerance import tolerance_corners
 from .viewpoint_check import ViewpointCheck
@@ -96,8 +97,8 @@ class Verifier:
     def collision_body(self) -> dict:
         """What the structure's collision checks test against (``plan.verification``'s
         ``collision_body``; :attr:`~optcover.robot.collision.Structure.deviation`)."""
-        s, n = self.structure, len(self._mesh.faces)
-        return {"faces": s.bvh_faces, "mesh_faces": n, "deviation_m": float(s.deviation)}
+        copy, n = self.structure.copy, len(self._mesh.faces)
+        return {"faces": len(copy.faces), "mesh_faces": n, "deviation_m": float(copy.deviation)}
 
     @property
     def spec(self):
@@ -131,7 +132,7 @@ class Verifier:
         import time
 
         base_xy = np.asarray(base_xy, dtype=float)
-        pose = (int(key), *np.round(base_xy, 9), round(float(yaw), 9))
+        pose = (int(key), *pose_key(base_xy, yaw))
         full = self._cache.get((*pose, False))
         if full is not None:
             return full
@@ -233,6 +234,23 @@ class Verifier:
     def _parked(self, q, poses) -> Reason | None:
         """Whether the joint values ``q`` collide from one of ``poses`` (the tolerance's; the
         mission runs them wherever the base parks within it): the failure, or None."""
+        return self._at_poses(
+            q, poses, PairFailure.TOLERANCE,
+            "the view's joint values collide with the base parked off its goal: ",
+        )  # fmt: skip
+
+    def _drive_blocked(self, base_xy, yaw, poses) -> Reason | None:
+        """Whether the drive pose collides from one of ``poses`` (those of the base pose
+        ``base_xy, yaw``): the :attr:`PairFailure.DRIVE_POSE` failure, or None; remembered per
+        base pose."""
+        key = pose_key(base_xy, yaw)
+        if key not in self._drive:
+            self._drive[key] = self._at_poses(self.model.drive_pose, poses, PairFailure.DRIVE_POSE)
+        return self._drive[key]
+
+    def _at_poses(self, q, poses, kind: PairFailure, prefix: str = "") -> Reason | None:
+        """The ``kind`` failure naming (up to 3 of) the contacts of ``q`` from one of ``poses``,
+        or None when it is free from every one."""
         from .collision import in_collision_at_poses
 
         margin = self.options.collision_margin
@@ -240,33 +258,7 @@ class Verifier:
         if not report.collides:
             return None
         contacts = sorted({f"{a} with {b}" for a, b in report.contacts})[:3]
-        return Reason(
-            PairFailure.TOLERANCE,
-            "the view's joint values collide with the base parked off its goal: "
-            + ", ".join(contacts),
-            links=contact_pairs(report.contacts),
-        )
-
-    def _drive_blocked(self, base_xy, yaw, poses) -> Reason | None:
-        """Whether the drive pose collides from one of ``poses`` (those of the base pose
-        ``base_xy, yaw``): the :attr:`PairFailure.DRIVE_POSE` failure, or None; remembered per
-        base pose."""
-        from .collision import in_collision_at_poses
-
-        key = (*np.round(np.asarray(base_xy, dtype=float), 9), round(float(yaw), 9))
-        if key not in self._drive:
-            margin = self.options.collision_margin
-            report = in_collision_at_poses(
-                self.model, self.model.drive_pose, poses, self.structure, margin
-            )
-            self._drive[key] = None
-            if report.collides:
-                contacts = sorted({f"{a} with {b}" for a, b in report.contacts})[:3]
-                self._drive[key] = Reason(
-                    PairFailure.DRIVE_POSE, ", ".join(contacts),
-                    links=contact_pairs(report.contacts),
-                )  # fmt: skip
-        return self._drive[key]
+        return Reason(kind, prefix + ", ".join(contacts), links=contact_pairs(report.contacts))
 
     def _corners(self, q, base_xy, yaw, position, direction):
         """IK and collision from each corner of the parking tolerance:
@@ -391,7 +383,7 @@ class Verifier:
         todo, seen = [], set()
         for key, base_xy, yaw, position, direction, q_init, quick, targets in requests:
             base_xy = np.asarray(base_xy, dtype=float)
-            pose = (int(key), *np.round(base_xy, 9), round(float(yaw), 9))
+            pose = (int(key), *pose_key(base_xy, yaw))
             ahead = _ahead_key(pose, quick, q_init)
             full, hit = self._cache.get((*pose, False)), self._cache.get((*pose, True))
             if full is not None or (hit is not None and (quick or hit.ok)):

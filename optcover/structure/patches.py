@@ -45,11 +45,7 @@ def surface_patches(points, normals, size: float) -> tuple[np.ndarray, np.ndarra
     points = np.asarray(points, dtype=float)
     if len(points) == 0:
         return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
-    cells = np.floor((points - points.min(axis=0)) / size).astype(np.int64)
-    direction = np.argmax(np.asarray(normals, dtype=float) @ _BINS.T, axis=1)
-    key = np.column_stack([cells, direction])
-    _, first, labels = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    labels = labels.reshape(-1)
+    first, labels, _ = unique_rows(_patch_keys(points - points.min(axis=0), _bins(normals), size))
     # renumber patches by first appearance: stable under reordering of np.unique's sort
     order = np.argsort(first)
     rank = np.empty_like(order)
@@ -78,15 +74,46 @@ def patch_counter(points, normals):
     points = np.asarray(points, dtype=float)
     if len(points) == 0:
         return lambda size: 0
-    offset = points - points.min(axis=0)
-    direction = np.argmax(np.asarray(normals, dtype=float) @ _BINS.T, axis=1)
+    offset, direction = points - points.min(axis=0), _bins(normals)
+    return lambda size: len(unique_rows(_patch_keys(offset, direction, size))[0])
 
-    def count(size: float) -> int:
-        cells = np.floor(offset / size).astype(np.int64)
-        span = cells.max(axis=0) + 1
-        if float(np.prod(span.astype(float))) * len(_BINS) < 2.0**62:  # one integer per patch
-            key = ((cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]) * len(_BINS)
-            return int(len(np.unique(key + direction)))
-        return int(len(np.unique(np.column_stack([cells, direction]), axis=0)))
 
-    return count
+def _bins(normals) -> np.ndarray:
+    """``(n,) int``: the normal bin of each unit normal."""
+    return np.argmax(np.asarray(normals, dtype=float) @ _BINS.T, axis=1)
+
+
+def _patch_keys(offset: np.ndarray, direction: np.ndarray, size: float) -> np.ndarray:
+    """``(n, 4) int64``: the cell (of ``size`` metres) of each offset ``(n, 3)`` from the points'
+    lowest corner, and its normal bin: one row per patch."""
+    return np.column_stack([np.floor(offset / size).astype(np.int64), direction])
+
+
+def unique_rows(rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``np.unique(rows, axis=0, return_index=True, return_inverse=True, return_counts=True)``
+    without the rows themselves, for non-negative integer rows ``(n, d)``: each row packed into
+    one int64 where their spans allow (a 1-D unique, several times faster), else row-wise.
+
+    Returns
+    -------
+    first : (u,) int
+        The index of each distinct row's first occurrence, distinct rows in sorted order.
+    inverse : (n,) int
+        The distinct row of each row.
+    counts : (u,) int
+    """
+    rows = np.asarray(rows, dtype=np.int64)
+    rows = rows.reshape(len(rows), -1)
+    span = rows.max(axis=0) + 1 if len(rows) else np.ones(rows.shape[1], dtype=np.int64)
+    if float(np.prod(span.astype(float))) < 2.0**62:
+        key = np.zeros(len(rows), dtype=np.int64)
+        for d in range(rows.shape[1]):  # mixed radix: the same order as the rows' own
+            key = key * span[d] + rows[:, d]
+        _, first, inverse, counts = np.unique(
+            key, return_index=True, return_inverse=True, return_counts=True
+        )
+    else:
+        _, first, inverse, counts = np.unique(
+            rows, axis=0, return_index=True, return_inverse=True, return_counts=True
+        )
+    return first, inverse.reshape(-1), counts

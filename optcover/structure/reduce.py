@@ -24,9 +24,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import ConfigError
+from .patches import unique_rows
+
 log = logging.getLogger(__name__)
 
-__all__ = ["CoveringCopy", "cluster_vertices", "covering_copy"]
+__all__ = ["CoveringCopy", "GridClusters", "cluster_vertices", "covering_copy", "grid_clusters"]
 
 #: Least growth of the cell between attempts of :func:`covering_copy`.
 CELL_GROWTH = 1.05
@@ -61,8 +64,61 @@ class CoveringCopy:
     cell: float
 
 
+@dataclass(frozen=True)
+class GridClusters:
+    """Vertex clustering on a grid of cubic cells (Rossignac and Borrel): the vertices in each
+    cell merge into their mean, and each face becomes the face of its corners' cells.
+
+    Attributes
+    ----------
+    centre : (k, 3) float, metres
+        One vertex per cell holding a vertex of the mesh: the mean of those vertices.
+    of_vertex : (n,) int
+        The cell of each vertex of the mesh.
+    corners : (f, 3) int
+        The cell of each corner of each face (``of_vertex[faces]``).
+    kept : (t,) int
+        The faces whose corners fall in three different cells, one per set of three cells
+        (the first in the mesh's order, whatever the winding), in the mesh's order.
+    of_face : (f,) int
+        For each face, the index into ``kept`` of the face it became, -1 if it collapsed.
+    """
+
+    centre: np.ndarray
+    of_vertex: np.ndarray
+    corners: np.ndarray
+    kept: np.ndarray
+    of_face: np.ndarray
+
+
+def grid_clusters(vertices, faces, cell: float, lo=None) -> GridClusters:
+    """:class:`GridClusters` of a mesh at cells of ``cell`` metres from ``lo`` ``(3,)`` (None: the
+    vertices' lowest corner); the one vertex clustering of the package (the collision copy here,
+    the drawn meshes of :mod:`optcover.outputs.decimate`)."""
+    vertices = np.asarray(vertices, dtype=float).reshape(-1, 3)
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if not cell > 0:
+        raise ConfigError(f"cell must be positive, got {cell!r}")
+    lo = vertices.min(axis=0) if lo is None else np.asarray(lo, dtype=float)
+    _, of_vertex, counts = unique_rows(np.floor((vertices - lo) / cell).astype(np.int64))
+    k = len(counts)
+    centre = np.stack([np.bincount(of_vertex, vertices[:, d], k) for d in range(3)], axis=1)
+    centre /= counts[:, None]
+    corners = of_vertex[faces]
+    a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]
+    alive = np.flatnonzero((a != b) & (b != c) & (a != c))
+    first, which, _ = unique_rows(np.sort(corners[alive], axis=1))
+    order = np.argsort(first, kind="stable")  # kept faces in the mesh's order
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    of_face = np.full(len(faces), -1, dtype=np.int64)
+    of_face[alive] = rank[which]
+    return GridClusters(centre, of_vertex, corners, alive[np.sort(first)], of_face)
+
+
 def cluster_vertices(vertices, faces, cell: float) -> CoveringCopy:
-    """The vertex-clustered copy of a mesh at ``cell`` (see the module docstring).
+    """The vertex-clustered copy of a mesh at ``cell`` (:func:`grid_clusters`), covering it (see
+    the module docstring).
 
     Parameters
     ----------
@@ -79,45 +135,25 @@ def cluster_vertices(vertices, faces, cell: float) -> CoveringCopy:
     """
     vertices = np.asarray(vertices, dtype=float).reshape(-1, 3)
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    if not cell > 0:
-        raise ValueError(f"cell must be positive, got {cell!r}")
-    cells = np.floor((vertices - vertices.min(axis=0)) / cell).astype(np.int64)
-    span = cells.max(axis=0) + 1 if len(cells) else np.ones(3, dtype=np.int64)
-    if float(np.prod(span.astype(float))) < 2.0**62:  # one integer per cell: a fast unique
-        key = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
-        _, cluster, counts = np.unique(key, return_inverse=True, return_counts=True)
-    else:
-        _, cluster, counts = np.unique(cells, axis=0, return_inverse=True, return_counts=True)
-    cluster = cluster.ravel()
-    k = len(counts)
-    reps = np.stack([np.bincount(cluster, vertices[:, d], k) for d in range(3)], axis=1)
-    reps /= counts[:, None]
-    moved = np.linalg.norm(vertices - reps[cluster], axis=1)
-    image = cluster[faces]  # (m, 3)
-    a, b, c = image[:, 0], image[:, 1], image[:, 2]
-    proper = (a != b) & (b != c) & (a != c)
-    kept = image[proper]
-    ordered = np.sort(kept, axis=1)
-    if float(k) ** 3 < 2.0**62:
-        _, first = np.unique((ordered[:, 0] * k + ordered[:, 1]) * k + ordered[:, 2],
-                             return_index=True)  # fmt: skip
-    else:
-        _, first = np.unique(ordered, axis=0, return_index=True)
-    kept = kept[np.sort(first)]
+    g = grid_clusters(vertices, faces, cell)
+    k = len(g.centre)
+    moved = np.linalg.norm(vertices - g.centre[g.of_vertex], axis=1)
+    kept = g.corners[g.kept]
     # a collapsed image lies on the copy if it is a vertex (point) or an edge (segment) of it
     on_vertex = np.zeros(k, dtype=bool)
     on_vertex[kept.ravel()] = True
     edges = np.sort(np.concatenate([kept[:, [0, 1]], kept[:, [1, 2]], kept[:, [2, 0]]]), axis=1)
     edge_keys = np.unique(edges[:, 0] * k + edges[:, 1])
-    point = ~proper & (a == b) & (b == c)
-    segment = ~proper & ~point
+    a, b, c = g.corners[:, 0], g.corners[:, 1], g.corners[:, 2]
+    point = (g.of_face < 0) & (a == b) & (b == c)
+    segment = (g.of_face < 0) & ~point
     lost = np.zeros(len(faces), dtype=bool)
     lost[point] = ~on_vertex[a[point]]
-    ends = np.sort(image[segment], axis=1)  # (s, 3): the two distinct clusters are min and max
+    ends = np.sort(g.corners[segment], axis=1)  # (s, 3): the two distinct cells are min and max
     lost[segment] = ~np.isin(ends[:, 0] * k + ends[:, 2], edge_keys)
     extra = faces[lost]
     used, inverse = np.unique(extra.ravel(), return_inverse=True)
-    out_vertices = np.vstack([reps, vertices[used]])
+    out_vertices = np.vstack([g.centre, vertices[used]])
     out_faces = np.vstack([kept, k + inverse.reshape(-1, 3)]) if len(extra) else kept
     # a kept original face moved nothing; the bound over every vertex still holds
     deviation = float(moved[np.unique(faces[~lost].ravel())].max()) if (~lost).any() else 0.0
