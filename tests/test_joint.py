@@ -294,6 +294,88 @@ def test_lazy_verification_stops_at_max_rounds_with_only_verified_pairs():
     assert plan.assignment == {}
 
 
+def _one_view_or_two():
+    """Two points: view 0 sees both and only base 0 serves it (24 s with it); views 1 and 2 see
+    one each and base 1 serves both (48 s). The coarse solve knows only the costly answer."""
+    import dataclasses
+
+    matrix = np.array([[1, 1], [1, 0], [0, 1]], dtype=bool)
+    reach = np.array([[1, 0], [0, 1], [0, 1]], dtype=bool)
+    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
+    calls = []
+
+    def coarse(p, warm):
+        calls.append("coarse")
+        without = p.reach.tolil()
+        without[0, 0] = False  # blind to the cheap answer, as a loose gap may stop short of it
+        sub = JointProblem(p.matrix, without.tocsr(), p.view_cost, p.base_cost)
+        return dataclasses.replace(solve_joint(sub, "ilp", options=EXACT), lower_bound=0.0)
+
+    def tight(p, warm):
+        calls.append("tight")
+        return solve_joint(p, "ilp", options=EXACT)
+
+    return problem, coarse, tight, calls
+
+
+def test_lazy_verification_solves_tight_from_the_coarse_solves_verified_answer():
+    problem, coarse, tight, calls = _one_view_or_two()
+    plan = LazyVerification(
+        problem, ScriptedChecker(bad=set()), tight, max_rounds=10, coarse=coarse
+    ).run()
+    assert calls == ["coarse", "tight"]  # coarse only until an answer verifies
+    assert plan.assignment == {0: 0} and plan.problem.cost(plan.assignment) == 24.0
+    assert not plan.stopped
+
+
+def test_lazy_verification_keeps_the_coarse_answer_when_the_cheaper_one_fails():
+    problem, coarse, tight, calls = _one_view_or_two()
+    checker = ScriptedChecker(bad={(0, 0)})
+    plan = LazyVerification(problem, checker, tight, max_rounds=10, coarse=coarse).run()
+    # round 2's tight answer (view 0 from base 0) fails; round 3's finds nothing cheaper than
+    # the coarse answer, which stands
+    assert calls == ["coarse", "tight", "tight"]
+    assert plan.assignment == {1: 1, 2: 1} and plan.rounds == 3 and not plan.stopped
+    # stopped by max_rounds after the failure: the verified coarse answer, not a stopped one
+    problem, coarse, tight, calls = _one_view_or_two()
+    plan = LazyVerification(problem, ScriptedChecker(bad={(0, 0)}), tight, max_rounds=2,
+                            coarse=coarse).run()  # fmt: skip
+    assert plan.assignment == {1: 1, 2: 1} and not plan.stopped and plan.rounds == 2
+
+
+def test_lazy_verification_with_a_coarse_solve_ends_at_the_verified_optimum():
+    rng = np.random.default_rng(5)
+    for _ in range(15):
+        matrix, reach = random_instance(rng, n_views=10, n_points=8, n_bases=4, density=0.4,
+                                        reach_density=0.6)  # fmt: skip
+        pairs = list(zip(*np.nonzero(reach)))
+        bad = {pairs[k] for k in rng.choice(len(pairs), size=len(pairs) // 3, replace=False)}
+        problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
+        solve, _ = _solver()
+        loose = []
+
+        def greedy(p, warm):
+            loose.append(solve_joint(p, "greedy"))
+            return loose[-1]
+
+        checker = ScriptedChecker(bad)
+        plan = LazyVerification(
+            problem, checker, solve, max_rounds=1000, repair_checks=0, coarse=greedy
+        ).run()
+        assert all((v, b) not in bad for v, b in plan.assignment.items())
+        assert all(plan.checks[v].ok for v in plan.assignment)
+        good = reach.copy()
+        for v, b in bad:
+            good[v, b] = False
+        coverable = matrix[good.any(axis=1)].any(axis=0)
+        seen = matrix[plan.views].any(axis=0) if len(plan.views) else np.zeros(8, bool)
+        assert (seen >= coverable).all() and not plan.stopped
+        # without repairs it ends at the exact optimum over the pairs that verify: the tight
+        # solve's answer verifies, or it proves the coarse one optimal
+        assert plan.problem.cost(plan.assignment) == pytest.approx(brute_force(matrix, good, 4.0, 20.0))
+        assert loose  # the coarse solve ran
+
+
 def test_polish_keeps_only_verified_pairs_and_never_costs_more():
     from optcover.joint.polish import polish
 

@@ -65,6 +65,7 @@ HELP = {
     "yaw_bins": "base yaws per cell when the reach depends on the base yaw",
     "max_rounds": "most solves of the lazy verification loop",
     "mip_rel_gap": "relative gap at which HiGHS stops the joint ILP",
+    "round_gap": "relative gap of the lazy verification's joint ILPs until one's pairs all verify",
     "mip_max_nodes": "branch-and-bound nodes each joint MIP may explore (a work limit: same plan on any machine)",
     "lp_bound_nnz": "view-cover nonzeros up to which its LP relaxation bounds the views",
     "point_base_nnz": "nonzeros up to which the joint MIP gets its point-base rows",

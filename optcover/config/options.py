@@ -227,6 +227,12 @@ class JointOptions:
         Most solves of the lazy verification loop.
     mip_rel_gap : float
         HiGHS's relative gap tolerance for the joint ILP.
+    round_gap : float
+        HiGHS's relative gap for the lazy verification's solves before its first answer whose
+        pairs all verify; from that answer on, ``mip_rel_gap`` (:class:`~optcover.joint.lazy.
+        LazyVerification`, ``coarse``). The early answers mostly fail verification and proving
+        each one optimal was half the run: the bundled tank with its mission, seed 1, 63 s at
+        ``mip_rel_gap`` throughout, 34 s with 0.03 (measured in ``experiments/round_gap.py``).
     neighborhood : float, metres
         On a model too large for the exact MIP, the MIP is restricted to base poses within this
         distance of a minimum base cover's bases (:mod:`optcover.joint.solver`).
@@ -288,6 +294,7 @@ class JointOptions:
     yaw_bins: int = option(8, Integer(1, 360))
     max_rounds: int = option(100, Integer(1, 100_000))
     mip_rel_gap: float = option(1e-4, Number(0, 1, high_open=True))
+    round_gap: float = option(0.03, Number(0, 1, high_open=True))
     neighborhood: float = option(0.35, Number(low=0, low_open=True))
     repair_checks: int = option(20, Integer(0, 1_000_000))
     repair_gap: float = option(0.05, Number(low=0))

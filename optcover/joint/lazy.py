@@ -132,6 +132,12 @@ class LazyVerification:
     trial : bool
         A trial whose stopped answer the caller drops (the polish's attempts): its stop is
         logged at debug level, not as a warning.
+    coarse : callable, optional
+        ``coarse(problem, warm) -> JointSolution``, a cheaper solve (a looser MIP gap) for the
+        rounds before the first answer whose pairs all verify: those answers mostly fail, and
+        proving each one optimal is wasted. From the first verified answer on, ``solve`` solves,
+        warm-started with it, and that answer is kept unless a verified one costs less (it is
+        also the answer when ``max_rounds`` stops the loop). None: ``solve`` throughout.
     """
 
     def __init__(
@@ -147,8 +153,10 @@ class LazyVerification:
         cutoff: float | None = None,
         trial: bool = False,
         repair_gap: float = 0.05,
+        coarse: Callable | None = None,
     ):
         self._problem = problem
+        self._coarse = coarse
         self.cutoff = None if cutoff is None else float(cutoff)
         self.trial = bool(trial)
         self._prefetch = prefetch
@@ -262,15 +270,20 @@ class LazyVerification:
         it solves once more without the newly failed pairs (the rounds count on)."""
         warm = None
         incumbent = None  # (cost, solution, problem, assignment, checks): a costly repair
+        verified = None  # the same for the coarse solves' verified answer
+        coarse = self._coarse is not None
         self.alternative = None
         while True:
             self.rounds += 1
             problem = self._current()
-            solution = self._solve(problem, warm)
+            solution = (self._coarse if coarse else self._solve)(problem, warm)
             if self.cutoff is not None and solution.lower_bound >= self.cutoff:
                 return self._answer(solution, problem, {}, {}, stopped=True)
             if incumbent is not None and solution.lower_bound >= incumbent[0] - 1e-9:
                 return self._answer(*incumbent[1:], stopped=False)  # nothing left is cheaper
+            if verified is not None and solution.objective >= verified[0] - 1e-9:
+                # the tight solve, warm-started with the coarse answer, finds nothing cheaper
+                return self._answer(solution, problem, *verified[3:], stopped=False)
             assignment, checks, failed, unserved = {}, {}, [], []
             tries = [(int(view), self._bases_to_try(problem, solution, int(view)))
                      for view in solution.views]  # fmt: skip
@@ -295,14 +308,30 @@ class LazyVerification:
                 taken, incumbent = self._round_repair(
                     solution, assignment, checks, unserved, incumbent
                 )
+                if taken is not None and verified is not None:
+                    if verified[0] < taken[1].cost(taken[2]) - 1e-9:
+                        taken = (taken[0], taken[1], *verified[3:])
                 if taken is not None:
                     if incumbent is not None:  # a second start for the polish
                         self.alternative = self._answer(*incumbent[1:], stopped=False)
                     return self._answer(*taken, stopped=False)
+            if not unserved and coarse:
+                # the first verified answer: solve on from it with the tight solve
+                coarse = False
+                verified = (self._current().cost(assignment), solution, self._current(),
+                            assignment, checks)  # fmt: skip
+                log.info(
+                    "lazy verification round %d: every pair of the coarse solve (objective "
+                    "%.6g) verifies; solving to the tight gap from it", self.rounds,
+                    verified[0],
+                )  # fmt: skip
+                continue
             if not unserved:
                 # the model as it now stands (less this round's failed pairs): what it cannot
                 # cover any more is what the robot failed on
                 answer = (solution, self._current(), assignment, checks)
+                if verified is not None and verified[0] < answer[1].cost(assignment) - 1e-9:
+                    answer = (solution, answer[1], *verified[3:])
                 if incumbent is not None and incumbent[0] < answer[1].cost(assignment):
                     answer = incumbent[1:]  # the verified solve costs more than a repair
                 elif incumbent is not None:  # a second start for the polish
@@ -315,8 +344,9 @@ class LazyVerification:
                 len(self.forbidden),
             )  # fmt: skip
             if self.rounds >= self.max_rounds:
-                if incumbent is not None:
-                    return self._answer(*incumbent[1:], stopped=False)
+                kept = [k for k in (incumbent, verified) if k is not None]
+                if kept:
+                    return self._answer(*min(kept, key=lambda k: k[0])[1:], stopped=False)
                 # a trial's stop (the polish drops the attempt) is no news for the user
                 log.log(
                     logging.DEBUG if self.trial else logging.WARNING,

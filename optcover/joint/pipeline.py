@@ -168,7 +168,7 @@ def solve_joint_plan(problem) -> Plan:
     lazy = LazyVerification(
         model, check, solve, options.joint.max_rounds, order=nearest,
         repair_checks=options.joint.repair_checks, alike=alike, prefetch=prefetch,
-        repair_gap=options.joint.repair_gap,
+        repair_gap=options.joint.repair_gap, coarse=solve.coarse,
     )  # fmt: skip
     builder = None
     if verifier is not None and options.mission.enabled:

@@ -94,7 +94,7 @@ class RowGeneration:
     points, normals : (n, 3) float
         The model's points (metres) and unit normals.
     options : optcover.config.JointOptions
-        ``row_points``, ``row_cell`` and ``row_rounds``.
+        ``row_points``, ``row_cell``, ``row_rounds`` and ``round_gap``.
     """
 
     def __init__(self, inner: Callable, points, normals, options):
@@ -103,15 +103,24 @@ class RowGeneration:
         self.normals = np.asarray(normals, dtype=float)
         self.row_points, self.row_rounds = int(options.row_points), int(options.row_rounds)
         self.cell = float(options.row_cell)
+        self.round_gap = float(options.round_gap)
         # the active rows, kept between calls (None: every row, or no call yet)
         self.active: np.ndarray | None = None
         self.solves = 0
         self.rows_added = 0
 
-    def __call__(self, problem: JointProblem, warm=None) -> JointSolution:
+    def coarse(self, problem: JointProblem, warm=None) -> JointSolution:
+        """As a call, with the joint MIP's gap ``options.round_gap`` (see
+        :meth:`~optcover.joint.solver.JointSolver.coarse`)."""
+        return self(problem, warm, gap=self.round_gap)
+
+    def __call__(self, problem: JointProblem, warm=None, gap=None) -> JointSolution:
+        """The inner solve's answer over the active rows, the points it leaves unseen added;
+        ``gap``: the joint MIP's relative gap, passed on (None: the inner solve's own)."""
         coverable = problem.coverable
+        pass_on = {} if gap is None else {"gap": gap}
         if len(coverable) <= self.row_points:
-            return self.inner(problem, warm)
+            return self.inner(problem, warm, **pass_on)
         start = time.perf_counter()
         if self.active is None:
             usable = problem.matrix.tocsr()[problem.usable]  # views some base serves
@@ -124,7 +133,7 @@ class RowGeneration:
         while True:
             rounds += 1
             self.solves += 1
-            solution = self.inner(with_rows(problem, self.active), warm)
+            solution = self.inner(with_rows(problem, self.active), warm, **pass_on)
             missing = coverable[~problem.seen(solution.views)[coverable]]
             if len(missing) == 0:
                 break

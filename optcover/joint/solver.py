@@ -86,10 +86,11 @@ class JointSolver:
             return "two_stage"
         return "restricted" if self._allowed is not None else "exact"
 
-    def _solve(self, problem, strategy: str, warm=None, two_stage=False) -> JointSolution:
-        solution = solve_joint(
-            problem, strategy, self.time_limit, self.seed, warm, self.options, two_stage
-        )
+    def _solve(self, problem, strategy: str, warm=None, two_stage=False, gap=None) -> JointSolution:
+        options = self.options
+        if gap is not None:
+            options = dataclasses.replace(options, mip_rel_gap=float(gap))
+        solution = solve_joint(problem, strategy, self.time_limit, self.seed, warm, options, two_stage)
         if solution.status == TIME_LIMIT:
             self._stopped_on_time("a joint solve")
         return solution
@@ -107,11 +108,19 @@ class JointSolver:
             "(joint.mip_max_nodes is the work limit)", what, self.time_limit,
         )  # fmt: skip
 
-    def __call__(self, problem: JointProblem, warm=None) -> JointSolution:
+    def coarse(self, problem: JointProblem, warm=None) -> JointSolution:
+        """As a call, with the joint MIP's gap ``options.round_gap`` (the lazy verification's
+        rounds before its first verified answer)."""
+        return self(problem, warm, gap=self.options.round_gap)
+
+    def __call__(self, problem: JointProblem, warm=None, gap=None) -> JointSolution:
+        """The joint model's answer (exact, restricted or two-stage, as the model's size and the
+        objective decide); ``gap``: the joint MIP's relative gap (None: ``options.mip_rel_gap``;
+        the two-stage set covers keep theirs)."""
         if self.objective == "views" or self.strategy != "ilp":
-            return self._solve(problem, self.strategy, warm, two_stage=True)
+            return self._solve(problem, self.strategy, warm, two_stage=True)  # set covers: fast
         if self._allowed is None and problem.reach.nnz <= self.exact_pairs:
-            return self._solve(problem, "ilp", warm)
+            return self._solve(problem, "ilp", warm, gap=gap)
         start = time.perf_counter()
         # the bound holds while every point it was computed for must still be covered: fewer
         # pairs or more points only raise the optimum. Once a point is lost (all its pairs
@@ -128,7 +137,7 @@ class JointSolver:
             # restricted MIPs closed in 5 s from it, against a 10 % gap at the node limit)
             greedy = solve_joint(sub, "greedy", self.time_limit, self.seed, quick_bound=True)
             warm = (greedy.views, greedy.bases)
-        solution = self._solve(sub, "ilp", warm)
+        solution = self._solve(sub, "ilp", warm, gap=gap)
         problem.verify(solution.views, solution.bases)
         bound = 0.0 if stale else min(self._bound, solution.objective)
         status = bound_status(solution.objective, bound, solution.status, "restricted joint MIP")

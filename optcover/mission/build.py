@@ -308,8 +308,8 @@ class MissionBuilder:
             key = (qa.tobytes(), qb.tobytes())
             if key not in cache:
                 back = cache.get((qb.tobytes(), qa.tobytes()))
-                if back is not None and back.ok:
-                    cache[key] = _reversed(back)
+                if back is not None:  # free both ways; and a failed one is not planned again
+                    cache[key] = _reversed(back) if back.ok else back
                 elif straight(qa, qb):  # most motions are straight
                     cache[key] = MotionResult(True, np.stack([qa, qb]), "straight", None, 0)
                 elif (via := _joint_ordered(qa, qb, straight)) is not None:
