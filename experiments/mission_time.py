@@ -6,7 +6,8 @@ Cases: the bundled tank (defaults), ElevatedTank (report parameters), the bunny 
 and TIAGo on the tank. Each case is planned twice with the mission (determinism: canonical JSON of
 experiments/plan_identity.py) and once without (``mission.enabled = false``: what the mission adds).
 
-    PYTHONPATH=$PWD python experiments/mission_time.py [--cases tank,tiago-tank] [--no-repeat]
+    PYTHONPATH=$PWD python experiments/mission_time.py [--cases tank,tiago-tank] [--seeds 0,1,2,11]
+        [--no-repeat]
 
 Prints a table; writes experiments/out/mission_time.csv.
 """
@@ -46,8 +47,10 @@ def _no_mission(options: PlannerOptions) -> PlannerOptions:
     return replace(options, mission=replace(options.mission, enabled=False))
 
 
-def run(name: str, mesh_thunk, options_thunk, repeat: bool) -> dict:
+def run(name: str, mesh_thunk, options_thunk, repeat: bool, seed: int = 0) -> dict:
     mesh = mesh_thunk()
+    seeded = options_thunk
+    options_thunk = lambda: replace(seeded(), seed=seed)  # noqa: E731
     options = options_thunk()
     t0, c0 = time.perf_counter(), time.process_time()
     plan = planner.plan(mesh, options)
@@ -71,6 +74,7 @@ def run(name: str, mesh_thunk, options_thunk, repeat: bool) -> dict:
     )
     row = {
         "case": name,
+        "seed": seed,
         "views": len(data.get("viewpoints", [])),
         "bases": len(bases),
         "motions": stage.get("motions"),
@@ -92,8 +96,10 @@ def run(name: str, mesh_thunk, options_thunk, repeat: bool) -> dict:
         "check_failed": ",".join(report.failed),
         "check_s": round(check_s, 1),
     }
-    c2 = time.process_time()
+    t2, c2 = time.perf_counter(), time.process_time()
     without = planner.plan(mesh_thunk(), _no_mission(options_thunk()))
+    row["wall_without_mission_s"] = round(time.perf_counter() - t2, 1)
+    row["adds_wall"] = round(wall / max(row["wall_without_mission_s"], 1e-9) - 1, 3)
     row["cpu_without_mission_s"] = round(time.process_time() - c2, 1)
     row["run_without_mission_s"] = round(json.loads(without.to_json())["timings_s"]["total"], 2)
     row["adds"] = round(row["cpu_s"] / max(row["cpu_without_mission_s"], 1e-9) - 1, 3)
@@ -106,17 +112,20 @@ def run(name: str, mesh_thunk, options_thunk, repeat: bool) -> dict:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", default=",".join(cases()))
+    parser.add_argument("--seeds", default="0", help="comma-separated seeds, each case at each")
     parser.add_argument("--no-repeat", action="store_true", help="skip the determinism run")
     args = parser.parse_args(argv)
     table = cases()
     rows = []
+    seeds = [int(s) for s in args.seeds.split(",")]
     for name in args.cases.split(","):
-        try:
-            rows.append(run(name, *table[name], repeat=not args.no_repeat))
-        except FileNotFoundError as exc:  # a benchmark mesh not on this machine
-            print(f"{name}: skipped ({exc})")
-            continue
-        print(json.dumps(rows[-1]))
+        for seed in seeds:
+            try:
+                rows.append(run(name, *table[name], repeat=not args.no_repeat, seed=seed))
+            except FileNotFoundError as exc:  # a benchmark mesh not on this machine
+                print(f"{name}: skipped ({exc})")
+                break
+            print(json.dumps(rows[-1]), flush=True)
     if rows:
         keys = list(rows[0])
         print(" | ".join(keys))

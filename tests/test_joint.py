@@ -354,7 +354,7 @@ def test_lazy_verification_with_a_coarse_solve_ends_at_the_verified_optimum():
         solve, _ = _solver()
         loose = []
 
-        def greedy(p, warm):
+        def greedy(p, warm, loose=loose):
             loose.append(solve_joint(p, "greedy"))
             return loose[-1]
 
@@ -372,7 +372,9 @@ def test_lazy_verification_with_a_coarse_solve_ends_at_the_verified_optimum():
         assert (seen >= coverable).all() and not plan.stopped
         # without repairs it ends at the exact optimum over the pairs that verify: the tight
         # solve's answer verifies, or it proves the coarse one optimal
-        assert plan.problem.cost(plan.assignment) == pytest.approx(brute_force(matrix, good, 4.0, 20.0))
+        assert plan.problem.cost(plan.assignment) == pytest.approx(
+            brute_force(matrix, good, 4.0, 20.0)
+        )
         assert loose  # the coarse solve ran
 
 

@@ -115,11 +115,17 @@ def test_a_branch_that_cannot_reach_the_drive_pose_is_dropped_lazily(robot):
     blocked = Reason(PairFailure.NO_MOTION, "blocked")
     asked = []
 
-    def motion(qa, qb):
-        asked.append((qa.tobytes(), qb.tobytes()))
+    planned = []
+
+    def motion(qa, qb, plan=True):
         bad = any(np.array_equal(q, c) for q in (qa, qb) for c in (near, lost))
-        if bad and not np.array_equal(qa, qb):
+        if bad and not np.array_equal(qa, qb):  # only the planner could: it fails
+            if not plan:
+                return None
+            asked.append((qa.tobytes(), qb.tobytes()))
+            planned.append((qa, qb))
             return MotionResult(False, None, "planned", blocked, 0)
+        asked.append((qa.tobytes(), qb.tobytes()))
         return MotionResult(True, np.stack([qa, qb]), "straight", None, 0)
 
     stop = StopInput(9, np.zeros(2), 0.0, (4, 6, 8), np.zeros((3, 3)), np.zeros((3, 3)),
@@ -141,3 +147,6 @@ def test_a_branch_that_cannot_reach_the_drive_pose_is_dropped_lazily(robot):
     executed = {(np.asarray(p[0]).tobytes(), np.asarray(p[-1]).tobytes()) for *_, p, _ in paths}
     tested_far = [k for k in asked if far.tobytes() in k and k not in executed]
     assert all(near.tobytes() in k or lost.tobytes() in k for k in tested_far)
+    # a branch only the planner could reach is planned from the drive pose first: its failure
+    # drops it, and the motion into it from the view before is never planned
+    assert planned and all(np.array_equal(qa, drive) for qa, _ in planned)

@@ -90,7 +90,9 @@ class JointSolver:
         options = self.options
         if gap is not None:
             options = dataclasses.replace(options, mip_rel_gap=float(gap))
-        solution = solve_joint(problem, strategy, self.time_limit, self.seed, warm, options, two_stage)
+        solution = solve_joint(
+            problem, strategy, self.time_limit, self.seed, warm, options, two_stage
+        )
         if solution.status == TIME_LIMIT:
             self._stopped_on_time("a joint solve")
         return solution

@@ -304,7 +304,9 @@ class MissionBuilder:
                 branches[i] = found
         cache: dict = {}
 
-        def motion(qa, qb):
+        def motion(qa, qb, plan: bool = True):
+            """The motion ``qa -> qb``; with ``plan`` False, None where only the planner could
+            find one (nothing planned, nothing cached)."""
             key = (qa.tobytes(), qb.tobytes())
             if key not in cache:
                 back = cache.get((qb.tobytes(), qa.tobytes()))
@@ -314,6 +316,8 @@ class MissionBuilder:
                     cache[key] = MotionResult(True, np.stack([qa, qb]), "straight", None, 0)
                 elif (via := _joint_ordered(qa, qb, straight)) is not None:
                     cache[key] = MotionResult(True, via, "via", None, 0)
+                elif not plan:
+                    return None
                 else:
                     cache[key] = planner.plan(qa, qb)
             return cache[key]
@@ -370,7 +374,13 @@ class MissionBuilder:
         instead; a branch that cannot reach the drive pose then is dropped and the stop ordered
         again, and a view left without branches fails (its pair, with the failed motion's
         reason). Only the motions a mission executes are planned: a branch is
-        tested against the drive pose only where a motion needs it (lazily)."""
+        tested against the drive pose only where a motion needs it (lazily).
+
+        Every configuration the walk reaches is joined to the drive pose by the motions before
+        it. A motion into a branch that only the planner could find is planned after that
+        branch's motion from the drive pose: where that fails, the branch is dropped at once,
+        without planning the motion that would fail too (on the bundled tank, seed 2: 23 of 26
+        planned motions failed, 14 of the mission's 21 s)."""
         from .order import order_stop
 
         drive = self.drive_values
@@ -389,7 +399,13 @@ class MissionBuilder:
             owner = [None, *zip(sequence, chosen, strict=True), None]
             paths, dropped = [], {}
             for a in range(len(points) - 1 if sequence else 0):  # no views: the arm stays
-                res = motion(points[a], points[a + 1])
+                res = motion(points[a], points[a + 1], plan=False)
+                if res is None and owner[a + 1] is not None:  # a branch the drive pose reaches?
+                    back = motion(drive, points[a + 1])
+                    if not back.ok:
+                        dropped[owner[a + 1]] = back.failure
+                        break  # order again without it
+                res = res if res is not None else motion(points[a], points[a + 1])
                 if res.ok:
                     paths.append((ends[a], ends[a + 1], res.path, res.method))
                     continue
@@ -406,6 +422,7 @@ class MissionBuilder:
                     raise InternalError(
                         f"stop {stop.base}: motion {a} failed with no branch to drop"
                     )
+                break  # order again without the dropped branches
             if not dropped:
                 return order, sequence, configs, paths, branches, failed
             for (i, b), reason in sorted(dropped.items(), key=lambda d: (d[0][0], -d[0][1])):
