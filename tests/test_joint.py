@@ -413,7 +413,7 @@ def test_polish_drops_a_base_that_is_not_needed():
     reach = np.array([[1, 0], [0, 1], [0, 1]], dtype=bool)
     problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
     checker = ScriptedChecker(bad=set())
-    from optcover.joint.lazy import VerifiedPlan
+    from optcover.joint.verified import VerifiedPlan
 
     start = VerifiedPlan(
         solution=solve_joint(problem, "ilp"), problem=problem, assignment={0: 0, 1: 1},

@@ -15,7 +15,8 @@ import pytest
 import trimesh
 
 from optcover import planner
-from optcover.config.options import CapabilityMapOptions, PlannerOptions, PoolOptions
+from optcover.config.options import PlannerOptions, PoolOptions
+from optcover.config.stages import CapabilityMapOptions
 from optcover.errors import ConfigError
 from optcover.parallel import IN_PROCESS, Resource, blocks, make_executor, parse_workers, resolve
 

@@ -10,7 +10,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from optcover.config.options import CapabilityMapOptions
+from optcover.config.stages import CapabilityMapOptions
 from optcover.errors import ConfigError, RobotError
 from optcover.reach.build import base_boxes, build_auto, build_samples, capability_map
 from optcover.reach.capmap import CapabilityMap

@@ -29,6 +29,7 @@ from .constraints import (
 )
 from .relations import Calibration
 from .stages import (
+    CapabilityMapOptions,
     IKOptions,
     MissionOptions,
     PlacementOptions,
@@ -311,38 +312,6 @@ class JointOptions:
     row_cell: float = option(0.15, Number(low=0, low_open=True))
     row_rounds: int = option(0, Integer(0, 1000))
     refine: bool = option(True, Boolean())
-
-
-@dataclass(frozen=True)
-class CapabilityMapOptions:
-    """Options of the capability map (:func:`optcover.reach.capability_map`).
-
-    Attributes
-    ----------
-    samples : int or "auto"
-        Joint configurations sampled (before dropping those under the floor or in the base).
-        ``"auto"``: 1.5 M, doubled until the map converges (its occupied cells grow by less than
-        25 % over the map of half the samples; at most 24 M; see
-        :data:`optcover.reach.build.AUTO_START`), the count chosen cached with the map.
-    r_step, z_step : float, metres
-        Bin sizes of the horizontal distance and the height of the camera.
-    angle_step_deg : float, degrees
-        Largest bin of the optical axis' elevation and azimuth.
-    yaw_step_deg : float, degrees
-        Largest bin of the camera's bearing in the base frame (only for yaw-dependent maps).
-    erode : int
-        Bins of erosion in ``r`` and ``z`` (0: the map as sampled and closed).
-    seed : int
-        Seed of the joint samples.
-    """
-
-    samples: int | str = option("auto", Integer(1, 100_000_000, auto=True))
-    r_step: float = option(0.04, Number(0, 1, low_open=True))
-    z_step: float = option(0.04, Number(0, 1, low_open=True))
-    angle_step_deg: float = option(12.0, Number(0, 90, low_open=True))
-    yaw_step_deg: float = option(12.0, Number(0, 180, low_open=True))
-    erode: int = option(1, Integer(0, 1_000))
-    seed: int = option(0, Integer(0))
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,7 @@ from ..cover.problem import relative_gap
 from ..floorspace.grid import BaseGrid, base_grid
 from ..parallel import timings_record
 from ..plan.record import Base, Plan, Viewpoint
-from .lazy import LazyVerification, VerifiedPlan
+from .lazy import LazyVerification
 from .mission_stage import Failed as _Failed
 from .mission_stage import build_mission, mission_record, sight_check
 from .mission_stage import reason_counts as _reason_counts
@@ -34,6 +34,7 @@ from .polish import polish
 from .problem import JointProblem, bound_status, costs_for
 from .rows import RowGeneration
 from .solver import JointSolver
+from .verified import VerifiedPlan
 
 log = logging.getLogger(__name__)
 

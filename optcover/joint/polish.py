@@ -16,8 +16,9 @@ from collections.abc import Callable
 import numpy as np
 from scipy import sparse
 
-from .lazy import LazyVerification, VerifiedPlan
+from .lazy import LazyVerification
 from .problem import JointProblem
+from .verified import VerifiedPlan
 
 log = logging.getLogger(__name__)
 

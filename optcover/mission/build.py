@@ -304,9 +304,7 @@ class MissionBuilder:
                 branches[i] = found
         cache: dict = {}
 
-        def motion(qa, qb, plan: bool = True):
-            """The motion ``qa -> qb``; with ``plan`` False, None where only the planner could
-            find one (nothing planned, nothing cached)."""
+        def motion(qa, qb, plan: bool = True):  # plan False: None where only planning could
             key = (qa.tobytes(), qb.tobytes())
             if key not in cache:
                 back = cache.get((qb.tobytes(), qa.tobytes()))
@@ -374,13 +372,9 @@ class MissionBuilder:
         instead; a branch that cannot reach the drive pose then is dropped and the stop ordered
         again, and a view left without branches fails (its pair, with the failed motion's
         reason). Only the motions a mission executes are planned: a branch is
-        tested against the drive pose only where a motion needs it (lazily).
-
-        Every configuration the walk reaches is joined to the drive pose by the motions before
-        it. A motion into a branch that only the planner could find is planned after that
-        branch's motion from the drive pose: where that fails, the branch is dropped at once,
-        without planning the motion that would fail too (on the bundled tank, seed 2: 23 of 26
-        planned motions failed, 14 of the mission's 21 s)."""
+        tested against the drive pose only where a motion needs it (lazily). A branch only the
+        planner reaches is first planned from the drive pose (which joins every configuration the
+        walk reached), and dropped at once where that fails (tank, seed 2: 23 -> 14 failed plans)."""
         from .order import order_stop
 
         drive = self.drive_values

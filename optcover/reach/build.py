@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config.options import CapabilityMapOptions
+from ..config.stages import CapabilityMapOptions
 from ..errors import ConfigError
 from .capmap import MAP_FORMAT, CapabilityMap, in_boxes, validate_map_options
 from .chain_fk import ChainKinematics

@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config.constraints import validate
-from ..config.options import CapabilityMapOptions
+from ..config.stages import CapabilityMapOptions
 from ..errors import ConfigError
 from .grid import Grid, erode_rz
 

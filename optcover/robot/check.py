@@ -360,7 +360,7 @@ def _survey(report: RobotReport, spec, options: RobotCheckOptions) -> None:
 
 
 def _capmap(report: RobotReport, robot, options: RobotCheckOptions, cache) -> None:
-    from ..config.options import CapabilityMapOptions
+    from ..config.stages import CapabilityMapOptions
     from ..reach.build import capability_map
 
     map_options = CapabilityMapOptions(**dict(robot.spec.reach))

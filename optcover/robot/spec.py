@@ -411,7 +411,7 @@ def _pairs(where: str, raw: dict) -> tuple[tuple[str, str], ...]:
 def _reach(where: str, raw: dict) -> tuple[tuple[str, object], ...]:
     """The ``[reach]`` table, each value checked as its CapabilityMapOptions field."""
     from ..config.constraints import validate
-    from ..config.options import CapabilityMapOptions
+    from ..config.stages import CapabilityMapOptions
     from ..errors import ConfigError
 
     given = raw.get("reach", {})
