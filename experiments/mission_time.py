@@ -20,7 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from common import OUT, REPO, REPORT, benchmark_mesh, write_csv
+from common import OUT, REPO, REPORT, benchmark_mesh, print_table, write_csv
 from plan_identity import canonical
 
 from optcover import planner
@@ -127,10 +127,7 @@ def main(argv=None) -> int:
                 break
             print(json.dumps(rows[-1]), flush=True)
     if rows:
-        keys = list(rows[0])
-        print(" | ".join(keys))
-        for r in rows:
-            print(" | ".join(str(r.get(k, "")) for k in keys))
+        print_table(rows)
         print("wrote", write_csv(rows, OUT / "mission_time.csv"))
     return 0
 

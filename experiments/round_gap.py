@@ -15,7 +15,7 @@ import argparse
 import json
 import time
 
-from common import OUT, REPORT, benchmark_mesh, write_csv
+from common import OUT, REPORT, benchmark_mesh, print_table, write_csv
 
 from optcover import planner
 from optcover.config.options import PlannerOptions, replace
@@ -71,10 +71,7 @@ def main(argv=None) -> int:
                 rows.append(run(case, mesh, options, gap))
                 print(json.dumps(rows[-1]), flush=True)
     if rows:
-        keys = list(rows[0])
-        print(" | ".join(keys))
-        for r in rows:
-            print(" | ".join(str(r.get(k, "")) for k in keys))
+        print_table(rows)
         print("wrote", write_csv(rows, OUT / "round_gap.csv"))
     return 0
 

@@ -254,23 +254,30 @@ def test_lazy_verification_stops_at_a_cutoff_its_bound_reaches():
     assert not plan.stopped and sorted(plan.bases.tolist()) == [1, 2]
 
 
-def test_lazy_verification_never_returns_an_unverified_pair():
-    rng = np.random.default_rng(3)
-    for _ in range(15):
-        matrix, reach = random_instance(rng, n_views=10, n_points=8, n_bases=4, density=0.4,
+def failing_instances(seed: int, count: int, share: int, n_views: int = 10):
+    """``count`` random instances ``(matrix, reach, bad, problem, good)``: ``bad`` one pair in
+    ``share`` of the map's pairs, failing; ``good`` the reach without them."""
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        matrix, reach = random_instance(rng, n_views=n_views, n_points=8, n_bases=4, density=0.4,
                                         reach_density=0.6)  # fmt: skip
         pairs = list(zip(*np.nonzero(reach)))
-        bad = {pairs[k] for k in rng.choice(len(pairs), size=len(pairs) // 2, replace=False)}
-        checker = ScriptedChecker(bad)
+        bad = {pairs[k] for k in rng.choice(len(pairs), size=len(pairs) // share, replace=False)}
         problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
+        good = reach.copy()
+        for v, b in bad:
+            good[v, b] = False
+        yield matrix, reach, bad, problem, good
+
+
+def test_lazy_verification_never_returns_an_unverified_pair():
+    for matrix, _, bad, problem, good in failing_instances(3, 15, share=2):
+        checker = ScriptedChecker(bad)
         solve, rounds = _solver()
         plan = LazyVerification(problem, checker, solve, max_rounds=1000).run()
         for view, base in plan.assignment.items():
             assert (view, base) not in bad
         # it ends with every coverable point of the verified pairs covered
-        good = reach.copy()
-        for v, b in bad:
-            good[v, b] = False
         coverable = matrix[good.any(axis=1)].any(axis=0)
         assert (
             (matrix[plan.views].any(axis=0) >= coverable).all()
@@ -344,13 +351,7 @@ def test_lazy_verification_keeps_the_coarse_answer_when_the_cheaper_one_fails():
 
 
 def test_lazy_verification_with_a_coarse_solve_ends_at_the_verified_optimum():
-    rng = np.random.default_rng(5)
-    for _ in range(15):
-        matrix, reach = random_instance(rng, n_views=10, n_points=8, n_bases=4, density=0.4,
-                                        reach_density=0.6)  # fmt: skip
-        pairs = list(zip(*np.nonzero(reach)))
-        bad = {pairs[k] for k in rng.choice(len(pairs), size=len(pairs) // 3, replace=False)}
-        problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
+    for matrix, _, bad, problem, good in failing_instances(5, 15, share=3):
         solve, _ = _solver()
         loose = []
 
@@ -364,9 +365,6 @@ def test_lazy_verification_with_a_coarse_solve_ends_at_the_verified_optimum():
         ).run()
         assert all((v, b) not in bad for v, b in plan.assignment.items())
         assert all(plan.checks[v].ok for v in plan.assignment)
-        good = reach.copy()
-        for v, b in bad:
-            good[v, b] = False
         coverable = matrix[good.any(axis=1)].any(axis=0)
         seen = matrix[plan.views].any(axis=0) if len(plan.views) else np.zeros(8, bool)
         assert (seen >= coverable).all() and not plan.stopped
@@ -381,14 +379,8 @@ def test_lazy_verification_with_a_coarse_solve_ends_at_the_verified_optimum():
 def test_polish_keeps_only_verified_pairs_and_never_costs_more():
     from optcover.joint.polish import polish
 
-    rng = np.random.default_rng(11)
-    for _ in range(10):
-        matrix, reach = random_instance(rng, n_views=12, n_points=8, n_bases=4, density=0.4,
-                                        reach_density=0.6)  # fmt: skip
-        pairs = list(zip(*np.nonzero(reach)))
-        bad = {pairs[k] for k in rng.choice(len(pairs), size=len(pairs) // 3, replace=False)}
+    for matrix, _reach, bad, problem, _ in failing_instances(11, 10, share=3, n_views=12):
         checker = ScriptedChecker(bad)
-        problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
 
         def greedy(p, warm):  # a deliberately weak solver, so there is something to polish
             return solve_joint(p, "greedy")
