@@ -350,6 +350,33 @@ def test_lazy_verification_keeps_the_coarse_answer_when_the_cheaper_one_fails():
     assert plan.assignment == {1: 1, 2: 1} and not plan.stopped and plan.rounds == 2
 
 
+def test_a_repaired_coarse_answer_is_solved_on_to_the_tight_gap():
+    import dataclasses
+
+    # view 0 sees both points from base 0 (24 s); views 1, 2, 3 one each from base 1. The
+    # coarse solve knows views 1 and 2 only; (2, 1) fails and view 3 repairs it (28 s)
+    matrix = np.array([[1, 1], [1, 0], [0, 1], [0, 1]], dtype=bool)
+    reach = np.array([[1, 0], [0, 1], [0, 1], [0, 1]], dtype=bool)
+    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
+    calls = []
+
+    def coarse(p, warm):
+        calls.append("coarse")
+        blind = p.reach.tolil()
+        blind[0, 0] = blind[3, 1] = False
+        sub = JointProblem(p.matrix, blind.tocsr(), p.view_cost, p.base_cost)
+        return dataclasses.replace(solve_joint(sub, "ilp", options=EXACT), lower_bound=0.0)
+
+    def tight(p, warm):
+        calls.append("tight")
+        return solve_joint(p, "ilp", options=EXACT)
+
+    plan = LazyVerification(problem, ScriptedChecker(bad={(2, 1)}), tight, max_rounds=10,
+                            coarse=coarse).run()  # fmt: skip
+    assert calls == ["coarse", "tight"]  # the repair (views 1 and 3) was not the end
+    assert plan.assignment == {0: 0} and not plan.stopped
+
+
 def test_lazy_verification_with_a_coarse_solve_ends_at_the_verified_optimum():
     for matrix, _, bad, problem, good in failing_instances(5, 15, share=3):
         solve, _ = _solver()

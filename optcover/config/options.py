@@ -229,11 +229,12 @@ class JointOptions:
     mip_rel_gap : float
         HiGHS's relative gap tolerance for the joint ILP.
     round_gap : float
-        HiGHS's relative gap for the lazy verification's solves before its first answer whose
-        pairs all verify; from that answer on, ``mip_rel_gap`` (:class:`~optcover.joint.lazy.
-        LazyVerification`, ``coarse``). The early answers mostly fail verification and proving
-        each one optimal was half the run: the bundled tank with its mission, seed 1, 63 s at
-        ``mip_rel_gap`` throughout, 34 s with 0.03 (measured in ``experiments/round_gap.py``).
+        HiGHS's relative gap for the lazy verification's solves before its first verified
+        answer (all pairs verified, or a round's repair); from that answer on, ``mip_rel_gap``
+        (:class:`~optcover.joint.lazy.LazyVerification`, ``coarse``). The early answers mostly
+        fail verification, and proving each one optimal was up to half the run: the bundled
+        tank with its mission, seeds 0, 1, 2, 11, 258 s in all at ``mip_rel_gap`` throughout,
+        186 s with 0.03, the same total objective (``experiments/round_gap.py``).
     neighborhood : float, metres
         On a model too large for the exact MIP, the MIP is restricted to base poses within this
         distance of a minimum base cover's bases (:mod:`optcover.joint.solver`).

@@ -76,10 +76,11 @@ class LazyVerification:
         logged at debug level, not as a warning.
     coarse : callable, optional
         ``coarse(problem, warm) -> JointSolution``, a cheaper solve (a looser MIP gap) for the
-        rounds before the first answer whose pairs all verify: those answers mostly fail, and
-        proving each one optimal is wasted. From the first verified answer on, ``solve`` solves,
-        warm-started with it, and that answer is kept unless a verified one costs less (it is
-        also the answer when ``max_rounds`` stops the loop). None: ``solve`` throughout.
+        rounds before the first verified answer (one whose pairs all verify, or a round's
+        repair): those answers mostly fail, and proving each one optimal is wasted. From the
+        first verified answer on, ``solve`` solves, warm-started with it, and that answer is kept
+        unless a verified one costs less (it is also the answer when ``max_rounds`` stops the
+        loop). None: ``solve`` throughout.
     """
 
     def __init__(
@@ -253,6 +254,13 @@ class LazyVerification:
                 if taken is not None and verified is not None:
                     if verified[0] < taken[1].cost(taken[2]) - 1e-9:
                         taken = (taken[0], taken[1], *verified[3:])
+                if taken is not None and coarse:
+                    # a repair of a coarse answer: verified, the tight solve starts from it
+                    coarse = False
+                    verified = (taken[1].cost(taken[2]), *taken)
+                    warm = (np.array(sorted(taken[2]), dtype=int),
+                            np.array(sorted(set(taken[2].values())), dtype=int))  # fmt: skip
+                    continue
                 if taken is not None:
                     if incumbent is not None:  # a second start for the polish
                         self.alternative = self._answer(*incumbent[1:], stopped=False)
