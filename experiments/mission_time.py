@@ -122,7 +122,7 @@ def main(argv=None) -> int:
         for seed in seeds:
             try:
                 rows.append(run(name, *table[name], repeat=not args.no_repeat, seed=seed))
-            except FileNotFoundError as exc:  # a benchmark mesh not on this machine
+            except (FileNotFoundError, SystemExit) as exc:  # a benchmark mesh not here
                 print(f"{name}: skipped ({exc})")
                 break
             print(json.dumps(rows[-1]), flush=True)

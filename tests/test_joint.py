@@ -11,6 +11,7 @@ import pytest
 from scipy import sparse
 
 from optcover.config.options import JointOptions
+from optcover.cover.problem import FEASIBLE
 from optcover.errors import ConfigError, InternalError
 from optcover.joint import JointProblem, LazyVerification, costs_for, solve_joint
 from optcover.plan.reasons import PairFailure, Reason
@@ -301,80 +302,120 @@ def test_lazy_verification_stops_at_max_rounds_with_only_verified_pairs():
     assert plan.assignment == {}
 
 
-def _one_view_or_two():
-    """Two points: view 0 sees both and only base 0 serves it (24 s with it); views 1 and 2 see
-    one each and base 1 serves both (48 s). The coarse solve knows only the costly answer."""
+def _blind(problem, pairs, bound=0.0):
+    """The exact answer of ``problem`` without ``pairs`` (view, base), claimed with ``bound`` and
+    not proven optimal: what a solve that stops at a loose gap may return."""
     import dataclasses
 
+    without = problem.reach.tolil()
+    for view, base in pairs:
+        without[view, base] = False
+    sub = JointProblem(problem.matrix, without.tocsr(), problem.view_cost, problem.base_cost)
+    return dataclasses.replace(
+        solve_joint(sub, "ilp", options=EXACT), lower_bound=bound, status=FEASIBLE
+    )
+
+
+def _one_view_or_two():
+    """Two points: view 0 sees both and only base 0 serves it (24 s with it); views 1 and 2 see
+    one each and base 1 serves both (28 s). The coarse solve knows only the costly answer."""
     matrix = np.array([[1, 1], [1, 0], [0, 1]], dtype=bool)
     reach = np.array([[1, 0], [0, 1], [0, 1]], dtype=bool)
     problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
-    calls = []
+    calls, warms = [], []
 
     def coarse(p, warm):
         calls.append("coarse")
-        without = p.reach.tolil()
-        without[0, 0] = False  # blind to the cheap answer, as a loose gap may stop short of it
-        sub = JointProblem(p.matrix, without.tocsr(), p.view_cost, p.base_cost)
-        return dataclasses.replace(solve_joint(sub, "ilp", options=EXACT), lower_bound=0.0)
+        return _blind(p, [(0, 0)])  # blind to the cheap answer, as a loose gap may stop short
 
     def tight(p, warm):
         calls.append("tight")
+        warms.append(warm)
         return solve_joint(p, "ilp", options=EXACT)
 
-    return problem, coarse, tight, calls
+    return problem, coarse, tight, calls, warms
 
 
 def test_lazy_verification_solves_tight_from_the_coarse_solves_verified_answer():
-    problem, coarse, tight, calls = _one_view_or_two()
+    problem, coarse, tight, calls, warms = _one_view_or_two()
     plan = LazyVerification(
         problem, ScriptedChecker(bad=set()), tight, max_rounds=10, coarse=coarse
     ).run()
     assert calls == ["coarse", "tight"]  # coarse only until an answer verifies
+    views, bases = warms[0]  # warm-started with the coarse answer
+    assert views.tolist() == [1, 2] and bases.tolist() == [1]
     assert plan.assignment == {0: 0} and plan.problem.cost(plan.assignment) == 24.0
-    assert not plan.stopped
+    assert not plan.stopped and plan.rounds == 2
+
+
+def test_a_coarse_answer_proven_optimal_is_the_answer():
+    problem, _, tight, calls, _ = _one_view_or_two()
+
+    def proven(p, warm):
+        calls.append("coarse")
+        return solve_joint(p, "ilp", options=EXACT)
+
+    plan = LazyVerification(problem, ScriptedChecker(set()), tight, coarse=proven).run()
+    assert calls == ["coarse"] and plan.assignment == {0: 0}
 
 
 def test_lazy_verification_keeps_the_coarse_answer_when_the_cheaper_one_fails():
-    problem, coarse, tight, calls = _one_view_or_two()
+    problem, coarse, tight, calls, _ = _one_view_or_two()
     checker = ScriptedChecker(bad={(0, 0)})
-    plan = LazyVerification(problem, checker, tight, max_rounds=10, coarse=coarse).run()
-    # round 2's tight answer (view 0 from base 0) fails; round 3's finds nothing cheaper than
-    # the coarse answer, which stands
+    plan = LazyVerification(problem, checker, tight, max_rounds=10, repair_checks=0,
+                            coarse=coarse).run()  # fmt: skip
+    # round 2's tight answer (view 0 from base 0) fails; round 3 finds nothing cheaper than the
+    # coarse answer, which stands
     assert calls == ["coarse", "tight", "tight"]
     assert plan.assignment == {1: 1, 2: 1} and plan.rounds == 3 and not plan.stopped
     # stopped by max_rounds after the failure: the verified coarse answer, not a stopped one
-    problem, coarse, tight, calls = _one_view_or_two()
+    problem, coarse, tight, calls, _ = _one_view_or_two()
     plan = LazyVerification(problem, ScriptedChecker(bad={(0, 0)}), tight, max_rounds=2,
-                            coarse=coarse).run()  # fmt: skip
+                            repair_checks=0, coarse=coarse).run()  # fmt: skip
     assert plan.assignment == {1: 1, 2: 1} and not plan.stopped and plan.rounds == 2
 
 
-def test_a_repaired_coarse_answer_is_solved_on_to_the_tight_gap():
-    import dataclasses
+def test_the_switch_to_the_tight_solve_keeps_max_rounds():
+    for bad in (set(), {(0, 0)}):
+        problem, coarse, tight, calls, _ = _one_view_or_two()
+        plan = LazyVerification(problem, ScriptedChecker(bad), tight, max_rounds=1,
+                                repair_checks=0, coarse=coarse).run()  # fmt: skip
+        assert calls == ["coarse"] and plan.rounds == 1  # one solve at most
+        assert plan.assignment == {1: 1, 2: 1} and not plan.stopped  # the verified answer
 
-    # view 0 sees both points from base 0 (24 s); views 1, 2, 3 one each from base 1. The
-    # coarse solve knows views 1 and 2 only; (2, 1) fails and view 3 repairs it (28 s)
-    matrix = np.array([[1, 1], [1, 0], [0, 1], [0, 1]], dtype=bool)
-    reach = np.array([[1, 0], [0, 1], [0, 1], [0, 1]], dtype=bool)
+
+def test_a_cheaper_repair_passed_over_beats_the_coarse_answer():
+    """Round 1 (view 0 from base 0, 24 s) fails; its repair (views 1 and 2 from base 1, 28 s) is
+    over the repair gap and held. Round 2's coarse answer (views 3 and 4 from bases 2 and 3,
+    48 s) verifies, and the tight solve, blind to base 1 like a restricted MIP, finds nothing
+    below 48 s: the held repair is the answer, not the verified 48 s one."""
+    matrix = np.array([[1, 1], [1, 0], [0, 1], [1, 0], [0, 1]], dtype=bool)
+    reach = np.zeros((5, 4), dtype=bool)
+    reach[0, 0] = reach[1, 1] = reach[2, 1] = reach[3, 2] = reach[4, 3] = True
     problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
-    calls = []
+    no_base_1 = [(1, 1), (2, 1)]
+    loop = LazyVerification(
+        problem, ScriptedChecker({(0, 0)}), lambda p, w: _blind(p, no_base_1, bound=24.0),
+        max_rounds=10, coarse=lambda p, w: _blind(p, no_base_1),
+    )  # fmt: skip
+    plan = loop.run()
+    assert plan.assignment == {1: 1, 2: 1} and plan.problem.cost(plan.assignment) == 28.0
+    assert loop.alternative is None  # the repair is the answer, not a second start
 
-    def coarse(p, warm):
-        calls.append("coarse")
-        blind = p.reach.tolil()
-        blind[0, 0] = blind[3, 1] = False
-        sub = JointProblem(p.matrix, blind.tocsr(), p.view_cost, p.base_cost)
-        return dataclasses.replace(solve_joint(sub, "ilp", options=EXACT), lower_bound=0.0)
 
-    def tight(p, warm):
-        calls.append("tight")
-        return solve_joint(p, "ilp", options=EXACT)
-
-    plan = LazyVerification(problem, ScriptedChecker(bad={(2, 1)}), tight, max_rounds=10,
-                            coarse=coarse).run()  # fmt: skip
-    assert calls == ["coarse", "tight"]  # the repair (views 1 and 3) was not the end
-    assert plan.assignment == {0: 0} and not plan.stopped
+def test_a_repair_passed_over_for_a_cheaper_answer_is_the_polishs_second_start():
+    # view 0 sees both points from base 0 (fails); its repair, views 1 and 2 from bases 1 and 2,
+    # costs 48 s, over the gap; views 3 and 4 from base 3 (28 s) verify next round
+    matrix = np.array([[1, 1], [1, 0], [0, 1], [1, 0], [0, 1]], dtype=bool)
+    reach = np.zeros((5, 4), dtype=bool)
+    reach[0, 0] = reach[1, 1] = reach[2, 2] = reach[3, 3] = reach[4, 3] = True
+    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
+    for coarse in (None, lambda p, w: _blind(p, [])):
+        loop = LazyVerification(problem, ScriptedChecker({(0, 0)}), _solver()[0], max_rounds=10,
+                                coarse=coarse)  # fmt: skip
+        plan = loop.run()
+        assert plan.assignment == {3: 3, 4: 3}
+        assert loop.alternative is not None and loop.alternative.assignment == {1: 1, 2: 2}
 
 
 def test_lazy_verification_with_a_coarse_solve_ends_at_the_verified_optimum():

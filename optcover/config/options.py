@@ -231,7 +231,8 @@ class JointOptions:
     round_gap : float
         HiGHS's relative gap for the lazy verification's solves before its first verified
         answer (all pairs verified, or a round's repair); from that answer on, ``mip_rel_gap``
-        (:class:`~optcover.joint.lazy.LazyVerification`, ``coarse``). The early answers mostly
+        (:class:`~optcover.joint.lazy.LazyVerification`, ``coarse``; the joint MIP's only, and
+        none when it is not above ``mip_rel_gap``). The early answers mostly
         fail verification, and proving each one optimal was up to half the run: the bundled
         tank with its mission, seeds 0, 1, 2, 11, 258 s in all at ``mip_rel_gap`` throughout,
         186 s with 0.03, the same total objective (``experiments/round_gap.py``).

@@ -20,6 +20,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ..cover.problem import OPTIMAL
 from ..errors import InternalError
 from .problem import JointProblem
 from .verified import VerifiedPlan
@@ -78,9 +79,10 @@ class LazyVerification:
         ``coarse(problem, warm) -> JointSolution``, a cheaper solve (a looser MIP gap) for the
         rounds before the first verified answer (one whose pairs all verify, or a round's
         repair): those answers mostly fail, and proving each one optimal is wasted. From the
-        first verified answer on, ``solve`` solves, warm-started with it, and that answer is kept
-        unless a verified one costs less (it is also the answer when ``max_rounds`` stops the
-        loop). None: ``solve`` throughout.
+        first verified answer on (unless its solve proved it optimal: then it is the answer),
+        ``solve`` solves, warm-started with it, and that answer is kept unless a verified one
+        costs less (it is also the answer when ``max_rounds`` stops the loop; the switch counts
+        as no extra round: each solve is one). None: ``solve`` throughout.
     """
 
     def __init__(
@@ -213,7 +215,7 @@ class LazyVerification:
         it solves once more without the newly failed pairs (the rounds count on)."""
         warm = None
         incumbent = None  # (cost, solution, problem, assignment, checks): a costly repair
-        verified = None  # the same for the coarse solves' verified answer
+        verified = None  # the same for the verified answer the coarse rounds ended with
         coarse = self._coarse is not None
         self.alternative = None
         while True:
@@ -223,10 +225,10 @@ class LazyVerification:
             if self.cutoff is not None and solution.lower_bound >= self.cutoff:
                 return self._answer(solution, problem, {}, {}, stopped=True)
             if incumbent is not None and solution.lower_bound >= incumbent[0] - 1e-9:
-                return self._answer(*incumbent[1:], stopped=False)  # nothing left is cheaper
+                return self._settle(solution, None, verified, incumbent)  # nothing is cheaper
             if verified is not None and solution.objective >= verified[0] - 1e-9:
-                # the tight solve, warm-started with the coarse answer, finds nothing cheaper
-                return self._answer(solution, problem, *verified[3:], stopped=False)
+                # the tight solve, warm-started with the verified answer, finds nothing cheaper
+                return self._settle(solution, None, verified, incumbent)
             assignment, checks, failed, unserved = {}, {}, [], []
             tries = [(int(view), self._bases_to_try(problem, solution, int(view)))
                      for view in solution.views]  # fmt: skip
@@ -247,46 +249,40 @@ class LazyVerification:
             if failed:
                 self._forbid(failed)
             warm = (np.array(sorted(assignment), dtype=int), solution.bases)
+            # a coarse answer not proven optimal, verified or repaired: the tight solve goes on
+            # from it (proven optimal, it is the answer: nothing cheaper is left to find)
+            go_on = coarse and solution.status != OPTIMAL
             if unserved and self.repair_checks > 0:
                 taken, incumbent = self._round_repair(
                     solution, assignment, checks, unserved, incumbent
                 )
-                if taken is not None and verified is not None:
-                    if verified[0] < taken[1].cost(taken[2]) - 1e-9:
-                        taken = (taken[0], taken[1], *verified[3:])
-                if taken is not None and coarse:
-                    # a repair of a coarse answer: verified, the tight solve starts from it
+                if taken is not None and go_on:
                     coarse = False
                     verified = (taken[1].cost(taken[2]), *taken)
                     warm = (np.array(sorted(taken[2]), dtype=int),
                             np.array(sorted(set(taken[2].values())), dtype=int))  # fmt: skip
+                    if self.rounds >= self.max_rounds:
+                        return self._settle(solution, None, verified, incumbent)
                     continue
                 if taken is not None:
-                    if incumbent is not None:  # a second start for the polish
-                        self.alternative = self._answer(*incumbent[1:], stopped=False)
-                    return self._answer(*taken, stopped=False)
-            if not unserved and coarse:
-                # the first verified answer: solve on from it with the tight solve
-                coarse = False
-                verified = (self._current().cost(assignment), solution, self._current(),
-                            assignment, checks)  # fmt: skip
-                log.info(
-                    "lazy verification round %d: every pair of the coarse solve (objective "
-                    "%.6g) verifies; solving to the tight gap from it", self.rounds,
-                    verified[0],
-                )  # fmt: skip
-                continue
+                    return self._settle(solution, (taken[1].cost(taken[2]), *taken), verified,
+                                        incumbent)  # fmt: skip
             if not unserved:
                 # the model as it now stands (less this round's failed pairs): what it cannot
                 # cover any more is what the robot failed on
-                answer = (solution, self._current(), assignment, checks)
-                if verified is not None and verified[0] < answer[1].cost(assignment) - 1e-9:
-                    answer = (solution, answer[1], *verified[3:])
-                if incumbent is not None and incumbent[0] < answer[1].cost(assignment):
-                    answer = incumbent[1:]  # the verified solve costs more than a repair
-                elif incumbent is not None:  # a second start for the polish
-                    self.alternative = self._answer(*incumbent[1:], stopped=False)
-                return self._answer(*answer, stopped=False)
+                current = self._current()
+                answer = (current.cost(assignment), solution, current, assignment, checks)
+                if go_on:
+                    coarse, verified = False, answer
+                    log.info(
+                        "lazy verification round %d: every pair of the coarse solve (objective "
+                        "%.6g) verifies; solving to the tight gap from it", self.rounds,
+                        answer[0],
+                    )  # fmt: skip
+                    if self.rounds < self.max_rounds:
+                        continue
+                    answer = None
+                return self._settle(solution, answer, verified, incumbent)
             log.info(
                 "lazy verification round %d: %d of %d views have no verified base (failed this "
                 "round: %s); %d pairs forbidden in all, solving again",
@@ -294,9 +290,8 @@ class LazyVerification:
                 len(self.forbidden),
             )  # fmt: skip
             if self.rounds >= self.max_rounds:
-                kept = [k for k in (incumbent, verified) if k is not None]
-                if kept:
-                    return self._answer(*min(kept, key=lambda k: k[0])[1:], stopped=False)
+                if incumbent is not None or verified is not None:
+                    return self._settle(solution, None, verified, incumbent)
                 # a trial's stop (the polish drops the attempt) is no news for the user
                 log.log(
                     logging.DEBUG if self.trial else logging.WARNING,
@@ -305,6 +300,21 @@ class LazyVerification:
                     self.rounds, len(unserved),
                 )  # fmt: skip
                 return self._answer(solution, self._current(), assignment, checks, stopped=True)
+
+    def _settle(self, solution, answer, verified, incumbent) -> VerifiedPlan:
+        """The cheapest of the verified answers held, each ``(cost, solution, problem,
+        assignment, checks)`` or None: this round's ``answer``, the coarse rounds' ``verified``
+        one, the ``incumbent`` repair (the earlier on a tie). The incumbent, when it is not the
+        answer, is the polish's second start (:attr:`alternative`). The answer is reported
+        with the model as it now stands, and with the last ``solution`` unless it is the
+        incumbent (its own round's solve)."""
+        held = [k for k in (answer, verified, incumbent) if k is not None]
+        best = min(held, key=lambda k: k[0])  # the first of the cheapest
+        if incumbent is not None and best is not incumbent:
+            self.alternative = self._answer(incumbent[1], self._current(), *incumbent[3:],
+                                            stopped=False)  # fmt: skip
+        reported = best[1] if best is incumbent else solution
+        return self._answer(reported, self._current(), *best[3:], stopped=False)
 
     def _round_repair(self, solution, assignment, checks, unserved, incumbent):
         """A round's repair: ``(taken, incumbent)``; ``taken`` the repaired ``(solution, problem,

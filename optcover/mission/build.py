@@ -309,7 +309,11 @@ class MissionBuilder:
             if key not in cache:
                 back = cache.get((qb.tobytes(), qa.tobytes()))
                 if back is not None:  # free both ways; and a failed one is not planned again
-                    cache[key] = _reversed(back) if back.ok else back
+                    cache[key] = (
+                        dataclasses.replace(back, path=np.array(back.path[::-1]))
+                        if back.ok
+                        else back
+                    )
                 elif straight(qa, qb):  # most motions are straight
                     cache[key] = MotionResult(True, np.stack([qa, qb]), "straight", None, 0)
                 elif (via := _joint_ordered(qa, qb, straight)) is not None:
@@ -374,7 +378,9 @@ class MissionBuilder:
         reason). Only the motions a mission executes are planned: a branch is
         tested against the drive pose only where a motion needs it (lazily). A branch only the
         planner reaches is first planned from the drive pose (which joins every configuration the
-        walk reached), and dropped at once where that fails (tank, seed 2: 23 -> 14 failed plans)."""
+        walk reached) and dropped at once where that fails, though a planner stopped by its work
+        limit might have found a motion from the view before (tank, seed 2: 23 -> 14 failed
+        plans)."""
         from .order import order_stop
 
         drive = self.drive_values
@@ -483,17 +489,8 @@ def _joint_ordered(qa, qb, straight):
     return None
 
 
-def _reversed(result):
-    """A planned motion driven backwards (a free path is free both ways)."""
-    import dataclasses
-
-    return dataclasses.replace(result, path=np.array(result.path[::-1]))
-
-
 def _timing_options(cls, options: MissionOptions):
     """The timing options the mission's fields set (those the timing module has)."""
-    import dataclasses
-
     names = {f.name for f in dataclasses.fields(cls)}
     given = {"dt": options.time_step_s}
     return cls(**{k: v for k, v in given.items() if k in names})
