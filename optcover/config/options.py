@@ -234,8 +234,8 @@ class JointOptions:
         (:class:`~optcover.joint.lazy.LazyVerification`, ``coarse``; the joint MIP's only, and
         none when it is not above ``mip_rel_gap``). The early answers mostly
         fail verification, and proving each one optimal was up to half the run: the bundled
-        tank with its mission, seeds 0, 1, 2, 11, 258 s in all at ``mip_rel_gap`` throughout,
-        186 s with 0.03, the same total objective (``experiments/round_gap.py``).
+        tank with its mission, seeds 0, 1, 2, 11: 218 s in all at ``mip_rel_gap`` throughout,
+        168 s with 0.03, the same total objective (``experiments/round_gap.py``).
     neighborhood : float, metres
         On a model too large for the exact MIP, the MIP is restricted to base poses within this
         distance of a minimum base cover's bases (:mod:`optcover.joint.solver`).
