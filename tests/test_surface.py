@@ -3,7 +3,7 @@ import pytest
 import trimesh
 
 from optcover.errors import MeshError, OptcoverError
-from optcover.structure.patches import patch_count, surface_patches
+from optcover.structure.patches import patch_counter, surface_patches
 from optcover.structure.surface import inspection_points, load_surface
 
 
@@ -260,7 +260,8 @@ def test_patch_count_counts_the_patches(size):
     points = rng.uniform(-1, 1, size=(3000, 3))
     normals = rng.normal(size=(3000, 3))
     normals /= np.linalg.norm(normals, axis=1)[:, None]
-    assert patch_count(points, normals, size) == len(surface_patches(points, normals, size)[1])
+    count = patch_counter(points, normals)(size)
+    assert count == len(surface_patches(points, normals, size)[1])
 
 
 @pytest.mark.parametrize(

@@ -166,14 +166,10 @@ def solve_joint_plan(problem) -> Plan:
     alike = None
     if verifier is not None and options.joint.alike:
         alike = alike_pairs(problem.capmap, pool, grid, yaws)
-    # coarse rounds only where the gap is the joint MIP's and looser than the tight one
-    coarse = None
-    if solver.method != "two_stage" and options.joint.round_gap > options.joint.mip_rel_gap:
-        coarse = solve.coarse
     lazy = LazyVerification(
         model, check, solve, options.joint.max_rounds, order=nearest,
         repair_checks=options.joint.repair_checks, alike=alike, prefetch=prefetch,
-        repair_gap=options.joint.repair_gap, coarse=coarse,
+        repair_gap=options.joint.repair_gap, coarse=solve.coarse if solver.coarsens else None,
     )  # fmt: skip
     builder = None
     if verifier is not None and options.mission.enabled:

@@ -110,6 +110,12 @@ class JointSolver:
             "(joint.mip_max_nodes is the work limit)", what, self.time_limit,
         )  # fmt: skip
 
+    @property
+    def coarsens(self) -> bool:
+        """Whether :meth:`coarse` solves otherwise than a call: a joint MIP (not the two-stage
+        set covers) at a ``round_gap`` looser than ``mip_rel_gap``."""
+        return self.method != "two_stage" and self.options.round_gap > self.options.mip_rel_gap
+
     def coarse(self, problem: JointProblem, warm=None) -> JointSolution:
         """As a call, with the joint MIP's gap ``options.round_gap`` (the lazy verification's
         rounds before its first verified answer)."""

@@ -42,9 +42,7 @@ class StructureDistance:
     """
 
     def __init__(self, structure: Structure, pitch=None, pad: float = 0.3, max_points=3_000_000):
-        from scipy.ndimage import distance_transform_edt
-
-        from ..structure.surface import surface_samples
+        from ..structure.inside import surface_distance_grid
 
         lo, hi = np.asarray(structure.bounds, dtype=float)
         self.box_lo, self.box_hi = lo.copy(), hi.copy()
@@ -56,18 +54,11 @@ class StructureDistance:
         self.shape = tuple(int(math.ceil(v)) + 1 for v in (hi - lo) / self.pitch)
         # the surface the collision BVH holds (a coarser copy: its deviation more slack)
         copy = structure.copy
-        vertices = surface_samples(copy.vertices, copy.faces, self.pitch)
-        occupied = np.zeros(self.shape, dtype=bool)
-        idx = np.rint((vertices - lo) / self.pitch).astype(np.int64)
-        idx = np.clip(idx, 0, np.array(self.shape) - 1)
-        occupied[idx[:, 0], idx[:, 1], idx[:, 2]] = True
-        edt = distance_transform_edt(~occupied, sampling=self.pitch)
+        edt = surface_distance_grid(copy.vertices, copy.faces, lo, self.shape, self.pitch)
         slack = math.sqrt(3) * self.pitch + self.pitch + copy.deviation
         self.field = (edt - slack).astype(np.float32)
         self.slack = slack
-        log.debug(
-            "distance field: %s points at %.3f m, %d surface samples", self.shape, pitch, len(idx)
-        )
+        log.debug("distance field: %s points at %.3f m", self.shape, self.pitch)
 
     def lower_bound(self, points) -> np.ndarray:
         """``(n,)`` lower bounds (m; may be negative) of the distance of ``points (n, 3)`` to the
@@ -79,7 +70,7 @@ class StructureDistance:
         shape = np.array(self.shape)
         inside = np.all((idx >= 0) & (idx < shape), axis=1)
         np.clip(idx, 0, shape - 1, out=idx)  # read anywhere, kept only inside
-        field = self.field.ravel()[(idx[:, 0] * shape[1] + idx[:, 1]) * shape[2] + idx[:, 2]]
+        field = self.field.ravel()[np.ravel_multi_index(idx.T, self.shape)]
         return np.where(inside, np.maximum(out, field), out)
 
 

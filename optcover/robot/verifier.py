@@ -217,7 +217,7 @@ class Verifier:
             failure = None
         corner_q = None
         if failure is None and held:
-            corner_q, failure = self._corners(ik.q, base_xy, yaw, position, direction)
+            corner_q, failure = self._corners(ik.q, poses, position, direction)
         result = ViewpointCheck(
             ok=bool(ik.ok and reached and not report.collides and failure is None),
             q=np.array(ik.q, dtype=float),
@@ -260,8 +260,9 @@ class Verifier:
         contacts = sorted({f"{a} with {b}" for a, b in report.contacts})[:3]
         return Reason(kind, prefix + ", ".join(contacts), links=contact_pairs(report.contacts))
 
-    def _corners(self, q, base_xy, yaw, position, direction):
-        """IK and collision from each corner of the parking tolerance:
+    def _corners(self, q, poses, position, direction):
+        """IK and collision from each corner of the parking tolerance (``poses``, centre first,
+        as :func:`tolerance_corners` gives them):
         ``(corner configurations (8, nq), None)`` or ``(None, Reason)`` at the first failure.
 
         Each corner's answer follows the centre's branch: IK at the corner seeded with the
@@ -274,7 +275,7 @@ class Verifier:
         import math
 
         robot, margin = self.robot, self.options.collision_margin
-        poses = tolerance_corners(base_xy, yaw, *self.tolerance)
+        base_xy, yaw = poses[0, :2], poses[0, 2]
         out = []
         for k, (x, y, a) in enumerate(poses[1:]):
             xy = np.array([x, y])

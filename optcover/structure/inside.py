@@ -29,7 +29,7 @@ from .surface import inside_closed_bodies, surface_samples
 
 log = logging.getLogger(__name__)
 
-__all__ = ["InsideQuery"]
+__all__ = ["InsideQuery", "surface_distance_grid"]
 
 #: Grid points per body at most (a bool and an int8 each kept; the distance transform's float64
 #: and index arrays while it is built).
@@ -38,12 +38,26 @@ MAX_CELLS = 4_000_000
 MAX_VERTICES = 2_000_000
 
 
+def surface_distance_grid(vertices, faces, lo, shape, pitch: float) -> np.ndarray:
+    """``e(g)`` on the grid of ``shape`` points ``pitch`` metres apart from ``lo (3,)``: each
+    grid point's distance (m) to the nearest grid point marked by a sample of the mesh's
+    surface (:func:`~optcover.structure.surface.surface_samples` at ``pitch``: every surface
+    point within ``pitch`` of one, each within ``pitch sqrt(3) / 2`` of its mark). Samples off
+    the grid mark its nearest boundary point."""
+    from scipy.ndimage import distance_transform_edt
+
+    samples = surface_samples(vertices, faces, pitch)
+    idx = np.rint((samples - np.asarray(lo, dtype=float)) / pitch).astype(np.int64)
+    np.clip(idx, 0, np.array(shape) - 1, out=idx)
+    marks = np.zeros(shape, dtype=bool)
+    marks[idx[:, 0], idx[:, 1], idx[:, 2]] = True
+    return distance_transform_edt(~marks, sampling=pitch)
+
+
 class _BodyGrid:
     """One closed body's grid: ``safe`` (the grid point decides its cell) and the answers."""
 
     def __init__(self, body, max_cells: int):
-        from scipy.ndimage import distance_transform_edt
-
         self.body = body
         lo, hi = (np.asarray(b, dtype=float) for b in body.bounds)
         extent = np.maximum(hi - lo, 1e-6)
@@ -55,13 +69,7 @@ class _BodyGrid:
         self.pitch = pitch
         self.lo = lo - pitch
         self.shape = tuple(int(math.ceil(v)) + 1 for v in (extent + 2 * pitch) / pitch)
-        vertices = surface_samples(body.vertices, body.faces, pitch)
-        marks = np.zeros(self.shape, dtype=bool)
-        idx = np.clip(
-            np.rint((vertices - self.lo) / pitch).astype(np.int64), 0, np.array(self.shape) - 1
-        )
-        marks[idx[:, 0], idx[:, 1], idx[:, 2]] = True
-        edt = distance_transform_edt(~marks, sampling=pitch)
+        edt = surface_distance_grid(body.vertices, body.faces, self.lo, self.shape, pitch)
         self.safe = edt > math.sqrt(3) * pitch + pitch
         self.answer = np.full(self.shape, -1, dtype=np.int8)  # -1 not asked yet, 0 out, 1 in
         log.debug("inside query: grid %s at %.3f m", self.shape, pitch)

@@ -62,15 +62,10 @@ def surface_patches(points, normals, size: float) -> tuple[np.ndarray, np.ndarra
     return labels, by[starts]
 
 
-def patch_count(points, normals, size: float) -> int:
-    """The number of patches :func:`surface_patches` makes of ``points (n, 3)`` (metres) with
-    unit ``normals (n, 3)`` at cells of ``size`` metres, without labelling them."""
-    return patch_counter(points, normals)(size)
-
-
 def patch_counter(points, normals):
-    """``count(size) -> int``: :func:`patch_count` of these points at any cell size, their normal
-    bins and offsets computed once (a search over sizes)."""
+    """``count(size) -> int``: the number of patches :func:`surface_patches` makes of ``points
+    (n, 3)`` (metres) with unit ``normals (n, 3)`` at cells of ``size`` metres, without labelling
+    them; the normal bins and offsets computed once (a search over sizes)."""
     points = np.asarray(points, dtype=float)
     if len(points) == 0:
         return lambda size: 0

@@ -23,6 +23,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from trimesh import triangles
 
 from ..errors import ConfigError
 from .patches import unique_rows
@@ -183,9 +184,7 @@ def covering_copy(vertices, faces, max_faces: int | None) -> CoveringCopy:
     itself = CoveringCopy(vertices, faces, 0.0, 0.0)
     if max_faces is None or len(faces) <= max_faces:
         return itself
-    tri = vertices[faces]
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    del tri
+    area = triangles.area(vertices[faces])
     # from the side at which max_faces squares tile the surface, or the largest whose
     # deviation (at most the cell's diagonal) is sure to stay within the bound
     cell = min(math.sqrt(max(float(area.sum()), 1e-12) / max_faces), MAX_DEVIATION / math.sqrt(3))
