@@ -10,9 +10,10 @@ import pytest
 import trimesh
 
 from optcover.mission.clearance import ToleranceChecker
-from optcover.mission.distance import StructureDistance, segment_distances
+from optcover.mission.distance import StructureDistance
 from optcover.mission.sweep import joint_bounds
 from optcover.robot import RobotModel, structure_bvh
+from optcover.robot.capsules import segment_distances
 from optcover.robot.collision import in_collision_at_poses
 from optcover.robot.tolerance import tolerance_corners
 

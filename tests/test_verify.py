@@ -131,3 +131,27 @@ def test_a_base_whose_drive_pose_collides_within_the_tolerance_serves_no_view(fa
     ):
         check = verifier.check(0, BASE, YAW, position, direction)
         assert check.ok or check.failure.kind is not PairFailure.DRIVE_POSE
+
+
+def test_a_corner_that_collides_names_the_links_in_contact(far):
+    """A view whose corner answer collides fails with the tolerance, naming the links and the
+    corner (a seeded search over configurations free at the centre)."""
+    tolerant = Verifier(None, _box([1.0, 1.0, 1.0], [8.0, 0.0, 0.5]), seed=0, tolerance=(0.05, 3.0))
+    model = tolerant.model
+    rng = np.random.default_rng(5)
+    named = []
+    for k in range(60):
+        q = model.lower + rng.uniform(0.0, 1.0, model.nq) * (model.upper - model.lower)
+        if in_collision(model, q, BASE, YAW, far.structure).collides:
+            continue
+        position, direction = camera_pose(model, q, BASE, YAW)
+        check = tolerant.check(k, BASE, YAW, position, direction)
+        failure = check.failure
+        if failure is not None and failure.kind is PairFailure.TOLERANCE and failure.links:
+            named.append(failure)
+    assert named
+    for failure in named:
+        (a, b), *_ = failure.links
+        assert f"{a} with {b}" in failure.detail  # each pair once, its names sorted
+        assert f"{b} with {a}" not in failure.detail
+        assert failure.detail.startswith("collides with the base off by (")  # the corner

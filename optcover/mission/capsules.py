@@ -14,35 +14,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..robot.capsules import RobotCapsules, segment_distances
 from ..robot.collision import SQRT3, Structure
 from ..robot.model import RobotModel
-from .distance import StructureDistance, segment_distances
+from .distance import StructureDistance
 
 __all__ = ["CapsuleBounds", "Pass"]
 
-#: Points of a capsule's axis whose distance to a box bounds their gap
-#: (:meth:`CapsuleBounds.box_gaps`).
-BOX_SAMPLES = 17
 
-
-def _capsule(shape) -> tuple[np.ndarray, np.ndarray, float]:
-    """End points (in the shape's own frame) and radius of a capsule enclosing ``shape``."""
-    if shape.kind == "cylinder":
-        r, h = float(shape.size[0]), float(shape.size[1])
-        return np.array([0, 0, -h / 2]), np.array([0, 0, h / 2]), r
-    if shape.kind == "box":
-        size = np.asarray(shape.size, dtype=float)
-        k = int(np.argmax(size))
-        others = np.delete(size, k)
-        a, b = np.zeros(3), np.zeros(3)
-        a[k], b[k] = -size[k] / 2, size[k] / 2
-        return a, b, float(np.linalg.norm(others / 2))
-    if shape.kind == "sphere":
-        return np.zeros(3), np.zeros(3), float(shape.size[0])
-    return np.zeros(3), np.zeros(3), float(shape.bounding_radius)
-
-
-class CapsuleBounds:
+class CapsuleBounds(RobotCapsules):
     """Level 1's capsules of a robot at one parking tolerance (see
     :mod:`optcover.mission.clearance`).
 
@@ -60,18 +40,9 @@ class CapsuleBounds:
     ----------
     shift, turn : float
         The most the tolerance moves the base (m) and turns it (rad) from the centre.
-    ends : (k, 2, 3) float
-        Each shape's capsule axis in its link frame (m).
-    radius : (k,) float
-        The capsules' radii (m).
-    pairs : (p, 2) int
-        The self-collision pairs of shapes.
-    boxed : (b, 3) int
-        ``(pair, box, other)`` of the pairs with a box.
-    origins : (k, 4, 4) float
-        Each shape's pose in its link frame.
     R, t : (3, 3), (3,) float
         The centre pose's rotation and translation (base frame to world).
+    (and those of :class:`~optcover.robot.capsules.RobotCapsules`)
     """
 
     def __init__(
@@ -82,7 +53,7 @@ class CapsuleBounds:
         margin: float = 0.0,
         distance: StructureDistance | None = None,
     ):
-        self.model = model
+        super().__init__(model)
         self.structure = structure
         self.poses = np.asarray(poses, dtype=float).reshape(-1, 3)
         self.margin = float(margin)
@@ -93,31 +64,7 @@ class CapsuleBounds:
         c, s = math.cos(centre[2]), math.sin(centre[2])
         self.R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         self.t = np.array([centre[0], centre[1], 0.0])
-        shapes = model.shapes
-        self.frames = np.array([s.frame_id for s in shapes], dtype=np.int64)
-        self.moving = np.array([s.joint != 0 for s in shapes], dtype=bool)
-        unique, inverse = np.unique(self.frames, return_inverse=True)
-        self._unique = ([int(f) for f in unique], inverse)
-        ends = np.zeros((len(shapes), 2, 3))
-        radius = np.zeros(len(shapes))
-        for i, sh in enumerate(shapes):
-            a, b, r = _capsule(sh)
-            pose = np.asarray(sh.origin, dtype=float)
-            ends[i, 0] = pose[:3, :3] @ a + pose[:3, 3]
-            ends[i, 1] = pose[:3, :3] @ b + pose[:3, 3]
-            radius[i] = r
-        self.ends, self.radius = ends, radius
-        self.pairs = np.array(model.self_collision_pairs, dtype=np.int64).reshape(-1, 2)
-        # pairs with a box: the gap from the box itself (its capsule is loose: a flat base
-        # plate's reaches far above it), the other shape's capsule axis sampled
-        boxed = [
-            (p, *sorted((a, b), key=lambda x: (shapes[x].kind != "box", -radius[x])))
-            for p, (a, b) in enumerate(self.pairs)
-            if "box" in (shapes[a].kind, shapes[b].kind)
-        ]
-        self.boxed = np.array(boxed, dtype=np.int64).reshape(-1, 3)  # (pair, box, other)
-        self.half = np.array([np.asarray(shapes[b].size, float) / 2 for _, b, _ in boxed])
-        self.half = self.half.reshape(-1, 3)
+        shapes, ends = model.shapes, self.ends
         # fractions along each capsule's axis at which the distance field is read
         pitch = distance.pitch if distance is not None else 1.0
         self.fractions = []
@@ -139,55 +86,6 @@ class CapsuleBounds:
         self._moving_first = np.flatnonzero(np.diff(self.owner[self._moving_points], prepend=-1))
         self._fixed_lower: np.ndarray | None = None  # (k,), of the shapes fixed to the base
         self.along = np.concatenate(self.fractions)
-        self.origins = np.array([np.asarray(sh.origin, dtype=float) for sh in shapes])
-        self._chain = _chain_of(model)
-        if self._chain is not None:
-            pm = model.model
-            slot = {j: k for k, j in enumerate(self._chain.joints)}
-            self._slot = np.array(
-                [slot.get(int(pm.frames[s.frame_id].parentJoint), -1) for s in shapes]
-            )
-            self._placement = np.array(
-                [pm.frames[s.frame_id].placement.homogeneous for s in shapes]
-            )
-            self._layout = [
-                (int(pm.joints[j].idx_v), int(pm.joints[j].idx_q), pm.joints[j].nq == 2)
-                for j in range(1, pm.njoints)
-            ]
-
-    def capsules(self, samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Capsule end points in the base frame ``(n, shapes, 2, 3)``, and each shape's link
-        frame in the base frame ``(n, shapes, 4, 4)``."""
-        M = self._shape_frames(samples)
-        rot, trans = M[..., :3, :3], M[..., :3, 3]
-        return np.einsum("nkij,kej->nkei", rot, self.ends) + trans[:, :, None, :], M
-
-    def _shape_frames(self, samples: np.ndarray) -> np.ndarray:
-        """Each shape's frame (Pinocchio's ``oMf``) in the base frame, ``(n, shapes, 4, 4)``:
-        vectorised over the samples along the arm's chain
-        (:meth:`~optcover.reach.chain_fk.ChainKinematics.joint_frames`), else Pinocchio's FK
-        sample by sample."""
-        if self._chain is not None:
-            q = np.empty((len(samples), self.model.nq))
-            for iv, iq, two in self._layout:
-                if two:
-                    q[:, iq], q[:, iq + 1] = np.cos(samples[:, iv]), np.sin(samples[:, iv])
-                else:
-                    q[:, iq] = samples[:, iv]
-            joints = self._chain.joint_frames(q)  # (n, c, 4, 4)
-            parent = np.concatenate([np.eye(4)[None, None].repeat(len(q), 0), joints], axis=1)
-            return parent[:, self._slot + 1] @ self._placement
-        import pinocchio as pin
-
-        pm, data = self.model.model, self.model.data
-        unique, inverse = self._unique
-        configuration = self.model.configuration
-        oMf = data.oMf
-        M = np.empty((len(samples), len(unique), 4, 4))
-        for s, values in enumerate(samples):
-            pin.framesForwardKinematics(pm, data, configuration(values))
-            M[s] = [oMf[f].homogeneous for f in unique]
-        return M[:, inverse]
 
     def level1(self, samples: np.ndarray) -> Pass:
         """Level 1 over ``samples (n, nv)``, with what the later levels need."""
@@ -243,60 +141,6 @@ class CapsuleBounds:
         pts = world[:, owner, 0] + along[None, :, None] * (world[:, owner, 1] - world[:, owner, 0])
         lb = self.distance.lower_bound(pts.reshape(-1, 3)).reshape(len(world), -1)
         return np.minimum.reduceat(lb, first, axis=1)
-
-    def box_gaps(self, local: np.ndarray, frames: np.ndarray) -> np.ndarray:
-        """``(n, b)`` metres: a lower bound of the gap between the box and the other shape of
-        each self-collision pair with a box (:attr:`boxed`), from the capsule end points
-        ``local (n, k, 2, 3)`` and link frames ``frames (n, k, 4, 4)`` (base frame): the box's
-        distance to :data:`BOX_SAMPLES` points of the other capsule's axis, less half their
-        spacing along it (the distance moves no faster than the point) and the capsule's
-        radius."""
-        _, box, other = self.boxed.T
-        T = frames[:, box] @ self.origins[box]  # (n, b, 4, 4): the boxes' poses
-        rel = local[:, other] - T[:, :, None, :3, 3]  # (n, b, 2, 3)
-        ends = np.einsum("nbji,nbej->nbei", T[..., :3, :3], rel)  # in the box's frame
-        t = np.linspace(0.0, 1.0, BOX_SAMPLES)[None, None, :, None]
-        axis = ends[:, :, 1:] - ends[:, :, :1]  # (n, b, 1, 3)
-        out = np.maximum(np.abs(ends[:, :, :1] + t * axis) - self.half[None, :, None], 0.0)
-        d = np.sqrt(np.einsum("nbti,nbti->nbt", out, out)).min(axis=2)
-        spacing = np.linalg.norm(axis[:, :, 0], axis=2) / (BOX_SAMPLES - 1)
-        return d - spacing / 2 - self.radius[other][None]
-
-    def _self_contact(self, frames: np.ndarray, pairs) -> bool:
-        """Whether any of the self-collision ``pairs`` (indices into :attr:`pairs`) touch, the
-        exact shapes (python-fcl, as :func:`in_collision`) with link frames ``frames (k, 4, 4)``
-        in the base frame."""
-        import fcl
-
-        objs = self.model.fcl_solids()
-        shapes = self.model.shapes
-        request = fcl.CollisionRequest()
-        placed = set()
-        for p in pairs:
-            a, b = (int(v) for v in self.pairs[p])
-            for k in (a, b):
-                if k not in placed:
-                    T = frames[k] @ shapes[k].origin
-                    objs[k].setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
-                    placed.add(k)
-            if fcl.collide(objs[a], objs[b], request, fcl.CollisionResult()) > 0:
-                return True
-        return False
-
-
-def _chain_of(model: RobotModel):
-    """The arm's chain to the camera (:class:`~optcover.reach.chain_fk.ChainKinematics`) when
-    every collision shape rides a joint of it or the base, else None."""
-    from ..errors import RobotError
-    from ..reach.chain_fk import ChainKinematics
-
-    try:
-        chain = ChainKinematics(model.model, model.camera_frame_id)
-    except RobotError:
-        return None
-    on = {0, *chain.joints}
-    parents = [int(model.model.frames[s.frame_id].parentJoint) for s in model.shapes]
-    return chain if all(p in on for p in parents) else None
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """Distances behind the fast collision checks of :mod:`optcover.mission.clearance`: a lower bound
-of the distance to the structure's surface on a grid (:class:`StructureDistance`), and the
-distance between segments (:func:`segment_distances`, the capsules' axes)."""
+of the distance to the structure's surface on a grid (:class:`StructureDistance`; the distance
+between the capsules' axes is :func:`optcover.robot.capsules.segment_distances`)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from ..robot.collision import Structure
 
 log = logging.getLogger(__name__)
 
-__all__ = ["StructureDistance", "segment_distances"]
+__all__ = ["StructureDistance"]
 
 
 class StructureDistance:
@@ -72,32 +72,3 @@ class StructureDistance:
         np.clip(idx, 0, shape - 1, out=idx)  # read anywhere, kept only inside
         field = self.field.ravel()[np.ravel_multi_index(idx.T, self.shape)]
         return np.where(inside, np.maximum(out, field), out)
-
-
-def segment_distances(p0, p1, q0, q1) -> np.ndarray:
-    """Distances between segments ``p0-p1`` and ``q0-q1``, each ``(..., 3)``; ``(...)``.
-
-    The closest points of two segments (Ericson, Real-Time Collision Detection, 5.1.9),
-    vectorised; degenerate segments (points) included."""
-    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
-    a = np.einsum("...i,...i->...", d1, d1)
-    e = np.einsum("...i,...i->...", d2, d2)
-    f = np.einsum("...i,...i->...", d2, r)
-    c = np.einsum("...i,...i->...", d1, r)
-    b = np.einsum("...i,...i->...", d1, d2)
-    eps = 1e-12
-    denom = a * e - b * b
-    s = np.where(denom > eps, np.clip((b * f - c * e) / np.where(denom > eps, denom, 1), 0, 1), 0)
-    s = np.where(a <= eps, 0.0, s)
-    t = np.where(e > eps, (b * s + f) / np.where(e > eps, e, 1), 0.0)
-    # t outside [0, 1]: clamp it and recompute s
-    low, high = t < 0, t > 1
-    t = np.clip(t, 0, 1)
-    s_low = np.where(a > eps, np.clip(-c / np.where(a > eps, a, 1), 0, 1), 0.0)
-    s_high = np.where(a > eps, np.clip((b - c) / np.where(a > eps, a, 1), 0, 1), 0.0)
-    s = np.where(low, s_low, np.where(high, s_high, s))
-    # the second segment a point (t = 0): the first's point nearest it
-    s = np.where(e <= eps, s_low, s)
-    cp = p0 + d1 * s[..., None]
-    cq = q0 + d2 * t[..., None]
-    return np.linalg.norm(cp - cq, axis=-1)

@@ -121,6 +121,17 @@ def contact_pairs(contacts) -> tuple[tuple[str, str], ...]:
     return tuple(sorted(out))
 
 
+def contact_words(contacts, most: int = 3) -> str:
+    """Collision contacts ``(link, what)`` in words for :attr:`Reason.detail`: the first
+    ``most`` of ``"link with what"`` (a self-collision pair once, its names sorted), sorted."""
+    words = set()
+    for link, what in contacts:
+        if what not in ("structure", "inside structure", "floor"):
+            link, what = sorted((link, what))
+        words.add(f"{link} with {what}")
+    return ", ".join(sorted(words)[:most])
+
+
 def text(reason) -> str:
     """The words of a failure kind or :class:`Reason` (what ``plan.json`` writes)."""
     return reason.value if isinstance(reason, enum.Enum) else str(reason)

@@ -16,7 +16,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..config.stages import IKOptions, VerifyOptions
-from ..plan.reasons import PairFailure, Reason, contact_pairs
+from ..plan.reasons import PairFailure, Reason, contact_pairs, contact_words
 from .frames import pose_key
 from .occlusion import sight_failure
 from .tolerance import tolerance_corners
@@ -203,10 +203,11 @@ class Verifier:
                 residual=(float(ik.position_error_m), float(ik.angle_error_deg)),
             )
         elif report.collides:
-            contacts = sorted({f"{a} with {b}" for a, b in report.contacts})[:3]
             structure = any(b in ("structure", "inside structure") for _, b in report.contacts)
             kind = PairFailure.COLLISION if structure else PairFailure.SELF_COLLISION
-            failure = Reason(kind, ", ".join(contacts), links=contact_pairs(report.contacts))
+            failure = Reason(
+                kind, contact_words(report.contacts), links=contact_pairs(report.contacts)
+            )
         elif held and (off := parked_at(ik.q)) is not None:
             failure = off  # IK's answers all collide from some pose of the tolerance
         elif not ik.ok:
@@ -257,8 +258,8 @@ class Verifier:
         report = in_collision_at_poses(self.model, q, poses, self.structure, margin)
         if not report.collides:
             return None
-        contacts = sorted({f"{a} with {b}" for a, b in report.contacts})[:3]
-        return Reason(kind, prefix + ", ".join(contacts), links=contact_pairs(report.contacts))
+        words = contact_words(report.contacts)
+        return Reason(kind, prefix + words, links=contact_pairs(report.contacts))
 
     def _corners(self, q, poses, position, direction):
         """IK and collision from each corner of the parking tolerance (``poses``, centre first,
@@ -308,8 +309,14 @@ class Verifier:
                     f"base off by ({x - base_xy[0]:+.3f}, {y - base_xy[1]:+.3f}) m, "
                     f"{math.degrees(a - yaw):+.1f} deg"
                 )
-                what = "no IK" if not reached else "collides"
-                return None, Reason(PairFailure.TOLERANCE, f"{what} with the {where}")
+                if not reached:
+                    return None, Reason(PairFailure.TOLERANCE, f"no IK with the {where}")
+                report = robot.in_collision(self.model, ik.q, xy, a, self.structure, margin=margin)
+                return None, Reason(
+                    PairFailure.TOLERANCE,
+                    f"collides with the {where}: {contact_words(report.contacts)}",
+                    links=contact_pairs(report.contacts),
+                )
             out.append(np.array(ik.q, dtype=float))
         return np.array(out), None
 
