@@ -18,7 +18,8 @@ from optcover.plan.packed import pack, unpack
 
 @pytest.fixture(scope="module")
 def plan_file(tmp_path_factory):
-    """A plan of a 0.6 m box with the bundled robot and its mission (planned once)."""
+    """A plan of a 0.6 m box with the bundled robot and its mission (planned once; views within
+    0.7 m keep its bases within the arm's reach of the box, so a waypoint can be moved into it)."""
     tmp = tmp_path_factory.mktemp("mission_check")
     mesh = trimesh.creation.box(extents=(0.6, 0.6, 0.8))
     mesh.apply_translation((0, 0, 0.4))
@@ -27,7 +28,7 @@ def plan_file(tmp_path_factory):
     out = tmp / "out"
     code = main(
         ["plan", str(path), "--out", str(out), "--no-pictures", "--point-spacing", "0.15",
-         "--no-progress"]
+         "--d-max", "0.7", "--no-progress"]
     )  # fmt: skip
     assert code == 0
     return out / "plan.json"

@@ -507,3 +507,64 @@ def test_auto_samples_are_cached_with_the_map(robot, tmp_path):
         robot, dataclasses.replace(AUTO, samples=first.options.samples), cache_dir=tmp_path
     )
     assert explicit.key == first.key and len(list(tmp_path.glob("capmap-*.npz"))) == 1
+
+
+# --------------------------------------------------------------------------------------------
+# The self-collision screen
+# --------------------------------------------------------------------------------------------
+
+
+def test_the_self_screen_never_clears_a_colliding_configuration(robot):
+    """Against the exact check (python-fcl on the shapes, the floor and the robot itself): a
+    configuration the screen clears is free; most free ones are cleared; and it refuses the arm
+    folded into the base (found by the exact check, its contacts naming the base)."""
+    from optcover.robot import in_collision
+    from optcover.robot.capsules import SelfScreen
+
+    kin = ChainKinematics(robot.model, robot.camera_frame_id)
+    q = kin.sample(np.random.default_rng(4), 3000)
+    clear = SelfScreen(robot)(q)
+    free = np.array([not in_collision(robot, v, (0.0, 0.0), 0.0).collides for v in q])
+    assert not (clear & ~free).any()
+    assert clear.sum() >= 0.85 * free.sum() and clear.any() and not free.all()
+    base = {s.link for s in robot.shapes if s.joint == 0}
+    folded = [
+        k
+        for k, v in enumerate(q)
+        if any(b in base for _, b in in_collision(robot, v, (0.0, 0.0), 0.0).contacts)
+    ]
+    assert folded and not clear[folded].any()
+
+
+def test_the_screened_map_is_the_map_of_the_samples_the_screen_clears(robot, tmp_path):
+    """Screening skips the samples of cells already hit (and all but one sample per cell first):
+    the cells are those of every cleared sample all the same; and the screened map lies inside
+    the unscreened one."""
+    from optcover.reach.build import _camera_poses, _chunk_cells, _grid
+    from optcover.robot.capsules import SelfScreen
+
+    kin = ChainKinematics(robot.model, robot.camera_frame_id)
+    grid, boxes = _grid(robot, SMALL), base_boxes(robot)
+    rng = np.random.default_rng(9)
+    moving = kin.moving_origins(rng)
+    q = kin.sample(rng, 40_000)
+    screen = SelfScreen(robot)
+    args = (kin, boxes, moving, robot.axis_index, robot.axis_sign, grid)
+    every, kept = _chunk_cells(*args, q)
+    screened, kept2 = _chunk_cells(*args, q, screen)
+    assert kept == kept2 and len(screened) < len(every)
+    # brute force: every kept sample screened, its cell binned
+    keep, p, d = _camera_poses(kin, boxes, moving, robot.axis_index, robot.axis_sign, q)
+    ok = screen(q[keep])
+    _, index = grid.cells(p[ok], d[ok])
+    assert np.array_equal(screened, np.unique(np.ravel_multi_index(index, grid.shape)))
+    # with cells already occupied: the union is the same
+    occ = np.zeros(grid.shape, dtype=bool)
+    occ.flat[screened[::3]] = True
+    again, _ = _chunk_cells(*args, q, screen, occ)
+    assert np.array_equal(np.union1d(again, screened[::3]), screened)
+    # the screened map inside the unscreened one
+    on = capability_map(robot, SMALL, cache_dir=tmp_path)
+    off = capability_map(robot, dataclasses.replace(SMALL, self_clear=False), cache_dir=tmp_path)
+    assert on.key != off.key
+    assert not (on.occupancy & ~off.occupancy).any() and on.occupancy.sum() < off.occupancy.sum()

@@ -272,6 +272,10 @@ class CapabilityMapOptions:
         Bins of erosion in ``r`` and ``z`` (0: the map as sampled and closed).
     seed : int
         Seed of the joint samples.
+    self_clear : bool
+        Keep only the samples clear of self-collision and of the floor by the robot's capsules
+        (:class:`optcover.robot.capsules.SelfScreen`); False: every sample clear of the floor and
+        the base body by its joint origins, as the map was before.
     """
 
     samples: int | str = option("auto", Integer(1, 100_000_000, auto=True))
@@ -281,3 +285,4 @@ class CapabilityMapOptions:
     yaw_step_deg: float = option(12.0, Number(0, 180, low_open=True))
     erode: int = option(1, Integer(0, 1_000))
     seed: int = option(0, Integer(0))
+    self_clear: bool = option(True, Boolean())

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..config.stages import CapabilityMapOptions
 from ..errors import ConfigError
+from ..robot.capsules import SelfScreen
 from .capmap import MAP_FORMAT, CapabilityMap, in_boxes, validate_map_options
 from .chain_fk import ChainKinematics
 from .grid import Grid, angle_bins, close, erode_rz
@@ -99,8 +100,10 @@ def sample_camera_poses(
     axis_sign: float,
     rng: np.random.Generator,
     n: int,
+    screen=None,
 ):
-    """Camera poses of ``n`` random configurations, keeping those clear of floor and base.
+    """Camera poses of ``n`` random configurations, keeping those clear of floor and base (and
+    of themselves, with ``screen``).
 
     Parameters
     ----------
@@ -113,6 +116,8 @@ def sample_camera_poses(
         The optical axis: column and sign of the camera frame's rotation.
     rng : numpy.random.Generator
     n : int
+    screen : optcover.robot.capsules.SelfScreen or None
+        Keeps only the configurations it clears of self-collision.
 
     Returns
     -------
@@ -124,7 +129,11 @@ def sample_camera_poses(
     """
     q = kin.sample(rng, n)
     keep, p, d = _camera_poses(kin, boxes, moving, axis_index, axis_sign, q)
-    return q[keep], p, d
+    q = q[keep]
+    if screen is None:
+        return q, p, d
+    clear = screen(q)
+    return q[clear], p[clear], d[clear]
 
 
 def _camera_poses(kin, boxes, moving, axis_index, axis_sign, q):
@@ -191,11 +200,12 @@ def build_samples(robot_model, options: CapabilityMapOptions):
     boxes = base_boxes(robot_model)
     rng = np.random.default_rng(options.seed)
     moving = kin.moving_origins(rng)
+    screen = SelfScreen(robot_model) if options.self_clear else None
     done = 0
     while done < options.samples:
         m = min(_CHUNK, options.samples - done)
         q, p, d = sample_camera_poses(
-            kin, boxes, moving, robot_model.axis_index, robot_model.axis_sign, rng, m
+            kin, boxes, moving, robot_model.axis_index, robot_model.axis_sign, rng, m, screen
         )
         done += m
         yield done, q, p, d
@@ -210,17 +220,39 @@ def _robot_from(spec):
 def _bin_chunk(task, robot):
     """A task of the map's build on workers: the flat cells hit by a chunk of configurations,
     and how many of them were kept."""
-    q, moving, grid = task
+    q, moving, grid, self_clear = task
     kin = ChainKinematics(robot.model, robot.camera_frame_id)
-    return _chunk_cells(kin, base_boxes(robot), moving, robot.axis_index, robot.axis_sign, grid, q)
+    screen = SelfScreen(robot) if self_clear else None
+    return _chunk_cells(
+        kin, base_boxes(robot), moving, robot.axis_index, robot.axis_sign, grid, q, screen
+    )
 
 
-def _chunk_cells(kin, boxes, moving, axis_index, axis_sign, grid, q):
+def _chunk_cells(kin, boxes, moving, axis_index, axis_sign, grid, q, screen=None, occ=None):
     """``(flat cells (k,) int, kept)`` of configurations ``q`` (m, nq): the camera poses of those
-    clear of floor and base (:func:`_camera_poses`), binned."""
+    clear of floor and base (:func:`_camera_poses`; ``kept`` counts them) and, with ``screen``,
+    of themselves, binned.
+
+    The cells are those some configuration ``screen`` clears hits; only as many are screened as
+    that needs: none in a cell already occupied (``occ``, the flat grid so far, when given), then
+    one in each other cell, then the rest of the cells whose first was refused. The answer is the
+    same as screening every one."""
     keep, p, d = _camera_poses(kin, boxes, moving, axis_index, axis_sign, q)
     _, index = grid.cells(p, d)
-    return np.unique(np.ravel_multi_index(index, grid.shape)), int(keep.sum())
+    flat = np.ravel_multi_index(index, grid.shape)
+    kept = int(keep.sum())
+    if screen is None:
+        return np.unique(flat), kept
+    q = q[keep]
+    todo = np.arange(len(flat)) if occ is None else np.flatnonzero(~occ.flat[flat])
+    cells, first = np.unique(flat[todo], return_index=True)
+    clear = screen(q[todo[first]])
+    hit = [cells[clear]]
+    rest = todo[np.isin(flat[todo], cells[~clear])]
+    rest = np.setdiff1d(rest, todo[first[~clear]], assume_unique=True)
+    if len(rest):
+        hit.append(flat[rest[screen(q[rest])]])
+    return np.unique(np.concatenate(hit)), kept
 
 
 class _Stream:
@@ -236,6 +268,8 @@ class _Stream:
         self.rng = np.random.default_rng(options.seed)
         self.moving = self.kin.moving_origins(self.rng)
         self.grid = grid
+        self.self_clear = bool(options.self_clear)
+        self.screen = SelfScreen(robot_model) if self.self_clear else None
         self.occ = np.zeros(grid.shape, dtype=bool)
         self.done = self.kept = 0
         self.executor = executor if executor is not None and executor.parallel else None
@@ -251,8 +285,9 @@ class _Stream:
             m = min(_CHUNK, total - self.done)
             q = self.kin.sample(self.rng, m)
             cells, kept = _chunk_cells(
-                self.kin, self.boxes, self.moving, robot.axis_index, robot.axis_sign, self.grid, q
-            )
+                self.kin, self.boxes, self.moving, robot.axis_index, robot.axis_sign, self.grid, q,
+                self.screen, self.occ,
+            )  # fmt: skip
             self.occ.flat[cells] = True
             self.kept += kept
             self.done += m
@@ -265,7 +300,7 @@ class _Stream:
         start, tasks = self.done, []
         while self.done < total:
             m = min(_CHUNK, total - self.done)
-            tasks.append((self.kin.sample(self.rng, m), self.moving, self.grid))
+            tasks.append((self.kin.sample(self.rng, m), self.moving, self.grid, self.self_clear))
             self.done += m
         spec = self.robot.spec
         robot = Resource("robot-model", _robot_from, spec, local=self.robot,

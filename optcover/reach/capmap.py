@@ -12,10 +12,14 @@ looking along this direction?" without inverse kinematics. It is an occupancy gr
   leading dimension: the camera's bearing ``phi = atan2(y, x)`` in the base frame (bins of at most
   ``yaw_step_deg``).
 
-It is built from forward kinematics (:class:`~optcover.kinematics_batch.ChainKinematics`) of
+It is built from forward kinematics (:class:`~optcover.reach.chain_fk.ChainKinematics`) of
 ``samples`` configurations uniform within the joint limits. A sample is dropped when a moving
 joint origin of the camera's chain, or the camera, is under the floor (z < 0) or inside the base
-body (the axis-aligned boxes, in the base frame, of the collision shapes fixed to the root).
+body (the axis-aligned boxes, in the base frame, of the collision shapes fixed to the root), and
+(``self_clear``, the default) when the robot's capsules do not prove it clear of itself and the
+floor (:class:`~optcover.robot.capsules.SelfScreen`): the arm folded into its base, a wheel or
+itself. Measured on the bundled tank (seed 2, with the mission): of the pairs the verifier
+checked, 38 % passed on a map without that screen, 59 % with it.
 
 Holes: uniform sampling leaves some cells inside the reachable set empty (about one sample per
 cell on average for the bundled robot). Every cell hit by a sample is occupied, then a
@@ -24,8 +28,9 @@ bearing wrapping round) fills empty cells enclosed by occupied ones; it never re
 Then the map is *eroded* by ``erode`` bins in ``r`` and ``z``: a cell stays when every cell within
 ``erode`` bins of it in both is occupied, so a pose the map accepts lies well inside what the arm
 reaches rather than on its boundary, where IK fails (measured in ``experiments/bench_capmap.py``).
-The map ignores self-collision of the links and collision with anything but the floor and the
-base body; the planner's IK + collision check (:mod:`optcover.verify`) has the last word.
+The map ignores collision with the structure, the parking tolerance and the robot's own links
+in the camera's view; the planner's IK + collision check (:mod:`optcover.robot.verifier`) has
+the last word.
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["BOX_SAMPLES", "RobotCapsules", "segment_distances", "shape_capsule"]
+__all__ = ["BOX_SAMPLES", "RobotCapsules", "SelfScreen", "segment_distances", "shape_capsule"]
 
 #: Points of a capsule's axis whose distance to a box bounds their gap
 #: (:meth:`RobotCapsules.box_gaps`).
@@ -127,6 +127,7 @@ class RobotCapsules:
         self._box_row = np.full(len(self.pairs), -1, dtype=np.int64)
         self._box_row[self.boxed[:, 0]] = np.arange(len(self.boxed))
         self.origins = np.array([np.asarray(sh.origin, dtype=float) for sh in shapes])
+        self._screen = None  # (pairs, floor shapes) of clear_of_self, once asked
         try:
             self._chain = ChainKinematics(model.model, model.camera_frame_id)
         except RobotError:
@@ -212,43 +213,72 @@ class RobotCapsules:
             M[s] = [oMf[f].homogeneous for f in unique]
         return M[:, inverse]
 
+    def _screened(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(pairs (p,) int, shapes (k,) bool)``: the self-collision pairs and the moving shapes
+        against the floor that :meth:`clear_of_self` tests: those of primitive shapes (a mesh's
+        capsule is its bounding sphere: too loose to refuse anything on), less the pairs whose
+        capsules touch at home (the robot's collision-free home: their capsules are too loose
+        for them); computed once."""
+        if self._screen is None:
+            primitive = np.array(
+                [s.kind in ("box", "cylinder", "sphere") for s in self.model.shapes], dtype=bool
+            )
+            pairs = np.flatnonzero(primitive[self.pairs[:, 0]] & primitive[self.pairs[:, 1]])
+            if len(pairs) and self._chain is not None:
+                local, frames = self.capsules_at(np.asarray(self.model.home, dtype=float)[None])
+                pairs = np.array(
+                    [p for p in pairs if not self._touching(local, frames, [p])[0]],
+                    dtype=np.int64,
+                )
+            self._screen = (pairs, self.moving & primitive)
+        return self._screen
+
     def clear_of_self(self, local: np.ndarray, frames: np.ndarray) -> np.ndarray:
         """``(n,) bool``: the configurations whose capsules (end points ``local (n, k, 2, 3)``,
-        link frames ``frames (n, k, 4, 4)``, base frame, from :meth:`capsules`) prove every
-        self-collision pair apart and every moving shape above the floor; conservative (a
-        capsule encloses its shape): False may still be free, True is.
+        link frames ``frames (n, k, 4, 4)``, base frame, from :meth:`capsules`) prove the
+        screened self-collision pairs apart and the screened moving shapes above the floor
+        (:meth:`_screened`: those of primitive shapes); a capsule encloses its shape, so False
+        may still be free, and True is free of every screened pair."""
+        pairs, floor = self._screened()
+        low = local[..., 2].min(axis=2) - self.radius[None]
+        ok = np.all(low[:, floor] >= 0, axis=1)
+        if len(pairs):
+            ok[ok] = ~self._touching(local[ok], frames[ok], pairs)
+        return ok
+
+    def _touching(self, local: np.ndarray, frames: np.ndarray, pairs) -> np.ndarray:
+        """``(n,) bool``: whether any of the self-collision ``pairs`` (indices into
+        :attr:`pairs`) may touch, by their capsules (as :meth:`clear_of_self` takes them).
 
         A pair is apart when the bounding spheres of its capsules are, else when its capsules'
         axes are farther apart than their radii, or, for a pair with a box, when the other
         capsule's axis misses the box grown by its radius (a slab test in the box's frame)."""
+        pairs = np.asarray(pairs, dtype=np.int64)
         r = self.radius
-        n = len(local)
-        low = local[..., 2].min(axis=2) - r[None]
-        ok = np.all(low[:, self.moving] >= 0, axis=1)
-        if not len(self.pairs):
-            return ok
-        i, j = self.pairs[:, 0], self.pairs[:, 1]
+        i, j = self.pairs[pairs, 0], self.pairs[pairs, 1]
         centre = local.mean(axis=2)  # (n, k, 3)
         gap = np.linalg.norm(centre[:, i] - centre[:, j], axis=2) - (
             self.sphere[i] + self.sphere[j]
         )
-        sn, sp = np.nonzero((gap <= 0) & ok[:, None])  # the (sample, pair) that may touch
+        sn, sk = np.nonzero(gap <= 0)  # the (sample, pair) whose spheres meet
+        sp = pairs[sk]
         apart = np.ones(len(sn), dtype=bool)
         row = self._box_row[sp]
         plain = row < 0
         a, p = sn[plain], sp[plain]
+        pi, pj = self.pairs[p, 0], self.pairs[p, 1]
         apart[plain] = segment_distances(
-            local[a, i[p], 0], local[a, i[p], 1], local[a, j[p], 0], local[a, j[p], 1]
-        ) > (r[i[p]] + r[j[p]])
+            local[a, pi, 0], local[a, pi, 1], local[a, pj, 0], local[a, pj, 1]
+        ) > (r[pi] + r[pj])
         a, k = sn[~plain], row[~plain]
         box, other = self.boxed[k, 1], self.boxed[k, 2]
         T = frames[a, box] @ self.origins[box]  # (m, 4, 4): the boxes' poses
         ends = np.einsum("mji,mej->mei", T[:, :3, :3], local[a, other] - T[:, None, :3, 3])
         grown = self.half[k] + r[other][:, None]
         apart[~plain] = ~_segment_meets_box(ends[:, 0], ends[:, 1], grown)
-        touching = np.zeros(n, dtype=bool)
+        touching = np.zeros(len(local), dtype=bool)
         touching[sn[~apart]] = True
-        return ok & ~touching
+        return touching
 
     def box_gaps(self, local: np.ndarray, frames: np.ndarray) -> np.ndarray:
         """``(n, b)`` metres: a lower bound of the gap between the box and the other shape of
@@ -288,6 +318,33 @@ class RobotCapsules:
             if fcl.collide(objs[a], objs[b], request, fcl.CollisionResult()) > 0:
                 return True
         return False
+
+
+class SelfScreen:
+    """Which sampled configurations are clear of self-collision: the robot's capsules
+    (:meth:`optcover.robot.capsules.RobotCapsules.clear_of_self`: every self-collision pair
+    apart, every moving shape above the floor), conservative: a configuration it refuses may be
+    free, one it clears is.
+
+    The map keeps only the samples it clears (``CapabilityMapOptions.self_clear``, :mod:`optcover.reach.build`): a pose where
+    every configuration the samples found folds the arm into the base, a wheel or itself is not
+    in the map, so the planner does not choose it and then lose it to the verifier (measured in
+    ``experiments/bench_capmap.py``)."""
+
+    #: configurations per batch (memory: about 3 kB each)
+    BLOCK = 20_000
+
+    def __init__(self, robot_model):
+        self.capsules = RobotCapsules(robot_model)
+
+    def __call__(self, q: np.ndarray) -> np.ndarray:
+        """``(n,) bool`` of configurations ``q (n, nq)`` (Pinocchio's layout, the joints off the
+        camera's chain neutral)."""
+        out = np.zeros(len(q), dtype=bool)
+        for a in range(0, len(q), self.BLOCK):
+            local, frames = self.capsules.capsules_at(q[a : a + self.BLOCK])
+            out[a : a + self.BLOCK] = self.capsules.clear_of_self(local, frames)
+        return out
 
 
 def _segment_meets_box(a: np.ndarray, b: np.ndarray, half: np.ndarray) -> np.ndarray:

@@ -312,6 +312,10 @@ class Verifier:
                 if not reached:
                     return None, Reason(PairFailure.TOLERANCE, f"no IK with the {where}")
                 report = robot.in_collision(self.model, ik.q, xy, a, self.structure, margin=margin)
+                if not report.collides:  # reached and free, so outside the joint limits
+                    return None, Reason(
+                        PairFailure.TOLERANCE, f"no IK within the joint limits with the {where}"
+                    )
                 return None, Reason(
                     PairFailure.TOLERANCE,
                     f"collides with the {where}: {contact_words(report.contacts)}",
