@@ -150,3 +150,47 @@ def test_a_branch_that_cannot_reach_the_drive_pose_is_dropped_lazily(robot):
     # a branch only the planner could reach is planned from the drive pose first: its failure
     # drops it, and the motion into it from the view before is never planned
     assert planned and all(np.array_equal(qa, drive) for qa, _ in planned)
+
+
+@pytest.mark.parametrize("found", [True, False])
+def test_a_view_losing_its_last_branch_is_planned_once_more_from_the_drive_pose(robot, found):
+    """Before a view fails for want of a motion, ``rescue`` (a larger planner budget) plans its
+    first branch from the drive pose, once: found, the view stays in the stop (through that
+    motion); not found, it fails as before. A view with another branch left is never rescued."""
+    from optcover.mission.motion import MotionResult
+    from optcover.plan.reasons import PairFailure, Reason
+
+    builder = MissionBuilder(robot, None, MissionOptions(), seed=0)
+    drive = builder.drive_values
+    near, far, other, lost = (drive + d for d in (0.1, 0.8, -0.3, 0.5))
+    blocked = Reason(PairFailure.NO_MOTION, "blocked")
+    reachable = set()
+    rescued = []
+
+    def motion(qa, qb, plan=True):
+        hard = [c for c in (near, lost) if c.tobytes() not in reachable]
+        bad = any(np.array_equal(q, c) for q in (qa, qb) for c in hard)
+        if bad and not np.array_equal(qa, qb):
+            return None if not plan else MotionResult(False, None, "planned", blocked, 0)
+        return MotionResult(True, np.stack([qa, qb]), "straight", None, 0)
+
+    def rescue(qa, qb):
+        rescued.append((qa, qb))
+        if found:
+            reachable.add(qb.tobytes())
+            return MotionResult(True, np.stack([qa, qb]), "planned", None, 900)
+        return MotionResult(False, None, "planned", blocked, 1500)
+
+    stop = StopInput(9, np.zeros(2), 0.0, (4, 6, 8), np.zeros((3, 3)), np.zeros((3, 3)),
+                     np.zeros((3, robot.nv)))  # fmt: skip
+    branches = {0: np.array([near, far]), 1: np.array([other]), 2: np.array([lost])}
+    _, sequence, configs, paths, _, failed = builder._sequence(stop, branches, motion, rescue)
+    assert len(rescued) == 1  # once, and only for the view left without a branch
+    np.testing.assert_array_equal(rescued[0][0], drive)
+    np.testing.assert_array_equal(rescued[0][1], lost)
+    if found:
+        assert failed == {} and sorted(sequence) == [0, 1, 2]
+        np.testing.assert_array_equal(dict(zip(sequence, configs, strict=True))[2], lost)
+    else:
+        assert failed == {(8, 9): blocked} and sorted(sequence) == [0, 1]
+    assert paths[0][0] == DRIVE and paths[-1][1] == DRIVE

@@ -90,6 +90,7 @@ HELP = {
     "branch_seeds": "random IK seeds tried for more branches (a work limit)",
     "planner_iterations": "iterations of one OMPL RRTConnect attempt (a work limit)",
     "planner_attempts": "planner attempts before an arm motion fails",
+    "rescue_iterations": "one more planner attempt from the drive pose before a view fails (0: none)",
     "planner_range_rad": "longest tree extension of the motion planner (rad)",
     "order_exact_max": "views up to which a stop is ordered exactly",
     "max_resolves": "most re-solves after pairs fail in the mission (no motion, off the tolerance)",

@@ -218,6 +218,10 @@ class MissionOptions:
         Iterations of one sampling-planner attempt (OMPL RRTConnect; a work limit).
     planner_attempts : int
         Planner attempts before a motion fails.
+    rescue_iterations : int
+        Iterations of one more planner attempt, from the drive pose, for a view whose every
+        branch failed, before its (base, view) pair fails (and the plan is solved again without
+        it); 0: none.
     planner_range_rad : float, radians
         Longest tree extension of the planner (short edges: fewer dense checks wasted on an
         edge that collides).
@@ -240,6 +244,7 @@ class MissionOptions:
     branch_seeds: int = option(4, Integer(0, 10_000))
     planner_iterations: int = option(150, Integer(1, 10_000_000))
     planner_attempts: int = option(2, Integer(1, 100))
+    rescue_iterations: int = option(1500, Integer(0, 10_000_000))
     planner_range_rad: float = option(1.0, Number(low=0, low_open=True))
     order_exact_max: int = option(10, Integer(0, 16))
     max_resolves: int = option(4, Integer(0, 1000))

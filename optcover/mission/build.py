@@ -303,6 +303,26 @@ class MissionBuilder:
             else:
                 branches[i] = found
         cache: dict = {}
+        rescuer = []  # the planner of rescue(), made once asked
+
+        def rescue(qa, qb):
+            """``qa -> qb`` planned once more with ``rescue_iterations`` (the drive pose to a
+            view's last branch, before the view fails); an answer is kept both ways."""
+            if not rescuer:
+                options = dataclasses.replace(
+                    self.motion_options, max_iterations=self.options.rescue_iterations
+                )
+                rescuer.append(MotionPlanner(
+                    self.model, self.structure, stop.xy, stop.yaw, options, self.margin,
+                    valid=valid, batch=checker.all_free,
+                ))  # fmt: skip
+            res = rescuer[0].plan(qa, qb)
+            if res.ok:
+                cache[(qa.tobytes(), qb.tobytes())] = res
+                cache[(qb.tobytes(), qa.tobytes())] = dataclasses.replace(
+                    res, path=np.array(res.path[::-1])
+                )
+            return res
 
         def motion(qa, qb, plan: bool = True):  # plan False: None where only planning could
             key = (qa.tobytes(), qb.tobytes())
@@ -335,7 +355,10 @@ class MissionBuilder:
                 self._segments[key] = bool(checker.all_free(planner.samples(qa, qb)))
             return self._segments[key]
 
-        order, sequence, configs, paths, branches, lost = self._sequence(stop, branches, motion)
+        rescue_ = rescue if self.options.rescue_iterations > 0 else None
+        order, sequence, configs, paths, branches, lost = self._sequence(
+            stop, branches, motion, rescue_
+        )
         failed.update(lost)
         motions = [Motion(a, b, path, method, self._time(path)) for a, b, path, method in paths]
         k = len(sequence)
@@ -366,7 +389,7 @@ class MissionBuilder:
         }
         return result, failed, stats
 
-    def _sequence(self, stop: StopInput, branches: dict, motion):
+    def _sequence(self, stop: StopInput, branches: dict, motion, rescue=None):
         """The executed order of a stop: ``(StopOrder, views' indices in order, their
         configurations, [(from, to, path, method), ...], the branches left {index: list}, the
         failed pairs {(view, base): Reason})``, drive pose to drive pose.
@@ -380,12 +403,15 @@ class MissionBuilder:
         planner reaches is first planned from the drive pose (which joins every configuration the
         walk reached) and dropped at once where that fails, though a planner stopped by its work
         limit might have found a motion from the view before (tank, seed 2: 23 -> 14 failed
-        plans)."""
+        plans). A view about to lose its last branch is planned once more from the drive pose
+        with ``rescue`` (a larger work limit, :attr:`MissionOptions.rescue_iterations`) before
+        it fails: a failed pair makes the planner solve the whole plan again."""
         from .order import order_stop
 
         drive = self.drive_values
         branches = {i: list(b) for i, b in branches.items()}
         failed: dict = {}
+        rescued: set = set()  # the configurations planned once more (their bytes)
         while True:
             live = sorted(i for i in branches if branches[i])
             order = order_stop(
@@ -425,6 +451,14 @@ class MissionBuilder:
                 break  # order again without the dropped branches
             if not dropped:
                 return order, sequence, configs, paths, branches, failed
+            if rescue is not None:  # a view losing its last branch: its first, once more
+                for i in sorted({i for i, _ in dropped}):
+                    q = np.asarray(branches[i][0], dtype=float)
+                    last = all((i, c) in dropped for c in range(len(branches[i])))
+                    if last and q.tobytes() not in rescued:
+                        rescued.add(q.tobytes())
+                        if rescue(drive, q).ok:
+                            del dropped[(i, 0)]
             for (i, b), reason in sorted(dropped.items(), key=lambda d: (d[0][0], -d[0][1])):
                 del branches[i][b]  # highest branch first: the lower indices stay valid
                 if not branches[i]:
