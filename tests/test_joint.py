@@ -791,6 +791,29 @@ def test_the_joint_mip_node_limit_is_a_work_limit_not_a_clock():
     assert first.lower_bound == again.lower_bound
 
 
+def test_the_joint_mip_node_limit_shrinks_with_the_models_size():
+    """``mip_work`` (nodes x nonzeros) lowers the node limit of a large model, never below
+    MIN_MIP_NODES nor above ``mip_max_nodes``; the limit a solve had is recorded."""
+    from optcover.joint.problem import MIN_MIP_NODES, mip_node_limit
+
+    options = JointOptions(mip_max_nodes=10_000, mip_work=100_000_000)
+    assert mip_node_limit(options, 92_000) == 1086  # the bundled tank's restricted model
+    assert mip_node_limit(options, 388_000) == 257  # TIAGo's on the tank
+    assert mip_node_limit(options, 5_000) == 10_000  # small: mip_max_nodes binds
+    assert mip_node_limit(options, 10**9) == MIN_MIP_NODES
+    assert mip_node_limit(JointOptions(mip_max_nodes=50, mip_work=10**12), 1) == 50
+    assert mip_node_limit(JointOptions(mip_work=0), 10**9) == JointOptions().mip_max_nodes
+    rng = np.random.default_rng(5)
+    matrix, reach = random_instance(rng, n_views=600, n_points=150, n_bases=60, density=0.02,
+                                    reach_density=0.05)  # fmt: skip
+    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
+    tight = JointOptions(mip_work=1)  # every model: MIN_MIP_NODES
+    solution = solve_joint(problem, "ilp", options=tight)
+    problem.verify(solution.views, solution.bases)
+    assert solution.info["highs_node_limit"] == MIN_MIP_NODES
+    assert solution.status != "TIME_LIMIT" and solution.info["highs_nodes"] < 2 * MIN_MIP_NODES
+
+
 def test_pair_limit_corridor_refuses_an_arm_through_the_structure():
     import trimesh
 

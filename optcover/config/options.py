@@ -250,6 +250,14 @@ class JointOptions:
         explore: a work limit, so the same options give the same plan on any machine. A solve
         that reaches it keeps its incumbent with its proven bound (status ``FEASIBLE``).
         ``time_limit`` stays a wall-clock safety net above it.
+    mip_work : int
+        Branch-and-bound work each joint MIP may spend, in nodes times the model's nonzeros (a
+        node's LP costs about that much): the solve's node limit is the least of
+        ``mip_max_nodes`` and ``mip_work`` / nonzeros, at least
+        :data:`optcover.joint.problem.MIN_MIP_NODES` (0: ``mip_max_nodes`` alone). A large model then stops on work well inside ``time_limit``
+        on a slower machine too: TIAGo on the bundled tank (388 k nonzeros, about 60 ms a node
+        here) reached the 60 s safety net at 958 nodes, which made its plan depend on the
+        machine's speed; the bundled tank's solves (92 k nonzeros) stay under 300 nodes.
     lp_bound_nnz : int
         Nonzeros of the view cover up to which its LP relaxation gives the whole model's bound on
         views (beyond: the bound of points no two views share, weaker but one pass).
@@ -307,6 +315,7 @@ class JointOptions:
     exact_pairs: int = option(200_000, Integer(0, 1_000_000_000))
     restricted_pairs: int = option(150_000, Integer(1, 1_000_000_000))
     mip_max_nodes: int = option(10_000, Integer(0, 1_000_000_000))
+    mip_work: int = option(100_000_000, Integer(0, 10**15))
     lp_bound_nnz: int = option(3_000_000, Integer(0, 1_000_000_000))
     point_base_nnz: int = option(3_000_000, Integer(0, 1_000_000_000))
     alike: bool = option(True, Boolean())

@@ -408,6 +408,20 @@ def _solve_two_stage(problem: JointProblem, strategy, time_limit, seed, options,
     return views, bases, bound, status, f"{first.solver}; then {second.solver}", info
 
 
+#: The least node limit ``JointOptions.mip_work`` sets.
+MIN_MIP_NODES = 100
+
+
+def mip_node_limit(joint_options, nonzeros: int) -> int:
+    """The joint MIP's node limit for a model of ``nonzeros``: ``mip_max_nodes``, or less by
+    ``mip_work`` (see :class:`~optcover.config.options.JointOptions`)."""
+    limit = int(joint_options.mip_max_nodes)
+    work = int(joint_options.mip_work)
+    if work > 0:
+        limit = min(limit, max(MIN_MIP_NODES, work // max(int(nonzeros), 1)))
+    return limit
+
+
 def _solve_mip(problem: JointProblem, time_limit, warm, joint_options, start):
     import highspy
 
@@ -432,7 +446,7 @@ def _solve_mip(problem: JointProblem, time_limit, warm, joint_options, start):
     costs = np.r_[np.full(u, problem.view_cost), np.full(q, problem.base_cost)]
     options = {
         "mip_rel_gap": float(joint_options.mip_rel_gap),
-        "mip_max_nodes": int(joint_options.mip_max_nodes),
+        "mip_max_nodes": mip_node_limit(joint_options, m.nnz),
     }
     if time_limit is not None:
         left = time_limit - (time.perf_counter() - start)
@@ -470,6 +484,7 @@ def _solve_mip(problem: JointProblem, time_limit, warm, joint_options, start):
         "highs_objective": float(info.objective_function_value),
         "highs_mip_gap": float(info.mip_gap),
         "highs_nodes": int(info.mip_node_count),
+        "highs_node_limit": int(options["mip_max_nodes"]),
         "n_columns": u + q,
         "n_rows": int(m.shape[0]),
         "n_nonzeros": int(m.nnz),

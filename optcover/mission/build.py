@@ -46,11 +46,11 @@ import numpy as np
 
 from ..config.constraints import validate
 from ..config.stages import MissionOptions
-from ..errors import ConfigError, InternalError
+from ..errors import ConfigError
 from ..plan.reasons import PairFailure, Reason
 from ..robot.frames import pose_key
 from ..robot.tolerance import tolerance_corners
-from .record import DRIVE, Mission, Motion, Stop, Trajectory
+from .record import Mission, Motion, Stop, Trajectory
 
 log = logging.getLogger(__name__)
 
@@ -390,81 +390,13 @@ class MissionBuilder:
         return result, failed, stats
 
     def _sequence(self, stop: StopInput, branches: dict, motion, rescue=None):
-        """The executed order of a stop: ``(StopOrder, views' indices in order, their
-        configurations, [(from, to, path, method), ...], the branches left {index: list}, the
-        failed pairs {(view, base): Reason})``, drive pose to drive pose.
+        """:func:`optcover.mission.walk.walk_stop` from this builder's drive pose, with its edge
+        cost and order options."""
+        from .walk import walk_stop
 
-        The views are ordered over all their branches (:func:`~.order.order_stop`), then the
-        order's motions are planned. A motion that cannot be planned goes through the drive pose
-        instead; a branch that cannot reach the drive pose then is dropped and the stop ordered
-        again, and a view left without branches fails (its pair, with the failed motion's
-        reason). Only the motions a mission executes are planned: a branch is
-        tested against the drive pose only where a motion needs it (lazily). A branch only the
-        planner reaches is first planned from the drive pose (which joins every configuration the
-        walk reached) and dropped at once where that fails, though a planner stopped by its work
-        limit might have found a motion from the view before (tank, seed 2: 23 -> 14 failed
-        plans). A view about to lose its last branch is planned once more from the drive pose
-        with ``rescue`` (a larger work limit, :attr:`MissionOptions.rescue_iterations`) before
-        it fails: a failed pair makes the planner solve the whole plan again."""
-        from .order import order_stop
-
-        drive = self.drive_values
-        branches = {i: list(b) for i, b in branches.items()}
-        failed: dict = {}
-        rescued: set = set()  # the configurations planned once more (their bytes)
-        while True:
-            live = sorted(i for i in branches if branches[i])
-            order = order_stop(
-                drive, [np.array(branches[i]) for i in live], self._cost, self.order_options
-            )
-            sequence = [live[k] for k in order.order]
-            chosen = [order.branch[k] for k in order.order]
-            configs = [branches[i][b] for i, b in zip(sequence, chosen, strict=True)]
-            ends = [DRIVE, *[int(stop.views[i]) for i in sequence], DRIVE]
-            points = [drive, *configs, drive]
-            owner = [None, *zip(sequence, chosen, strict=True), None]
-            paths, dropped = [], {}
-            for a in range(len(points) - 1 if sequence else 0):  # no views: the arm stays
-                res = motion(points[a], points[a + 1], plan=False)
-                if res is None and owner[a + 1] is not None:  # a branch the drive pose reaches?
-                    back = motion(drive, points[a + 1])
-                    if not back.ok:
-                        dropped[owner[a + 1]] = back.failure
-                        break  # order again without it
-                res = res if res is not None else motion(points[a], points[a + 1])
-                if res.ok:
-                    paths.append((ends[a], ends[a + 1], res.path, res.method))
-                    continue
-                out, back = motion(points[a], drive), motion(drive, points[a + 1])
-                if out.ok and back.ok:
-                    paths.append((ends[a], ends[a + 1], np.vstack([out.path, back.path[1:]]),
-                                  "planned"))  # fmt: skip
-                    continue
-                before = len(dropped)
-                for end, res_end in ((a, out), (a + 1, back)):
-                    if not res_end.ok and owner[end] is not None:
-                        dropped.setdefault(owner[end], res_end.failure)
-                if len(dropped) == before and not any(owner[e] in dropped for e in (a, a + 1)):
-                    raise InternalError(
-                        f"stop {stop.base}: motion {a} failed with no branch to drop"
-                    )
-                break  # order again without the dropped branches
-            if not dropped:
-                return order, sequence, configs, paths, branches, failed
-            if rescue is not None:  # a view losing its last branch: its first, once more
-                for i in sorted({i for i, _ in dropped}):
-                    q = np.asarray(branches[i][0], dtype=float)
-                    last = all((i, c) in dropped for c in range(len(branches[i])))
-                    if last and q.tobytes() not in rescued:
-                        rescued.add(q.tobytes())
-                        if rescue(drive, q).ok:
-                            del dropped[(i, 0)]
-            for (i, b), reason in sorted(dropped.items(), key=lambda d: (d[0][0], -d[0][1])):
-                del branches[i][b]  # highest branch first: the lower indices stay valid
-                if not branches[i]:
-                    failed[(int(stop.views[i]), int(stop.base))] = reason or Reason(
-                        PairFailure.NO_MOTION
-                    )
+        return walk_stop(
+            stop, branches, motion, self.drive_values, self._cost, self.order_options, rescue
+        )
 
     def _time(self, path) -> Trajectory:
         from .timing import time_path
