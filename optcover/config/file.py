@@ -68,6 +68,7 @@ HELP = {
     "round_gap": "relative gap of the lazy verification's joint ILPs until one's pairs all verify",
     "mip_max_nodes": "branch-and-bound nodes each joint MIP may explore (a work limit: same plan on any machine)",
     "mip_work": "joint MIP work limit in nodes x nonzeros: fewer nodes on a large model (0: mip_max_nodes alone)",
+    "self_clear": "capability map: keep only samples the robot's capsules clear of self-collision",
     "lp_bound_nnz": "view-cover nonzeros up to which its LP relaxation bounds the views",
     "point_base_nnz": "nonzeros up to which the joint MIP gets its point-base rows",
     "alike": "a pair failing on IK or self-collision also sets aside the pairs of its map cell",
