@@ -248,8 +248,9 @@ def _chunk_cells(kin, boxes, moving, axis_index, axis_sign, grid, q, screen=None
     cells, first = np.unique(flat[todo], return_index=True)
     clear = screen(q[todo[first]])
     hit = [cells[clear]]
-    rest = todo[np.isin(flat[todo], cells[~clear])]
-    rest = np.setdiff1d(rest, todo[first[~clear]], assume_unique=True)
+    refused = np.isin(flat[todo], cells[~clear])
+    refused[first[~clear]] = False  # screened already
+    rest = todo[refused]
     if len(rest):
         hit.append(flat[rest[screen(q[rest])]])
     return np.unique(np.concatenate(hit)), kept
@@ -268,8 +269,7 @@ class _Stream:
         self.rng = np.random.default_rng(options.seed)
         self.moving = self.kin.moving_origins(self.rng)
         self.grid = grid
-        self.self_clear = bool(options.self_clear)
-        self.screen = SelfScreen(robot_model) if self.self_clear else None
+        self.screen = SelfScreen(robot_model) if options.self_clear else None
         self.occ = np.zeros(grid.shape, dtype=bool)
         self.done = self.kept = 0
         self.executor = executor if executor is not None and executor.parallel else None
@@ -300,7 +300,8 @@ class _Stream:
         start, tasks = self.done, []
         while self.done < total:
             m = min(_CHUNK, total - self.done)
-            tasks.append((self.kin.sample(self.rng, m), self.moving, self.grid, self.self_clear))
+            screened = self.screen is not None
+            tasks.append((self.kin.sample(self.rng, m), self.moving, self.grid, screened))
             self.done += m
         spec = self.robot.spec
         robot = Resource("robot-model", _robot_from, spec, local=self.robot,

@@ -304,22 +304,22 @@ class Verifier:
                 ik.position_error_m <= self.ik_options.position_tolerance
                 and ik.angle_error_deg <= self.ik_options.angle_tolerance_deg
             )
-            if not (ik.ok and reached and clear(ik.q)):
-                where = (
-                    f"base off by ({x - base_xy[0]:+.3f}, {y - base_xy[1]:+.3f}) m, "
-                    f"{math.degrees(a - yaw):+.1f} deg"
-                )
-                if not reached:
-                    return None, Reason(PairFailure.TOLERANCE, f"no IK with the {where}")
-                report = robot.in_collision(self.model, ik.q, xy, a, self.structure, margin=margin)
-                if not report.collides:  # reached and free, so outside the joint limits
-                    return None, Reason(
-                        PairFailure.TOLERANCE, f"no IK within the joint limits with the {where}"
-                    )
+            where = (
+                f"base off by ({x - base_xy[0]:+.3f}, {y - base_xy[1]:+.3f}) m, "
+                f"{math.degrees(a - yaw):+.1f} deg"
+            )
+            if not reached:
+                return None, Reason(PairFailure.TOLERANCE, f"no IK with the {where}")
+            report = robot.in_collision(self.model, ik.q, xy, a, self.structure, margin=margin)
+            if report.collides:
                 return None, Reason(
                     PairFailure.TOLERANCE,
                     f"collides with the {where}: {contact_words(report.contacts)}",
                     links=contact_pairs(report.contacts),
+                )
+            if not ik.ok:  # reached and free: outside the joint limits
+                return None, Reason(
+                    PairFailure.TOLERANCE, f"no IK within the joint limits with the {where}"
                 )
             out.append(np.array(ik.q, dtype=float))
         return np.array(out), None
