@@ -155,3 +155,44 @@ def test_a_corner_that_collides_names_the_links_in_contact(far):
         assert f"{a} with {b}" in failure.detail  # each pair once, its names sorted
         assert f"{b} with {a}" not in failure.detail
         assert failure.detail.startswith("collides with the base off by (")  # the corner
+
+
+def test_a_branch_that_fails_at_a_corner_gives_way_to_one_that_holds(far):
+    """IK at the centre looks on past an answer whose branch fails at a corner of the tolerance:
+    poses whose first collision-free answer fails at a corner still pass, on another branch that
+    reaches the pose from every corner (by FK). A seeded search over free configurations."""
+    from optcover.robot import solve_ik
+    from optcover.robot.tolerance import tolerance_corners
+
+    tolerant = Verifier(None, _box([1.0, 1.0, 1.0], [8.0, 0.0, 0.5]), seed=0, tolerance=(0.05, 3.0))
+    model = tolerant.model
+    poses = tolerance_corners(BASE, YAW, 0.05, 3.0)
+    rng = np.random.default_rng(5)
+    rescued = 0
+    for k in range(80):
+        q = model.lower + rng.uniform(0.0, 1.0, model.nq) * (model.upper - model.lower)
+        if in_collision(model, q, BASE, YAW, far.structure).collides:
+            continue
+        position, direction = camera_pose(model, q, BASE, YAW)
+        # the answer IK gave first, collision-free from every pose but blind to the corners
+        first = solve_ik(
+            model, BASE, YAW, position, direction, np.random.default_rng([0, k]),
+            tolerant.ik_options, accept=lambda qc: tolerant._parked(qc, poses) is None,
+        )  # fmt: skip
+        if not first.ok:
+            continue
+        _, at_corner = tolerant.corners.answers(
+            tolerant.structure, first.q, poses, position, direction
+        )
+        if at_corner is None:  # that first branch holds at every corner: nothing to look past
+            continue
+        check = tolerant.check(k, BASE, YAW, position, direction)
+        if not check.ok:
+            continue
+        rescued += 1
+        assert not np.allclose(check.q, first.q)
+        for (x, y, a), qc in zip(poses[1:], check.tolerance_q):
+            p, d = camera_pose(model, qc, np.array([x, y]), a)
+            assert np.linalg.norm(p - position) <= 1e-3
+            assert np.degrees(np.arccos(np.clip(d @ direction, -1, 1))) <= 1.0
+    assert rescued

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..config.stages import IKOptions, VerifyOptions
 from ..plan.reasons import PairFailure, Reason, contact_pairs, contact_words
+from .corners import CornerIK
 from .frames import pose_key
 from .occlusion import sight_failure
 from .tolerance import tolerance_corners
@@ -41,7 +42,9 @@ class Verifier:
     tolerance : (float, float)
         The parking tolerance ``(xy_m, yaw_deg)``: a pair passes only if IK (seeded with the
         centre's answer) and collision also hold from the base pose moved to each of the 8
-        corners of the tolerance (:func:`tolerance_corners`). (0, 0): the centre only
+        corners of the tolerance (:func:`tolerance_corners`); IK at the centre accepts only an
+        answer whose branch holds at every corner (else it tries its next seed). (0, 0): the
+        centre only
         (:func:`~optcover.robot.tolerance.parking_tolerance` of the planner's options).
     seed : int
         Seed of the IK restarts (each check derives its own stream from it).
@@ -72,10 +75,12 @@ class Verifier:
         self.ik_options = IKOptions(restarts=8) if ik_options is None else ik_options
         # screening new candidates, and corners seeded from a nearby answer: fewer restarts
         self.quick_options = replace(self.ik_options, restarts=self.options.screening_restarts)
-        self.corner_options = replace(self.ik_options, restarts=self.options.screening_restarts)
-        self.track_options = replace(self.ik_options, restarts=0)
         self.tolerance = (float(tolerance[0]), float(tolerance[1]))
         self.seed = int(seed)
+        self.corners = CornerIK(
+            robot, self.model, self.options.collision_margin, self.seed, self.ik_options,
+            replace(self.ik_options, restarts=self.options.screening_restarts),
+        )  # fmt: skip
         self.drive = bool(drive)
         self._drive: dict = {}  # base pose -> Reason (the drive pose collides) or None
         self._cache: dict = {}
@@ -126,7 +131,8 @@ class Verifier:
         ``quick`` tries fewer IK restarts (screening). Answers are cached per pose; a quick failure
         is not taken as the answer of a full check. ``targets`` ``(k, 3)`` (metres, world): the
         points the view claims; a full check whose answer hides one of them fails
-        (:func:`~optcover.robot.occlusion.sight_failure`, tested before the tolerance's corners).
+        (:func:`~optcover.robot.occlusion.sight_failure`, tested on IK's answer, whose acceptance
+        test holds the tolerance's corners).
         A key always comes with the same targets (or always without).
         """
         import time
@@ -179,9 +185,23 @@ class Verifier:
                 parked[key] = self._parked(q, poses)
             return parked[key]
 
-        def clear(q) -> bool:  # with a tolerance: the same joint values free from every pose
+        cornered: dict = {}  # joint values' bytes -> CornerIK.answers' answer
+
+        def corners_of(q):
+            key = np.asarray(q, dtype=float).tobytes()
+            if key not in cornered:
+                cornered[key] = self.corners.answers(
+                    self.structure, q, poses, position, direction
+                )  # fmt: skip
+            return cornered[key]
+
+        def clear(q) -> bool:
+            # with a tolerance: the same joint values free from every pose, and IK's answer on
+            # the same branch from every corner; a branch failing at a corner gives way to the
+            # next seed's (measured on the bundled tank with the mission, seeds 0, 1 and 11:
+            # objective 444, 500, 488 -> 440, 484, 480, and 3 s less on average)
             if held:
-                return parked_at(q) is None
+                return parked_at(q) is None and corners_of(q)[1] is None
             return not robot.in_collision(
                 self.model, q, base_xy, yaw, self.structure, margin=margin
             ).collides
@@ -210,15 +230,15 @@ class Verifier:
             )
         elif held and (off := parked_at(ik.q)) is not None:
             failure = off  # IK's answers all collide from some pose of the tolerance
+        elif held and (off := corners_of(ik.q)[1]) is not None:
+            failure = off  # IK's answers all fail at some corner of the tolerance
         elif not ik.ok:
             failure = Reason(PairFailure.JOINT_LIMITS)
-        elif targets is not None and not quick:  # before the corners: cheaper, and often fails
+        elif targets is not None and not quick:
             failure = sight_failure(self.model, ik.q, base_xy, yaw, targets)
         else:
             failure = None
-        corner_q = None
-        if failure is None and held:
-            corner_q, failure = self._corners(ik.q, poses, position, direction)
+        corner_q = corners_of(ik.q)[0] if failure is None and held else None
         result = ViewpointCheck(
             ok=bool(ik.ok and reached and not report.collides and failure is None),
             q=np.array(ik.q, dtype=float),
@@ -260,90 +280,6 @@ class Verifier:
             return None
         words = contact_words(report.contacts)
         return Reason(kind, prefix + words, links=contact_pairs(report.contacts))
-
-    def _corners(self, q, poses, position, direction):
-        """IK and collision from each corner of the parking tolerance (``poses``, centre first,
-        as :func:`tolerance_corners` gives them):
-        ``(corner configurations (8, nq), None)`` or ``(None, Reason)`` at the first failure.
-
-        Each corner's answer follows the centre's branch: IK at the corner seeded with the
-        centre's answer, and where that does not give a collision-free answer, the base moved
-        from the centre to the corner in steps, IK seeded at each with the previous answer
-        (:data:`CORNER_STEPS`; a base parked a few centimetres off moves the arm a little, not to
-        another branch, which may collide where the centre's does not). Where that fails too, IK
-        from the centre's answer with random restarts, the first collision-free answer
-        accepted."""
-        import math
-
-        robot, margin = self.robot, self.options.collision_margin
-        base_xy, yaw = poses[0, :2], poses[0, 2]
-        out = []
-        for k, (x, y, a) in enumerate(poses[1:]):
-            xy = np.array([x, y])
-
-            def clear(qc, xy=xy, a=a) -> bool:
-                return not robot.in_collision(
-                    self.model, qc, xy, a, self.structure, margin=margin
-                ).collides
-
-            for steps in CORNER_STEPS:
-                tracked = self._track(q, base_xy, yaw, xy, a, position, direction, steps)
-                if tracked is not None and clear(tracked):
-                    break
-            else:
-                tracked = None
-            if tracked is not None:
-                out.append(tracked)
-                continue
-            rng = np.random.default_rng([self.seed, 7919, k])
-            ik = robot.solve_ik(
-                self.model, xy, a, position, direction, rng, self.corner_options,
-                q_init=q, accept=clear,
-            )  # fmt: skip
-            reached = (
-                ik.position_error_m <= self.ik_options.position_tolerance
-                and ik.angle_error_deg <= self.ik_options.angle_tolerance_deg
-            )
-            where = (
-                f"base off by ({x - base_xy[0]:+.3f}, {y - base_xy[1]:+.3f}) m, "
-                f"{math.degrees(a - yaw):+.1f} deg"
-            )
-            if not reached:
-                return None, Reason(PairFailure.TOLERANCE, f"no IK with the {where}")
-            report = robot.in_collision(self.model, ik.q, xy, a, self.structure, margin=margin)
-            if report.collides:
-                return None, Reason(
-                    PairFailure.TOLERANCE,
-                    f"collides with the {where}: {contact_words(report.contacts)}",
-                    links=contact_pairs(report.contacts),
-                )
-            if not ik.ok:  # reached and free: outside the joint limits
-                return None, Reason(
-                    PairFailure.TOLERANCE, f"no IK within the joint limits with the {where}"
-                )
-            out.append(np.array(ik.q, dtype=float))
-        return np.array(out), None
-
-    def _track(self, q, base_xy, yaw, xy, a, position, direction, steps: int):
-        """The centre's answer ``q`` followed to the base pose ``(xy, a)`` in ``steps`` IK
-        solves (no random seed), or None if a step does not converge within the IK
-        tolerances."""
-        current = np.asarray(q, dtype=float)
-        start = np.asarray(base_xy, dtype=float)
-        for step in range(1, steps + 1):
-            f = step / steps
-            ik = self.robot.solve_ik(
-                self.model, start + f * (xy - start), yaw + f * (a - yaw), position, direction,
-                0, self.track_options, q_init=current,
-            )  # fmt: skip
-            if not (
-                ik.ok
-                and ik.position_error_m <= self.ik_options.position_tolerance
-                and ik.angle_error_deg <= self.ik_options.angle_tolerance_deg
-            ):
-                return None
-            current = np.array(ik.q, dtype=float)
-        return current
 
     def resource(self):
         """This verifier as an :class:`optcover.parallel.Resource`: a worker builds the same one
@@ -463,10 +399,6 @@ class Verifier:
         """World camera position and optical axis of ``q`` (forward kinematics)."""
         return self.robot.camera_pose(self.model, q, base_xy, yaw)
 
-
-#: How a view's answer is followed from the centre of the parking tolerance to a corner: IK
-#: solves seeded with the previous answer, straight to the corner (1), else in 4 steps.
-CORNER_STEPS = (1, 4)
 
 #: Checks per prefetch task (fixed: what a plan holds never depends on the workers).
 CHECK_BLOCK = 8
