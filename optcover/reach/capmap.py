@@ -255,15 +255,73 @@ class CapabilityMap:
         inside, index = self._grid.frame_cells(r, p[:, 2], phi, d)
         return rel, r, phi, inside, index
 
-    def _reach_table(self, xy, yaws, p, d) -> np.ndarray:
+    def interior(self, shift: float) -> np.ndarray | None:
+        """The cells of a yaw-invariant map whose every camera pose the map also reaches from
+        every base position within ``shift`` metres (horizontally, the yaw unchanged) of the one
+        it is asked from: ``(n_r, n_z, n_elevation, n_azimuth)`` bool, None for a map with a
+        bearing dimension.
+
+        Moving the base by at most ``shift`` changes neither the camera's height nor its optical
+        axis's elevation; it changes the horizontal distance by at most ``shift`` (at most
+        ``ceil(shift / r_step)`` bins) and the bearing, so the azimuth in the bearing frame, by at
+        most ``asin(shift / r)`` (at most as many azimuth bins, wrapping round). A cell is interior
+        when every cell within those bins is occupied (the angle bound taken at the cell's
+        nearest ``r``), its farthest ``r`` bin lies in the grid, and its nearest ``r`` is farther
+        than ``shift`` beyond the base body (so no moved pose lies in a box of it). A sufficient
+        test, not a necessary one: :class:`~optcover.reach.tolerant.TolerantReach` asks the moved
+        base poses only about the poses outside these cells."""
+        if not self.yaw_invariant:
+            return None
+        g, occ = self._grid, self.occupancy
+        shift = float(shift) * (1.0 + 1e-9) + 1e-12  # rounding of the moved poses' distances
+        k_r = math.ceil(shift / g.r_step)
+        width = 2 * math.pi / g.n_az
+        out = np.zeros_like(occ)
+        for i in range(g.n_r):
+            near = i * g.r_step  # metres: the cell's nearest horizontal distance
+            if near - shift <= self._box_reach or i + k_r >= g.n_r:
+                continue
+            band = occ[i - k_r : i + k_r + 1].all(axis=0)  # i >= k_r: near > shift
+            k_az = math.ceil(math.asin(shift / near) / width)
+            if 2 * k_az + 1 >= g.n_az:
+                out[i] = band.all(axis=-1, keepdims=True)
+                continue
+            cell = band.copy()
+            for step in range(1, k_az + 1):
+                cell &= np.roll(band, step, axis=-1) & np.roll(band, -step, axis=-1)
+            out[i] = cell
+        return out
+
+    def reaches_yaws_within(
+        self, base_xy, yaws, positions, directions, interior: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`reaches_yaws`, and whether each pose lies in a cell of ``interior`` (of
+        :meth:`interior`; a yaw-invariant map only): ``(reached (n, k) bool, inner (n, k)
+        bool)``, one computation of the poses' cells for both."""
+        if not self.yaw_invariant:
+            raise ConfigError("interior cells hold for a yaw-invariant map only")
+        xy, p, d = self._pairs(base_xy, positions, directions)
+        yaws = np.asarray(yaws, dtype=float).reshape(-1)
+        if not np.all(np.isfinite(yaws)):
+            raise ConfigError("yaws must be finite numbers")
+        inner = np.zeros((len(xy), len(yaws)), dtype=bool)
+        out = self._reach_table(
+            xy, np.broadcast_to(yaws, (len(xy), len(yaws))), p, d, interior, inner
+        )  # fmt: skip
+        return out, inner
+
+    def _reach_table(self, xy, yaws, p, d, interior=None, inner=None) -> np.ndarray:
         """``(n, k)`` bool: pair i reached from yaw ``yaws[i, t]``. The horizontal distance, height
         and optical axis in the bearing frame do not depend on the yaw: only the bearing's bin and
-        the base body's test are computed per yaw."""
+        the base body's test are computed per yaw. With ``interior`` (yaw-invariant maps):
+        ``inner (n, k)`` is set to whether each pose lies in one of its cells."""
         n, k = yaws.shape
         rel, r, phi, inside, index = self._frame(xy, p, d)
         out = np.zeros((n, k), dtype=bool)
         if self.yaw_invariant:
             out[inside] = self.occupancy[index][:, None]
+            if interior is not None:
+                inner[inside] = interior[index][:, None]
         else:
             i_phi = self._grid.bearing_bins(phi[inside][:, None] - yaws[inside])
             out[inside] = self.occupancy[(i_phi,) + tuple(ix[:, None] for ix in index)]

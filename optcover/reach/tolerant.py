@@ -40,6 +40,16 @@ class TolerantReach:
             offsets[:, 2] = 0.0
             offsets = np.unique(offsets, axis=0)
         self.offsets = offsets
+        self._interior: np.ndarray | None = None
+
+    def _inner(self) -> np.ndarray | None:
+        """The map's cells reached from every planar offset (:meth:`CapabilityMap.interior`;
+        None unless the map is yaw-invariant), computed once."""
+        if not self.reach.yaw_invariant or not hasattr(self.reach, "interior"):
+            return None
+        if self._interior is None:
+            self._interior = self.reach.interior(float(np.hypot(*self.offsets[:, :2].T).max()))
+        return self._interior
 
     @property
     def max_radius(self) -> float:
@@ -73,6 +83,21 @@ class TolerantReach:
         the tolerance."""
         xy = np.asarray(base_xy, dtype=float).reshape(-1, 2)
         yaws = np.asarray(yaws, dtype=float).reshape(-1)
+        positions, directions = np.asarray(positions), np.asarray(directions)
+        interior = self._inner()
+        if interior is not None:
+            # the centre, and which poses lie in cells every offset reaches: only the others
+            # are asked from the offsets
+            ok, inner = self.reach.reaches_yaws_within(xy, yaws, positions, directions, interior)
+            todo = np.flatnonzero((ok & ~inner).any(axis=1))
+            for dx, dy, _ in self.offsets[np.any(self.offsets != 0, axis=1)]:
+                todo = todo[ok[todo].any(axis=1)]
+                if len(todo) == 0:
+                    break
+                ok[todo] &= self.reach.reaches_yaws(
+                    xy[todo] + (dx, dy), yaws, positions[todo], directions[todo]
+                )  # fmt: skip
+            return ok
         ok = np.ones((len(xy), len(yaws)), dtype=bool)
         for dx, dy, da in self.offsets:
             rows = np.flatnonzero(ok.any(axis=1))
