@@ -8,7 +8,9 @@ bundled tank, 20 of the 41 views of the first answer failed at a corner, and the
 needed 8 solves to replace them. :class:`TolerantReach` asks the map the verifier's question: a
 camera pose is reached from a base pose when the map reaches it from the centre and from every
 corner. A map that does not depend on the yaw (:attr:`CapabilityMap.yaw_invariant`) is asked at
-the distinct planar offsets only.
+the distinct planar offsets only, and only about the poses outside its interior cells
+(:meth:`CapabilityMap.interior`: cells every offset reaches, a sufficient test; on the bundled
+tank 21 % of the poses the centre reaches, 1.6 s of the pool's 12 s).
 """
 
 from __future__ import annotations
