@@ -37,3 +37,22 @@ def test_the_hole_of_a_ring_is_outside_and_no_body_is_never_inside():
     assert query([[2.4, 0.0, 0.2], [0.0, 0.0, 0.4]]).all()
     assert not InsideQuery(())(np.zeros((3, 3))).any()
     assert InsideQuery(bodies)(np.zeros((0, 3))).shape == (0,)
+
+
+def test_points_far_from_the_surface_cast_no_ray_once_the_grid_is_built(monkeypatch):
+    import optcover.structure.inside as inside_module
+
+    bodies = _bodies()
+    query = InsideQuery(bodies)
+    query(np.zeros((1, 3)))  # builds the grids
+    calls = []
+    definition = inside_module.inside_closed_bodies
+    monkeypatch.setattr(
+        inside_module, "inside_closed_bodies", lambda b, p: calls.append(len(p)) or definition(b, p)
+    )
+    rng = np.random.default_rng(3)
+    points = rng.uniform((-1, -1, -0.2), (3, 1, 1.2), size=(3000, 3))
+    answers = query(points)
+    expected = definition(bodies, points)
+    np.testing.assert_array_equal(answers, expected)
+    assert sum(calls) < 0.05 * len(points)  # only those near a surface are asked directly

@@ -6,8 +6,11 @@ points at a time, many thousand times over (each robot part's centre, from each 
 parking tolerance, at every sample of every arm motion), and each call costs about a millisecond
 whatever its size. :class:`InsideQuery` gives the same answers and remembers them: a point whose
 nearest grid point is far enough from the surface that the segment between them crosses none has
-that grid point's answer, computed once by the definition; a point near the surface is asked of
-the definition directly.
+that grid point's answer; a point near the surface is asked of the definition directly. The grid
+points far from the surface fall into connected sets none of whose neighbour-to-neighbour
+segments crosses it: the definition is asked once per set, when the grid is built (before, once
+per grid point on its first query: 10,833 of the 17,872 queries of the bundled tank's mission at
+seed 2 cast rays, 4 s).
 
 A grid of spacing ``pitch`` over a body's box: points of the surface no farther than ``pitch``
 from any of it (:func:`~optcover.structure.surface.surface_samples`) each mark their nearest grid
@@ -71,8 +74,31 @@ class _BodyGrid:
         self.shape = tuple(int(math.ceil(v)) + 1 for v in (extent + 2 * pitch) / pitch)
         edt = surface_distance_grid(body.vertices, body.faces, self.lo, self.shape, pitch)
         self.safe = edt > math.sqrt(3) * pitch + pitch
-        self.answer = np.full(self.shape, -1, dtype=np.int8)  # -1 not asked yet, 0 out, 1 in
+        self.answer = self._component_answers()
         log.debug("inside query: grid %s at %.3f m", self.shape, pitch)
+
+    def _component_answers(self) -> np.ndarray:
+        """Each safe grid point's answer (0 out, 1 in; -1 elsewhere), by the definition at one
+        safe point of each connected set of safe points (face neighbours): the surface is
+        farther than ``h = pitch sqrt(3) / 2`` from each safe point, and every point of the
+        segment between two neighbours lies within ``pitch / 2 < h`` of one of them, so no
+        segment crosses the surface and a set lies wholly inside or wholly outside the body.
+        Asked once for all sets: a query for a point far from the surface casts no ray."""
+        from scipy.ndimage import label
+
+        labels, n = label(self.safe)
+        answer = np.full(self.shape, -1, dtype=np.int8)
+        if n == 0:
+            return answer
+        flat = labels.ravel()
+        _, first = np.unique(flat, return_index=True)  # the first point of each set (and of 0)
+        first = first[1:] if flat[first[0]] == 0 else first
+        points = self.lo + np.column_stack(np.unravel_index(first, self.shape)) * self.pitch
+        inside = inside_closed_bodies((self.body,), points)
+        per_set = np.zeros(n + 1, dtype=np.int8)
+        per_set[flat[first]] = inside
+        answer[self.safe] = per_set[labels[self.safe]]
+        return answer
 
     def contains(self, points: np.ndarray) -> np.ndarray:
         idx = np.rint((points - self.lo) / self.pitch).astype(np.int64)
@@ -85,15 +111,7 @@ class _BodyGrid:
             out[direct] = inside_closed_bodies((self.body,), points[direct])
         if cells.any():
             i = idx[cells]
-            known = self.answer[i[:, 0], i[:, 1], i[:, 2]]
-            if (known < 0).any():
-                new = np.unique(i[known < 0], axis=0)
-                centres = self.lo + new * self.pitch
-                self.answer[new[:, 0], new[:, 1], new[:, 2]] = inside_closed_bodies(
-                    (self.body,), centres
-                )
-                known = self.answer[i[:, 0], i[:, 1], i[:, 2]]
-            out[cells] = known == 1
+            out[cells] = self.answer[i[:, 0], i[:, 1], i[:, 2]] == 1
         return out
 
 
