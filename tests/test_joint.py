@@ -484,6 +484,25 @@ def test_polish_drops_a_base_that_is_not_needed():
     assert best.assignment == {2: 1}
 
 
+def test_polish_told_a_cost_to_beat_keeps_the_plan_when_no_variant_beats_it():
+    """``beat``: a variant must also cost less than another answer's cost (the pipeline's
+    polish of the repair the lazy verification passed over, against the polished answer)."""
+    from optcover.joint.polish import polish
+    from optcover.joint.verified import VerifiedPlan
+
+    matrix = np.array([[1, 0], [0, 1], [1, 1]], dtype=bool)  # as above: polished, 24 s
+    reach = np.array([[1, 0], [0, 1], [0, 1]], dtype=bool)
+    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
+    start = VerifiedPlan(
+        solution=solve_joint(problem, "ilp"), problem=problem, assignment={0: 0, 1: 1},
+        checks={0: Answer(True), 1: Answer(True)}, rounds=1, n_forbidden=0, n_checks=2,
+    )  # fmt: skip
+    solve, _ = _solver()
+    for beat, expected in ((20.0, {0: 0, 1: 1}), (24.0, {0: 0, 1: 1}), (30.0, {2: 1})):
+        best = polish(start, ScriptedChecker(bad=set()), solve, max_rounds=10, beat=beat)
+        assert best.assignment == expected, beat
+
+
 def test_a_pair_failed_after_the_answer_is_served_again_from_the_same_bases():
     """A view whose arm motion failed at its base (LazyVerification.fail) is replaced: exactly by
     the views the same bases serve (polish.solve_with_bases, the polish's attempt; None when those

@@ -253,6 +253,7 @@ def _verified_answer(problem, lazy, solver, solve, check, nearest, alike, yaws, 
             other = polish(
                 alternative, check, solver.exact, options.joint.polish_rounds,
                 order=nearest, alike=alike, max_drops=options.joint.polish_drops,
+                beat=polished.problem.objective(polished.views, polished.bases),
             )  # fmt: skip
             if (
                 other.problem.objective(other.views, other.bases)

@@ -11,6 +11,7 @@ the original saw and costs less.
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -36,6 +37,7 @@ def polish(
     drop: bool = True,
     alike: Callable | None = None,
     max_drops: int | None = None,
+    beat: float | None = None,
 ) -> VerifiedPlan:
     """The best of ``plan`` and its polished variants (see the module docstring).
 
@@ -53,6 +55,11 @@ def polish(
     max_drops : int, optional
         Leave out at most this many bases in turn (the least loaded; None: every one). Each try
         is a solve and a lazy verification: on the bunny's 39 bases, trying all took 104 s.
+    beat : float, optional
+        A variant must cost less than this too (another answer's cost, which a variant of
+        ``plan`` is only useful to beat): an attempt stops once its bound reaches it. Measured
+        on the bundled tank with the mission: polishing the repair the lazy verification passed
+        over took 6.4 s (seed 0) and 4.1 s (seed 1) to end above the polished answer's cost.
 
     Returns
     -------
@@ -61,6 +68,10 @@ def polish(
     best = plan
     target = plan.problem.seen(plan.views)
     tried: set = set()
+    ceiling = math.inf if beat is None else float(beat)
+
+    def cutoff() -> float:
+        return min(_cost(best), ceiling) - 1e-9
 
     def attempt(bases, cutoff) -> VerifiedPlan | None:
         key = tuple(sorted(int(b) for b in bases))
@@ -72,8 +83,8 @@ def polish(
             cutoff=cutoff,
         )  # fmt: skip
 
-    improved = attempt(plan.bases, _cost(best) - 1e-9)
-    if improved is not None and _cost(improved) < _cost(best) - 1e-9:
+    improved = attempt(plan.bases, cutoff())
+    if improved is not None and _cost(improved) < cutoff():
         best = improved
     if drop:
         load = {b: 0 for b in best.bases.tolist()}
@@ -83,8 +94,8 @@ def polish(
         for base in ranked if max_drops is None else ranked[:max_drops]:
             if base not in best.bases:
                 continue
-            result = attempt(np.setdiff1d(best.bases, [base]), _cost(best) - 1e-9)
-            if result is not None and _cost(result) < _cost(best) - 1e-9:
+            result = attempt(np.setdiff1d(best.bases, [base]), cutoff())
+            if result is not None and _cost(result) < cutoff():
                 best = result
     if best is not plan:
         log.info(
