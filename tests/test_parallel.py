@@ -139,6 +139,35 @@ class _KillFirstTask:
         os._exit(1)
 
 
+def test_a_map_on_workers_reports_its_progress_and_keeps_task_order(two_workers):
+    r = Resource("table", np.asarray, (1, 2, 3, 4, 5))
+    seen = []
+    answers = two_workers.map(
+        _square, [4, 0, 2], {"table": r}, progress=lambda d, n: seen.append((d, n))
+    )
+    assert answers == [25.0, 1.0, 9.0]
+    assert seen == [(1, 3), (2, 3), (3, 3)]
+
+
+def test_cli_plans_on_two_workers(tmp_path):
+    """``optcover plan --workers 2``: the command line passes its progress bars to the stages,
+    which then follow the workers' tasks as they end."""
+    mesh, config = tmp_path / "box.stl", tmp_path / "small.toml"
+    _box().export(mesh)
+    config.write_text(
+        "seed = 0\nroadmap_samples = 300\n[pool]\ncandidates_per_patch = 12\n"
+        "[reach]\nsamples = 150000\n"
+    )
+    run, _ = _cli(
+        "plan", str(mesh), "--config", str(config), "--workers", "2", "--out",
+        str(tmp_path / "out"), "--no-pictures", timeout=300,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr[-2000:]
+    plan = json.loads((tmp_path / "out" / "plan.json").read_text())
+    assert plan["timings_s"]["execution"]["kind"] == "local-cluster"
+    assert plan["timings_s"]["execution"]["workers"] == 2
+
+
 def test_a_worker_killed_mid_run_changes_nothing(in_process_plan, tmp_path):
     import cloudpickle
     from distributed.diagnostics.plugin import WorkerPlugin

@@ -84,7 +84,10 @@ class DaskExecutor(Executor):
             if progress is not None:
                 from distributed import as_completed
 
-                for done, _ in enumerate(as_completed(futures), start=1):
+                # this executor's client, not a default one (it is made with set_as_default
+                # False: a default client is what as_completed looks for otherwise)
+                done_in_turn = as_completed(futures, loop=self.client.loop)
+                for done, _ in enumerate(done_in_turn, start=1):
                     progress(done, len(futures))
             answers = self.client.gather(futures)  # in the order submitted
         finally:
