@@ -10,7 +10,8 @@ import pytest
 import trimesh
 
 from optcover.config import MissionOptions
-from optcover.mission.build import MissionBuilder, StopInput, drive_leg
+from optcover.mission.build import MissionBuilder, StopInput
+from optcover.mission.drive import drive_leg
 from optcover.mission.record import DRIVE, mission_from_json, mission_to_json
 from optcover.robot import RobotModel, camera_pose, in_collision, load_robot_spec, structure_bvh
 

@@ -282,3 +282,38 @@ def test_malformed_scheduler_addresses_are_refused(address):
         make_executor(scheduler=address)
     with pytest.raises(ConfigError, match="not both"):
         make_executor(workers=2, scheduler="tcp://127.0.0.1:1")
+
+
+def test_a_mission_built_on_workers_is_the_one_built_here(two_workers):
+    """The stops' arm parts on two workers (one task a stop, merged in route order): the same
+    mission, stats included, as built in this process."""
+    from optcover.config import MissionOptions
+    from optcover.mission.build import MissionBuilder, StopInput
+    from optcover.mission.record import mission_to_json
+    from optcover.robot import camera_pose
+    from optcover.robot.verifier import Verifier
+
+    mesh = trimesh.creation.box(extents=(0.4, 2.0, 1.6))
+    mesh.apply_translation((1.6, 0.0, 0.8))
+    verifier = Verifier(None, mesh, seed=0, tolerance=(0.05, 3.0))
+    robot = verifier.model
+    configurations = [robot.home, robot.configuration([0.4, -1.7, 1.6, 0.1, 1.5708, 0.0])]
+    stops = []
+    for i, (xy, yaw) in enumerate((((0.0, 0.0), 0.0), ((0.0, 0.6), 0.2), ((0.1, -0.6), -0.2))):
+        xy = np.array(xy)
+        poses = [camera_pose(robot, q, xy, yaw) for q in configurations]
+        stops.append(StopInput(
+            i, xy, yaw, (2 * i, 2 * i + 1), np.array([p for p, _ in poses]),
+            np.array([d for _, d in poses]), np.array(configurations),
+            leg=None if i == 0 else np.array([[0.0, 0.0], xy]),
+        ))  # fmt: skip
+    options = MissionOptions()
+    here = MissionBuilder(robot, verifier.structure, options, seed=0).build(stops)
+    tasks = two_workers.n_tasks
+    there = MissionBuilder(
+        robot, verifier.structure, options, seed=0, resources={"verifier": verifier.resource()}
+    ).build(stops, executor=two_workers)
+    assert two_workers.n_tasks == tasks + 3  # one task a stop, on the workers
+    assert json.dumps(mission_to_json(here.mission)) == json.dumps(mission_to_json(there.mission))
+    assert here.stats == there.stats and here.failed == there.failed
+    assert len(here.mission.stops) == 3

@@ -84,10 +84,10 @@ def stop_inputs(problem, result, yaws, refined, route) -> list:
     return stops
 
 
-def build_mission(builder, problem, result, yaws, refined, route):
+def build_mission(builder, problem, result, yaws, refined, route, executor=None):
     """The mission of the answer (:class:`~optcover.mission.build.MissionResult`; view keys are
-    candidate indices)."""
-    return builder.build(stop_inputs(problem, result, yaws, refined, route))
+    candidate indices), its stops' arm parts on ``executor``'s workers when it has them."""
+    return builder.build(stop_inputs(problem, result, yaws, refined, route), executor)
 
 
 def renumbered(mission, index: dict):

@@ -175,9 +175,11 @@ def solve_joint_plan(problem) -> Plan:
     if verifier is not None and options.mission.enabled:
         from ..mission.build import MissionBuilder
 
+        on_workers = executor is not None and executor.parallel
         builder = MissionBuilder(
             verifier.model, verifier.structure, options.mission, options.seed,
             verifier.options.collision_margin,
+            resources={"verifier": verifier.resource()} if on_workers else None,
         )  # fmt: skip
     timings["solve_verify"] = timings["mission"] = 0.0
     resolves, mission_failed = 0, {}
@@ -193,7 +195,7 @@ def solve_joint_plan(problem) -> Plan:
             mission = None
             break
         t0 = time.perf_counter()
-        mission = build_mission(builder, problem, result, yaws, refined, route)
+        mission = build_mission(builder, problem, result, yaws, refined, route, executor)
         timings["mission"] += time.perf_counter() - t0
         if not mission.failed or resolves >= options.mission.max_resolves:
             break

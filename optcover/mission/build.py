@@ -32,13 +32,15 @@ Failed pairs are returned (``MissionResult.failed``) for the planner to forbid, 
 solve again: a mission never holds a missing or unverified motion.
 
 Work limits only (IK seeds, planner iterations): the same inputs and options give the same mission.
+A stop's arm part (steps 1-4) is a pure function of the stop, built with a checker of its own, so
+:meth:`MissionBuilder.build` may build the stops on an executor's workers (one task a stop,
+:func:`arm_task`) and merge them in route order: the same mission.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import logging
-import math
 import time
 from dataclasses import dataclass, field
 
@@ -50,11 +52,12 @@ from ..errors import ConfigError
 from ..plan.reasons import PairFailure, Reason
 from ..robot.frames import pose_key
 from ..robot.tolerance import tolerance_corners
+from .drive import drive_leg
 from .record import Mission, Motion, Stop, Trajectory
 
 log = logging.getLogger(__name__)
 
-__all__ = ["MOTION_TIMEOUT_S", "MissionBuilder", "MissionResult", "StopInput", "drive_leg"]
+__all__ = ["MOTION_TIMEOUT_S", "MissionBuilder", "MissionResult", "StopInput"]
 
 #: Safety net of one planner attempt (CPU seconds); the work limit (``planner_iterations``)
 #: stops it long before (measured: 150 iterations in about 5 CPU s on the bundled tank, where each
@@ -121,39 +124,6 @@ class MissionResult:
     stats: dict = field(default_factory=dict)
 
 
-def drive_leg(path, start_yaw: float, end_yaw: float, speed: float, turn_rate_deg: float):
-    """Length and times of one drive leg: straight segments at ``speed``, turns in place.
-
-    Parameters
-    ----------
-    path : (m, 2) float, metres
-        Floor path, from the previous base to this one.
-    start_yaw, end_yaw : float, radians
-        The base's yaw at the previous stop and at this one.
-    speed : float, m/s
-    turn_rate_deg : float, degrees/s
-
-    Returns
-    -------
-    length_m, drive_s, turn_s : float
-        The turns: into the first segment, between segments, and to ``end_yaw`` (each the
-        smaller angle, in place).
-    """
-    path = np.asarray(path, dtype=float).reshape(-1, 2)
-    steps = np.diff(path, axis=0)
-    lengths = np.linalg.norm(steps, axis=1)
-    steps, lengths = steps[lengths > 1e-9], lengths[lengths > 1e-9]
-    length = float(lengths.sum())
-    headings = [math.atan2(s[1], s[0]) for s in steps]
-    turns = [float(start_yaw), *headings, float(end_yaw)]
-    angle = sum(abs(_wrap(b - a)) for a, b in zip(turns[:-1], turns[1:]))
-    return length, length / float(speed), math.degrees(angle) / float(turn_rate_deg)
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
-
-
 class MissionBuilder:
     """Builds missions with one robot model and structure (see the module docstring).
 
@@ -167,9 +137,16 @@ class MissionBuilder:
         Seed of the IK branch search and the motion planner.
     margin : float, metres
         Collision margin (as the verification's).
+    resources : dict, optional
+        How a worker builds the same builder: ``{"verifier": ...}``, the
+        :meth:`~optcover.robot.verifier.Verifier.resource` whose robot model and structure it
+        uses (they travel once, shared with the verification's tasks); :meth:`build` then builds
+        the stops' arm parts on an executor's workers (:func:`arm_task`). None: here only.
     """
 
-    def __init__(self, model, structure, options: MissionOptions, seed: int = 0, margin=0.0):
+    def __init__(
+        self, model, structure, options: MissionOptions, seed: int = 0, margin=0.0, resources=None
+    ):
         if not isinstance(options, MissionOptions):
             raise ConfigError(f"options must be MissionOptions, got {type(options).__name__}")
         validate(options, prefix="mission.")
@@ -183,6 +160,15 @@ class MissionBuilder:
         self.options = options
         self.seed = int(seed)
         self.margin = float(margin)
+        self.resources = None
+        if resources is not None:
+            from ..parallel import Resource
+
+            settings = (options, self.seed, self.margin)
+            self.resources = {
+                "verifier": resources["verifier"],
+                "mission": Resource("mission-options", _settings, settings),
+            }
         self.motion_options = MotionOptions(
             resolution_m=options.resolution_m, max_iterations=options.planner_iterations,
             attempts=options.planner_attempts, seed=self.seed, range_rad=options.planner_range_rad,
@@ -197,10 +183,6 @@ class MissionBuilder:
         self._distance = None
         self._checkers: dict = {}  # pose_key -> ToleranceChecker (its answers kept)
         self._stops: dict = {}  # a stop's arm part, kept across re-solves (see build_stop)
-        # straight segments checked: (base pose, the segment's two ends unordered) -> free; a
-        # segment is free both ways, and a stop built again after a re-solve (other views at the
-        # same base) checks its drive segments once
-        self._segments: dict = {}
         self.vmax = np.asarray(model.velocity_limits, dtype=float)
         self.amax = np.asarray(model.acceleration_limits, dtype=float)
 
@@ -212,18 +194,22 @@ class MissionBuilder:
 
     def checker(self, xy, yaw):
         """The :class:`~optcover.mission.clearance.ToleranceChecker` of a stop: collision-free
-        from every pose of :meth:`poses` (the structure's distance field is built once)."""
+        from every pose of :meth:`poses` (the structure's distance field is built once), kept
+        per base pose."""
+        key = pose_key(xy, yaw)
+        if key not in self._checkers:
+            self._checkers[key] = self._new_checker(xy, yaw)
+        return self._checkers[key]
+
+    def _new_checker(self, xy, yaw):
         from .clearance import ToleranceChecker
         from .distance import StructureDistance
 
         if self._distance is None and self.structure is not None:
             self._distance = StructureDistance(self.structure)
-        key = pose_key(xy, yaw)
-        if key not in self._checkers:
-            self._checkers[key] = ToleranceChecker(
-                self.model, self.structure, self.poses(xy, yaw), self.margin, self._distance
-            )
-        return self._checkers[key]
+        return ToleranceChecker(
+            self.model, self.structure, self.poses(xy, yaw), self.margin, self._distance
+        )
 
     def validity(self, xy, yaw):
         """``valid(values (nv,)) -> bool``: collision-free from every pose of :meth:`poses`."""
@@ -261,12 +247,7 @@ class MissionBuilder:
         The arm part (branches, order, motions, their times) depends only on the base pose and
         the views with their verified configurations: a stop the planner keeps when it solves
         again is taken as built, only its drive leg computed anew."""
-        key = (
-            int(stop.base), float(stop.xy[0]), float(stop.xy[1]), float(stop.yaw),
-            tuple(int(v) for v in stop.views), np.asarray(stop.q, dtype=float).tobytes(),
-            np.asarray(stop.positions, dtype=float).tobytes(),
-            np.asarray(stop.directions, dtype=float).tobytes(),
-        )  # fmt: skip
+        key = _arm_key(stop)
         if key not in self._stops:  # its stats: the checks that built it, once
             self._stops[key] = self._build_arm(stop)
         result, failed, stats = self._stops[key]
@@ -281,10 +262,12 @@ class MissionBuilder:
         return result, dict(failed), dict(stats)
 
     def _build_arm(self, stop: StopInput):
-        """:meth:`build_stop` without the drive leg (zero in the ``Stop``)."""
+        """:meth:`build_stop` without the drive leg (zero in the ``Stop``): a pure function of
+        ``stop`` and the options, its checks counted from nothing (a checker of its own, not
+        the one :meth:`checker` keeps), wherever it is built."""
         from .motion import MotionPlanner, MotionResult
 
-        checker = self.checker(stop.xy, stop.yaw)
+        checker = self._new_checker(stop.xy, stop.yaw)
         counted, exact_before = sum(checker.counts.values()), checker.counts["exact"]
         valid = checker.valid
         planner = MotionPlanner(
@@ -344,16 +327,17 @@ class MissionBuilder:
                     cache[key] = planner.plan(qa, qb)
             return cache[key]
 
-        pose = pose_key(stop.xy, stop.yaw)
+        segments: dict = {}  # the segment's two ends, unordered -> free (free both ways)
 
         def straight(qa, qb) -> bool:
-            ends = sorted(
-                (np.asarray(qa, dtype=float).tobytes(), np.asarray(qb, dtype=float).tobytes())
+            key = tuple(
+                sorted(
+                    (np.asarray(qa, dtype=float).tobytes(), np.asarray(qb, dtype=float).tobytes())
+                )
             )
-            key = (pose, *ends)
-            if key not in self._segments:
-                self._segments[key] = bool(checker.all_free(planner.samples(qa, qb)))
-            return self._segments[key]
+            if key not in segments:
+                segments[key] = bool(checker.all_free(planner.samples(qa, qb)))
+            return segments[key]
 
         rescue_ = rescue if self.options.rescue_iterations > 0 else None
         order, sequence, configs, paths, branches, lost = self._sequence(
@@ -405,9 +389,25 @@ class MissionBuilder:
 
     # ------------------------------------------------------------------ the mission
 
-    def build(self, stops) -> MissionResult:
-        """The mission of ``stops`` (a sequence of :class:`StopInput` in route order)."""
+    def build(self, stops, executor=None) -> MissionResult:
+        """The mission of ``stops`` (a sequence of :class:`StopInput` in route order).
+
+        With an ``executor`` whose tasks run elsewhere (and a :attr:`resource`), the stops' arm
+        parts not built yet are built on its workers, one task a stop, and merged in route
+        order: the same mission as built here (each is a pure function of its stop)."""
         t0 = time.perf_counter()
+        stops = list(stops)
+        if executor is not None and executor.parallel and self.resources is not None:
+            todo, keys = [], set()
+            for stop in stops:
+                key = _arm_key(stop)
+                if key not in self._stops and key not in keys:
+                    todo.append(stop)
+                    keys.add(key)
+            if len(todo) > 1:
+                answers = executor.map(arm_task, todo, self.resources)
+                for stop, answer in zip(todo, answers):
+                    self._stops[_arm_key(stop)] = answer
         built, failed = [], {}
         totals = {
             "motions": 0, "straight": 0, "planned": 0, "via": 0, "checks": 0, "checks_exact": 0,
@@ -440,6 +440,36 @@ class MissionBuilder:
             "failed": len(failed),
         }
         return MissionResult(mission, failed, time.perf_counter() - t0, stats)
+
+
+def _arm_key(stop: StopInput) -> tuple:
+    """What a stop's arm part depends on (:meth:`MissionBuilder.build_stop`)."""
+    return (
+        int(stop.base), float(stop.xy[0]), float(stop.xy[1]), float(stop.yaw),
+        tuple(int(v) for v in stop.views), np.asarray(stop.q, dtype=float).tobytes(),
+        np.asarray(stop.positions, dtype=float).tobytes(),
+        np.asarray(stop.directions, dtype=float).tobytes(),
+    )  # fmt: skip
+
+
+def _settings(payload):
+    """The mission resource's object: its payload, ``(options, seed, margin)``."""
+    return payload
+
+
+def arm_task(stop: StopInput, verifier, mission):
+    """A worker's task: the arm part of one stop (:meth:`MissionBuilder.build_stop`'s), by a
+    builder made once per worker from its verifier's robot model and structure and the
+    mission's settings ``(options, seed, margin)``."""
+    from ..parallel import content_key, resolve
+
+    options, seed, margin = mission
+    key = content_key("mission-builder", id(verifier), repr(mission))
+    builder = resolve(
+        key, lambda _: MissionBuilder(verifier.model, verifier.structure, options, seed, margin),
+        None,
+    )  # fmt: skip
+    return builder._build_arm(stop)
 
 
 def _joint_ordered(qa, qb, straight):

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import PlanFormatError
+from .drive import wrap_angle
 from .ros2_timeline import measured_timeline, plan_mission, plan_parts
 
 __all__ = ["Playback", "StopSpan", "mission_playback", "sample_times"]
@@ -82,10 +83,6 @@ class Playback:
         return _piecewise(self._base_t, self._base, t), _piecewise(self._arm_t, self._arm, t)
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
-
-
 def _piecewise(keys: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Linear interpolation of ``values`` (k, d) at ``keys`` (k,) non-decreasing; at a repeated
     key (a jump) the later value holds."""
@@ -130,7 +127,7 @@ def _leg_keys(path, yaw0: float, end_yaw: float, t0: float, drive_s: float, turn
     targets = [math.atan2(s[1], s[0]) for s in steps] + [float(end_yaw)]
     yaws, cur = [], float(yaw0)
     for h in targets:
-        cur += _wrap(h - cur)
+        cur += wrap_angle(h - cur)
         yaws.append(cur)
     angles = np.abs(np.diff([float(yaw0), *yaws]))
     turn = angles / angles.sum() * turn_s if angles.sum() > 1e-12 else np.zeros(len(angles))
