@@ -311,7 +311,7 @@ def test_a_mission_built_on_workers_is_the_one_built_here(two_workers):
     here = MissionBuilder(robot, verifier.structure, options, seed=0).build(stops)
     tasks = two_workers.n_tasks
     there = MissionBuilder(
-        robot, verifier.structure, options, seed=0, resources={"verifier": verifier.resource()}
+        robot, verifier.structure, options, seed=0, verifier_resource=verifier.resource()
     ).build(stops, executor=two_workers)
     assert two_workers.n_tasks == tasks + 3  # one task a stop, on the workers
     assert json.dumps(mission_to_json(here.mission)) == json.dumps(mission_to_json(there.mission))

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from optcover.config.stages import CapabilityMapOptions
+from optcover.errors import ConfigError
 from optcover.reach.build import capability_map
 from optcover.reach.tolerant import TolerantReach, within_tolerance
 from optcover.robot import RobotModel
@@ -78,3 +79,28 @@ def test_no_tolerance_asks_the_map_itself_and_a_bearing_map_has_no_interior(smal
     assert len(tolerant.offsets) == 9
     ok = tolerant.reaches_yaws([[0.0, 0.0]], [0.0], [[0.25, 0.0, 0.15]], [[1.0, 0.0, 0.0]])
     assert ok.shape == (1, 1) and ok[0, 0]
+
+
+def test_a_vertical_optical_axis_gets_the_answer_of_every_offset():
+    """A vertical axis has no heading: its azimuth bin jumps by half a turn as the bearing
+    crosses a quadrant, so the interior holds at the poles only for a whole occupied ring."""
+    from optcover.reach.capmap import CapabilityMap
+    from optcover.reach.grid import Grid
+
+    grid = Grid(0.05, 0.1, 30, 20, 15, 30, 0)
+    occupancy = np.ones(grid.shape, dtype=bool)
+    occupancy[:, :, 0, 0] = occupancy[:, :, -1, 0] = False  # one azimuth bin at each pole
+    cmap = CapabilityMap(occupancy, grid, SMALL, "k", np.zeros((0, 2, 3)), 1)
+    tolerant = TolerantReach(cmap, 0.05, 3.0)
+    angles = np.linspace(-np.pi, np.pi, 73)
+    p = np.column_stack([0.8 * np.cos(angles), 0.8 * np.sin(angles), np.full(len(angles), 1.0)])
+    for axis in ([0.0, 0.0, -1.0], [0.0, 0.0, 1.0]):
+        d = np.tile(axis, (len(p), 1))
+        base = np.zeros((len(p), 2))
+        brute = np.ones((len(p), 1), dtype=bool)
+        for dx, dy, _ in tolerant.offsets:
+            brute &= cmap.reaches_yaws(base + (dx, dy), [0.0], p, d)
+        assert not brute.all() and brute.any()  # some bearings land in the empty bin
+        np.testing.assert_array_equal(tolerant.reaches_yaws(base, [0.0], p, d), brute)
+    with pytest.raises(ConfigError, match="shift"):
+        cmap.interior(-0.1)

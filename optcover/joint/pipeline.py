@@ -179,7 +179,7 @@ def solve_joint_plan(problem) -> Plan:
         builder = MissionBuilder(
             verifier.model, verifier.structure, options.mission, options.seed,
             verifier.options.collision_margin,
-            resources={"verifier": verifier.resource()} if on_workers else None,
+            verifier_resource=verifier.resource() if on_workers else None,
         )  # fmt: skip
     timings["solve_verify"] = timings["mission"] = 0.0
     resolves, mission_failed = 0, {}

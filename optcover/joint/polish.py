@@ -60,6 +60,10 @@ def polish(
         ``plan`` is only useful to beat): an attempt stops once its bound reaches it. Measured
         on the bundled tank with the mission: polishing the repair the lazy verification passed
         over took 6.4 s (seed 0) and 4.1 s (seed 1) to end above the polished answer's cost.
+        A variant cheaper than ``plan`` but not than ``beat`` is not kept, so the bases left
+        out in turn are those of ``plan`` (not of that variant): what it returns may differ from
+        a polish without ``beat`` that beat ``beat`` only after such a step (seeds 0 and 1 of
+        the tank: the same plans).
 
     Returns
     -------
@@ -73,14 +77,14 @@ def polish(
     def cutoff() -> float:
         return min(_cost(best), ceiling) - 1e-9
 
-    def attempt(bases, cutoff) -> VerifiedPlan | None:
+    def attempt(bases, below) -> VerifiedPlan | None:
         key = tuple(sorted(int(b) for b in bases))
         if key in tried or not key:
             return None
         tried.add(key)
         return solve_with_bases(
             plan.problem, key, target, check, solve, max_rounds, order=order, alike=alike,
-            cutoff=cutoff,
+            cutoff=below,
         )  # fmt: skip
 
     improved = attempt(plan.bases, cutoff())

@@ -137,15 +137,21 @@ class MissionBuilder:
         Seed of the IK branch search and the motion planner.
     margin : float, metres
         Collision margin (as the verification's).
-    resources : dict, optional
-        How a worker builds the same builder: ``{"verifier": ...}``, the
+    verifier_resource : optcover.parallel.Resource, optional
+        How a worker builds the same builder: the
         :meth:`~optcover.robot.verifier.Verifier.resource` whose robot model and structure it
         uses (they travel once, shared with the verification's tasks); :meth:`build` then builds
         the stops' arm parts on an executor's workers (:func:`arm_task`). None: here only.
     """
 
     def __init__(
-        self, model, structure, options: MissionOptions, seed: int = 0, margin=0.0, resources=None
+        self,
+        model,
+        structure,
+        options: MissionOptions,
+        seed: int = 0,
+        margin=0.0,
+        verifier_resource=None,
     ):
         if not isinstance(options, MissionOptions):
             raise ConfigError(f"options must be MissionOptions, got {type(options).__name__}")
@@ -160,14 +166,14 @@ class MissionBuilder:
         self.options = options
         self.seed = int(seed)
         self.margin = float(margin)
-        self.resources = None
-        if resources is not None:
+        self.resources = None  # what a worker's arm_task needs
+        if verifier_resource is not None:
             from ..parallel import Resource
 
-            settings = (options, self.seed, self.margin)
+            settings = (options, self.seed, self.margin, verifier_resource.key)
             self.resources = {
-                "verifier": resources["verifier"],
-                "mission": Resource("mission-options", _settings, settings),
+                "verifier": verifier_resource,
+                "mission": Resource("mission-settings", _settings, settings),
             }
         self.motion_options = MotionOptions(
             resolution_m=options.resolution_m, max_iterations=options.planner_iterations,
@@ -245,7 +251,7 @@ class MissionBuilder:
         """One stop: ``(Stop, failed {(view, base): Reason}, stats)``; views keep their keys.
 
         The arm part (branches, order, motions, their times) depends only on the base pose and
-        the views with their verified configurations: a stop the planner keeps when it solves
+        the views with their verified configurations and claimed points (:func:`_arm_key`): a stop the planner keeps when it solves
         again is taken as built, only its drive leg computed anew."""
         key = _arm_key(stop)
         if key not in self._stops:  # its stats: the checks that built it, once
@@ -268,7 +274,6 @@ class MissionBuilder:
         from .motion import MotionPlanner, MotionResult
 
         checker = self._new_checker(stop.xy, stop.yaw)
-        counted, exact_before = sum(checker.counts.values()), checker.counts["exact"]
         valid = checker.valid
         planner = MotionPlanner(
             self.model, self.structure, stop.xy, stop.yaw, self.motion_options, self.margin,
@@ -364,8 +369,8 @@ class MissionBuilder:
             "straight": sum(m.method == "straight" for m in motions) if k else 0,
             "planned": sum(m.method == "planned" for m in motions) if k else 0,
             "via": sum(m.method == "via" for m in motions) if k else 0,
-            "checks": int(planner.checks + sum(checker.counts.values()) - counted),
-            "checks_exact": int(checker.counts["exact"] - exact_before),
+            "checks": int(planner.checks + sum(checker.counts.values())),
+            "checks_exact": int(checker.counts["exact"]),
             "branches": sum(len(b) for b in branches.values()),
             "order_exact": bool(order.exact),
             "order_gap": float(order.gap),
@@ -392,7 +397,7 @@ class MissionBuilder:
     def build(self, stops, executor=None) -> MissionResult:
         """The mission of ``stops`` (a sequence of :class:`StopInput` in route order).
 
-        With an ``executor`` whose tasks run elsewhere (and a :attr:`resource`), the stops' arm
+        With an ``executor`` whose tasks run elsewhere (and :attr:`resources`), the stops' arm
         parts not built yet are built on its workers, one task a stop, and merged in route
         order: the same mission as built here (each is a pure function of its stop)."""
         t0 = time.perf_counter()
@@ -444,27 +449,30 @@ class MissionBuilder:
 
 def _arm_key(stop: StopInput) -> tuple:
     """What a stop's arm part depends on (:meth:`MissionBuilder.build_stop`)."""
+    targets = None
+    if stop.targets is not None:
+        targets = tuple(np.asarray(t, dtype=float).tobytes() for t in stop.targets)
     return (
         int(stop.base), float(stop.xy[0]), float(stop.xy[1]), float(stop.yaw),
         tuple(int(v) for v in stop.views), np.asarray(stop.q, dtype=float).tobytes(),
         np.asarray(stop.positions, dtype=float).tobytes(),
-        np.asarray(stop.directions, dtype=float).tobytes(),
+        np.asarray(stop.directions, dtype=float).tobytes(), targets,
     )  # fmt: skip
 
 
 def _settings(payload):
-    """The mission resource's object: its payload, ``(options, seed, margin)``."""
+    """The mission resource's object: its payload, ``(options, seed, margin, verifier key)``."""
     return payload
 
 
 def arm_task(stop: StopInput, verifier, mission):
     """A worker's task: the arm part of one stop (:meth:`MissionBuilder.build_stop`'s), by a
     builder made once per worker from its verifier's robot model and structure and the
-    mission's settings ``(options, seed, margin)``."""
+    mission's settings ``(options, seed, margin, the verifier's resource key)``."""
     from ..parallel import content_key, resolve
 
-    options, seed, margin = mission
-    key = content_key("mission-builder", id(verifier), repr(mission))
+    options, seed, margin, _ = mission
+    key = content_key("mission-builder", repr(mission))
     builder = resolve(
         key, lambda _: MissionBuilder(verifier.model, verifier.structure, options, seed, margin),
         None,

@@ -269,11 +269,16 @@ class CapabilityMap:
         nearest ``r``), its farthest ``r`` bin lies in the grid, and its nearest ``r`` is farther
         than ``shift`` beyond the base body (so no moved pose lies in a box of it). A sufficient
         test, not a necessary one: :class:`~optcover.reach.tolerant.TolerantReach` asks the moved
-        base poses only about the poses outside these cells."""
+        base poses only about the poses outside these cells. In the two elevation bins at the
+        poles the whole azimuth ring must be occupied: a vertical axis has no heading, and its
+        azimuth bin jumps by half a turn as the bearing crosses a quadrant."""
+        shift = float(shift)
+        if not math.isfinite(shift) or shift < 0:
+            raise ConfigError(f"the interior's shift must be a finite distance >= 0, got {shift}")
         if not self.yaw_invariant:
             return None
         g, occ = self._grid, self.occupancy
-        shift = float(shift) * (1.0 + 1e-9) + 1e-12  # rounding of the moved poses' distances
+        shift = shift * (1.0 + 1e-9) + 1e-12  # rounding of the moved poses' distances
         k_r = math.ceil(shift / g.r_step)
         width = 2 * math.pi / g.n_az
         out = np.zeros_like(occ)
@@ -289,6 +294,8 @@ class CapabilityMap:
             cell = band.copy()
             for step in range(1, k_az + 1):
                 cell &= np.roll(band, step, axis=-1) & np.roll(band, -step, axis=-1)
+            for pole in {0, g.n_el - 1}:
+                cell[:, pole] = band[:, pole].all(axis=-1, keepdims=True)
             out[i] = cell
         return out
 
@@ -300,6 +307,11 @@ class CapabilityMap:
         bool)``, one computation of the poses' cells for both."""
         if not self.yaw_invariant:
             raise ConfigError("interior cells hold for a yaw-invariant map only")
+        if np.shape(interior) != self.occupancy.shape:
+            raise ConfigError(
+                f"interior must have the map's shape {self.occupancy.shape}, got "
+                f"{np.shape(interior)}"
+            )
         xy, p, d = self._pairs(base_xy, positions, directions)
         yaws = np.asarray(yaws, dtype=float).reshape(-1)
         if not np.all(np.isfinite(yaws)):

@@ -9,7 +9,7 @@ branch holds at every corner).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -51,8 +51,7 @@ class CornerIK:
 
     @property
     def track_options(self) -> IKOptions:
-        from dataclasses import replace
-
+        """IK from the previous answer only (no random restart): the corners' tracking."""
         return replace(self.ik_options, restarts=0)
 
     def answers(self, structure, q, poses, position, direction):

@@ -229,9 +229,9 @@ class Verifier:
                 kind, contact_words(report.contacts), links=contact_pairs(report.contacts)
             )
         elif held and (off := parked_at(ik.q)) is not None:
-            failure = off  # IK's answers all collide from some pose of the tolerance
+            failure = off  # the answer IK returned (the first it rejected) collides off centre
         elif held and (off := corners_of(ik.q)[1]) is not None:
-            failure = off  # IK's answers all fail at some corner of the tolerance
+            failure = off  # the answer IK returned (the first it rejected) fails at a corner
         elif not ik.ok:
             failure = Reason(PairFailure.JOINT_LIMITS)
         elif targets is not None and not quick:

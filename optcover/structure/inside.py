@@ -1,10 +1,10 @@
-"""Repeated "inside a closed body?" queries, answered from a grid that remembers them.
+"""Repeated "inside a closed body?" queries, answered from a grid worked out once per body.
 
 :func:`optcover.structure.surface.inside_closed_bodies` is the one definition of inside the
 structure; it casts rays for every point it is asked about. Collision checks ask it about a few
 points at a time, many thousand times over (each robot part's centre, from each base pose of a
 parking tolerance, at every sample of every arm motion), and each call costs about a millisecond
-whatever its size. :class:`InsideQuery` gives the same answers and remembers them: a point whose
+whatever its size. :class:`InsideQuery` gives the same answers from a grid: a point whose
 nearest grid point is far enough from the surface that the segment between them crosses none has
 that grid point's answer; a point near the surface is asked of the definition directly. The grid
 points far from the surface fall into connected sets none of whose neighbour-to-neighbour
@@ -83,7 +83,9 @@ class _BodyGrid:
         farther than ``h = pitch sqrt(3) / 2`` from each safe point, and every point of the
         segment between two neighbours lies within ``pitch / 2 < h`` of one of them, so no
         segment crosses the surface and a set lies wholly inside or wholly outside the body.
-        Asked once for all sets: a query for a point far from the surface casts no ray."""
+        Asked once for all sets, of two points each (the first and the last): a set whose two
+        answers differ (a ray cast gone wrong) is left to the definition point by point (-1). A
+        query for a point far from the surface then casts no ray."""
         from scipy.ndimage import label
 
         labels, n = label(self.safe)
@@ -92,11 +94,16 @@ class _BodyGrid:
             return answer
         flat = labels.ravel()
         _, first = np.unique(flat, return_index=True)  # the first point of each set (and of 0)
-        first = first[1:] if flat[first[0]] == 0 else first
-        points = self.lo + np.column_stack(np.unravel_index(first, self.shape)) * self.pitch
+        _, last = np.unique(flat[::-1], return_index=True)
+        last = len(flat) - 1 - last
+        keep = flat[first] != 0
+        first, last = first[keep], last[keep]
+        ends = np.concatenate([first, last])
+        points = self.lo + np.column_stack(np.unravel_index(ends, self.shape)) * self.pitch
         inside = inside_closed_bodies((self.body,), points)
-        per_set = np.zeros(n + 1, dtype=np.int8)
-        per_set[flat[first]] = inside
+        per_set = np.full(n + 1, -1, dtype=np.int8)
+        agree = inside[: len(first)] == inside[len(first) :]
+        per_set[flat[first][agree]] = inside[: len(first)][agree]
         answer[self.safe] = per_set[labels[self.safe]]
         return answer
 
@@ -105,7 +112,7 @@ class _BodyGrid:
         within = np.all((idx >= 0) & (idx < np.array(self.shape)), axis=1)
         out = np.zeros(len(points), dtype=bool)
         cells = np.zeros(len(points), dtype=bool)
-        cells[within] = self.safe[idx[within, 0], idx[within, 1], idx[within, 2]]
+        cells[within] = self.answer[idx[within, 0], idx[within, 1], idx[within, 2]] >= 0
         direct = ~cells
         if direct.any():
             out[direct] = inside_closed_bodies((self.body,), points[direct])
@@ -119,9 +126,10 @@ class InsideQuery:
     """Whether points lie inside one of a structure's closed bodies: the answers of
     :func:`~optcover.structure.surface.inside_closed_bodies`, remembered on a grid per body.
 
-    The grids are built on the first query (a body's surface sampled at the grid's pitch and a
-    distance transform: about a second for the bundled tank); the query object owns them and
-    answers only for the bodies it was made with.
+    The grids are built on the first query (a body's surface sampled at the grid's pitch, a
+    distance transform and a labelling of the points far from the surface: about a second for
+    the bundled tank); the query object owns them and answers only for the bodies it was made
+    with.
 
     Parameters
     ----------
