@@ -166,15 +166,7 @@ class MissionBuilder:
         self.options = options
         self.seed = int(seed)
         self.margin = float(margin)
-        self.resources = None  # what a worker's arm_task needs
-        if verifier_resource is not None:
-            from ..parallel import Resource
-
-            settings = (options, self.seed, self.margin, verifier_resource.key)
-            self.resources = {
-                "verifier": verifier_resource,
-                "mission": Resource("mission-settings", _settings, settings),
-            }
+        self.verifier_resource = verifier_resource
         self.motion_options = MotionOptions(
             resolution_m=options.resolution_m, max_iterations=options.planner_iterations,
             attempts=options.planner_attempts, seed=self.seed, range_rad=options.planner_range_rad,
@@ -295,7 +287,8 @@ class MissionBuilder:
 
         def rescue(qa, qb):
             """``qa -> qb`` planned once more with ``rescue_iterations`` (the drive pose to a
-            view's last branch, before the view fails); an answer is kept both ways."""
+            view's last branch, before the view fails); an answer is kept both ways (over a
+            failure ``motion`` may have kept for the way back)."""
             if not rescuer:
                 options = dataclasses.replace(
                     self.motion_options, max_iterations=self.options.rescue_iterations
@@ -397,22 +390,22 @@ class MissionBuilder:
     def build(self, stops, executor=None) -> MissionResult:
         """The mission of ``stops`` (a sequence of :class:`StopInput` in route order).
 
-        With an ``executor`` whose tasks run elsewhere (and :attr:`resources`), the stops' arm
+        With an ``executor`` whose tasks run elsewhere (and a :attr:`verifier_resource`), the stops' arm
         parts not built yet are built on its workers, one task a stop, and merged in route
         order: the same mission as built here (each is a pure function of its stop)."""
         t0 = time.perf_counter()
         stops = list(stops)
-        if executor is not None and executor.parallel and self.resources is not None:
-            todo, keys = [], set()
+        if executor is not None and executor.parallel and self.verifier_resource is not None:
+            todo = {}  # arm key -> its stop, in route order
             for stop in stops:
-                key = _arm_key(stop)
-                if key not in self._stops and key not in keys:
-                    todo.append(stop)
-                    keys.add(key)
+                todo.setdefault(_arm_key(stop), stop)
+            todo = {k: v for k, v in todo.items() if k not in self._stops}
             if len(todo) > 1:
-                answers = executor.map(arm_task, todo, self.resources)
-                for stop, answer in zip(todo, answers):
-                    self._stops[_arm_key(stop)] = answer
+                key = self.verifier_resource.key
+                settings = (self.options, self.seed, self.margin, key)
+                tasks = [(stop, settings) for stop in todo.values()]
+                answers = executor.map(arm_task, tasks, {"verifier": self.verifier_resource})
+                self._stops.update(zip(todo, answers))
         built, failed = [], {}
         totals = {
             "motions": 0, "straight": 0, "planned": 0, "via": 0, "checks": 0, "checks_exact": 0,
@@ -460,19 +453,16 @@ def _arm_key(stop: StopInput) -> tuple:
     )  # fmt: skip
 
 
-def _settings(payload):
-    """The mission resource's object: its payload, ``(options, seed, margin, verifier key)``."""
-    return payload
-
-
-def arm_task(stop: StopInput, verifier, mission):
-    """A worker's task: the arm part of one stop (:meth:`MissionBuilder.build_stop`'s), by a
-    builder made once per worker from its verifier's robot model and structure and the
-    mission's settings ``(options, seed, margin, the verifier's resource key)``."""
+def arm_task(task, verifier):
+    """A worker's task ``(stop, settings)``: the arm part of the stop
+    (:meth:`MissionBuilder.build_stop`'s), by a builder made once per worker from its verifier's
+    robot model and structure and the settings ``(options, seed, margin, the verifier's
+    resource key)``."""
     from ..parallel import content_key, resolve
 
-    options, seed, margin, _ = mission
-    key = content_key("mission-builder", repr(mission))
+    stop, settings = task
+    options, seed, margin, _ = settings
+    key = content_key("mission-builder", repr(settings))
     builder = resolve(
         key, lambda _: MissionBuilder(verifier.model, verifier.structure, options, seed, margin),
         None,

@@ -298,9 +298,9 @@ class _Stream:
         from ..parallel import Resource
 
         start, tasks = self.done, []
+        screened = self.screen is not None
         while self.done < total:
             m = min(_CHUNK, total - self.done)
-            screened = self.screen is not None
             tasks.append((self.kin.sample(self.rng, m), self.moving, self.grid, screened))
             self.done += m
         spec = self.robot.spec

@@ -195,11 +195,17 @@ class CapabilityMap:
         -------
         (n, k) bool
         """
+        return self._yaws_table(base_xy, yaws, positions, directions)
+
+    def _yaws_table(self, base_xy, yaws, positions, directions, interior=None, inner=None):
+        """:meth:`reaches_yaws` (and, with ``interior``, ``inner`` set as
+        :meth:`_reach_table` sets it): the arguments validated, the yaws broadcast."""
         xy, p, d = self._pairs(base_xy, positions, directions)
         yaws = np.asarray(yaws, dtype=float).reshape(-1)
         if not np.all(np.isfinite(yaws)):
             raise ConfigError("yaws must be finite numbers")
-        return self._reach_table(xy, np.broadcast_to(yaws, (len(xy), len(yaws))), p, d)
+        table = np.broadcast_to(yaws, (len(xy), len(yaws)))
+        return self._reach_table(xy, table, p, d, interior, inner)
 
     def cell_index(self, base_xy, base_yaw, positions, directions) -> np.ndarray:
         """The map cell of each camera pose relative to its base pose (elementwise pairs).
@@ -312,15 +318,9 @@ class CapabilityMap:
                 f"interior must have the map's shape {self.occupancy.shape}, got "
                 f"{np.shape(interior)}"
             )
-        xy, p, d = self._pairs(base_xy, positions, directions)
-        yaws = np.asarray(yaws, dtype=float).reshape(-1)
-        if not np.all(np.isfinite(yaws)):
-            raise ConfigError("yaws must be finite numbers")
-        inner = np.zeros((len(xy), len(yaws)), dtype=bool)
-        out = self._reach_table(
-            xy, np.broadcast_to(yaws, (len(xy), len(yaws))), p, d, interior, inner
-        )  # fmt: skip
-        return out, inner
+        n = len(np.asarray(base_xy, dtype=float).reshape(-1, 2))
+        inner = np.zeros((n, np.asarray(yaws).size), dtype=bool)
+        return self._yaws_table(base_xy, yaws, positions, directions, interior, inner), inner
 
     def _reach_table(self, xy, yaws, p, d, interior=None, inner=None) -> np.ndarray:
         """``(n, k)`` bool: pair i reached from yaw ``yaws[i, t]``. The horizontal distance, height

@@ -86,28 +86,22 @@ class TolerantReach:
         xy = np.asarray(base_xy, dtype=float).reshape(-1, 2)
         yaws = np.asarray(yaws, dtype=float).reshape(-1)
         positions, directions = np.asarray(positions), np.asarray(directions)
-        interior = self._inner()
+        interior, offsets = self._inner(), self.offsets
         if interior is not None:
             # the centre, and which poses lie in cells every offset reaches: only the others
-            # are asked from the offsets
+            # are asked from the other offsets
             ok, inner = self.reach.reaches_yaws_within(xy, yaws, positions, directions, interior)
             todo = np.flatnonzero((ok & ~inner).any(axis=1))
-            for dx, dy, _ in self.offsets[np.any(self.offsets != 0, axis=1)]:
-                todo = todo[ok[todo].any(axis=1)]
-                if len(todo) == 0:
-                    break
-                ok[todo] &= self.reach.reaches_yaws(
-                    xy[todo] + (dx, dy), yaws, positions[todo], directions[todo]
-                )  # fmt: skip
-            return ok
-        ok = np.ones((len(xy), len(yaws)), dtype=bool)
-        for dx, dy, da in self.offsets:
-            rows = np.flatnonzero(ok.any(axis=1))
-            if len(rows) == 0:
+            offsets = offsets[np.any(offsets != 0, axis=1)]
+        else:
+            ok = np.ones((len(xy), len(yaws)), dtype=bool)
+            todo = np.arange(len(xy))
+        for dx, dy, da in offsets:
+            todo = todo[ok[todo].any(axis=1)]
+            if len(todo) == 0:
                 break
-            ok[rows] &= self.reach.reaches_yaws(
-                xy[rows] + (dx, dy), yaws + da, np.asarray(positions)[rows],
-                np.asarray(directions)[rows],
+            ok[todo] &= self.reach.reaches_yaws(
+                xy[todo] + (dx, dy), yaws + da, positions[todo], directions[todo]
             )  # fmt: skip
         return ok
 

@@ -95,10 +95,7 @@ class CornerIK:
                 self.model, xy, a, position, direction, rng, self.corner_options,
                 q_init=q, accept=clear,
             )  # fmt: skip
-            reached = (
-                ik.position_error_m <= self.ik_options.position_tolerance
-                and ik.angle_error_deg <= self.ik_options.angle_tolerance_deg
-            )
+            reached = ik.reaches(self.ik_options)
             where = (
                 f"base off by ({x - base_xy[0]:+.3f}, {y - base_xy[1]:+.3f}) m, "
                 f"{math.degrees(a - yaw):+.1f} deg"
@@ -131,11 +128,7 @@ class CornerIK:
                 self.model, start + f * (xy - start), yaw + f * (a - yaw), position, direction,
                 0, self.track_options, q_init=current,
             )  # fmt: skip
-            if not (
-                ik.ok
-                and ik.position_error_m <= self.ik_options.position_tolerance
-                and ik.angle_error_deg <= self.ik_options.angle_tolerance_deg
-            ):
+            if not ik.ok:  # its tolerances are the centre's (track_options)
                 return None
             current = np.array(ik.q, dtype=float)
         return current

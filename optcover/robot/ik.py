@@ -58,6 +58,14 @@ class IKResult:
     restarts_used: int
     rejected: int = 0
 
+    def reaches(self, options: IKOptions) -> bool:
+        """Whether ``q`` puts the camera within ``options``' position and angle tolerances
+        (whatever the joint limits and ``accept`` said)."""
+        return (
+            self.position_error_m <= options.position_tolerance
+            and self.angle_error_deg <= options.angle_tolerance_deg
+        )
+
 
 def _rng(rng) -> np.random.Generator:
     if isinstance(rng, np.random.Generator):

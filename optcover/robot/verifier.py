@@ -177,23 +177,11 @@ class Verifier:
                 collision_free=False, failure=blocked, q_full=self.model.full_configuration(q),
             )  # fmt: skip
 
-        parked: dict = {}  # joint values' bytes -> _parked's answer (IK's test, the failure)
-
-        def parked_at(q) -> Reason | None:
-            key = np.asarray(q, dtype=float).tobytes()
-            if key not in parked:
-                parked[key] = self._parked(q, poses)
-            return parked[key]
-
-        cornered: dict = {}  # joint values' bytes -> CornerIK.answers' answer
-
-        def corners_of(q):
-            key = np.asarray(q, dtype=float).tobytes()
-            if key not in cornered:
-                cornered[key] = self.corners.answers(
-                    self.structure, q, poses, position, direction
-                )  # fmt: skip
-            return cornered[key]
+        # IK's acceptance test and the failure's report ask the same joint values: once each
+        parked_at = _per_configuration(lambda q: self._parked(q, poses))
+        corners_of = _per_configuration(
+            lambda q: self.corners.answers(self.structure, q, poses, position, direction)
+        )
 
         def clear(q) -> bool:
             # with a tolerance: the same joint values free from every pose, and IK's answer on
@@ -212,10 +200,7 @@ class Verifier:
             self.quick_options if quick else self.ik_options, q_init=q_init, accept=clear,
         )  # fmt: skip
         report = robot.in_collision(self.model, ik.q, base_xy, yaw, self.structure, margin=margin)
-        reached = (
-            ik.position_error_m <= self.ik_options.position_tolerance
-            and ik.angle_error_deg <= self.ik_options.angle_tolerance_deg
-        )
+        reached = ik.reaches(self.ik_options)
         if not reached:
             failure = Reason(
                 PairFailure.NO_IK,
@@ -398,6 +383,19 @@ class Verifier:
     def camera_pose(self, q, base_xy, yaw):
         """World camera position and optical axis of ``q`` (forward kinematics)."""
         return self.robot.camera_pose(self.model, q, base_xy, yaw)
+
+
+def _per_configuration(fn):
+    """``fn(q)`` remembered per joint values ``q`` (their bytes)."""
+    answers: dict = {}
+
+    def memo(q):
+        key = np.asarray(q, dtype=float).tobytes()
+        if key not in answers:
+            answers[key] = fn(q)
+        return answers[key]
+
+    return memo
 
 
 #: Checks per prefetch task (fixed: what a plan holds never depends on the workers).

@@ -58,7 +58,8 @@ def surface_distance_grid(vertices, faces, lo, shape, pitch: float) -> np.ndarra
 
 
 class _BodyGrid:
-    """One closed body's grid: ``safe`` (the grid point decides its cell) and the answers."""
+    """One closed body's grid: each grid point's answer (0 out, 1 in; -1: the point near the
+    surface, or in a set left to the definition), deciding the points of its cell."""
 
     def __init__(self, body, max_cells: int):
         self.body = body
@@ -73,22 +74,21 @@ class _BodyGrid:
         self.lo = lo - pitch
         self.shape = tuple(int(math.ceil(v)) + 1 for v in (extent + 2 * pitch) / pitch)
         edt = surface_distance_grid(body.vertices, body.faces, self.lo, self.shape, pitch)
-        self.safe = edt > math.sqrt(3) * pitch + pitch
-        self.answer = self._component_answers()
+        self.answer = self._component_answers(edt > math.sqrt(3) * pitch + pitch)
         log.debug("inside query: grid %s at %.3f m", self.shape, pitch)
 
-    def _component_answers(self) -> np.ndarray:
-        """Each safe grid point's answer (0 out, 1 in; -1 elsewhere), by the definition at one
-        safe point of each connected set of safe points (face neighbours): the surface is
+    def _component_answers(self, safe: np.ndarray) -> np.ndarray:
+        """Each ``safe`` grid point's answer (the points far from the surface; 0 out, 1 in, -1
+        elsewhere), by the definition at the first and last point of each connected set of
+        safe points (face neighbours): the surface is
         farther than ``h = pitch sqrt(3) / 2`` from each safe point, and every point of the
         segment between two neighbours lies within ``pitch / 2 < h`` of one of them, so no
         segment crosses the surface and a set lies wholly inside or wholly outside the body.
-        Asked once for all sets, of two points each (the first and the last): a set whose two
-        answers differ (a ray cast gone wrong) is left to the definition point by point (-1). A
+        Asked once for all sets: a set whose two answers differ (a ray cast gone wrong) is left to the definition point by point (-1). A
         query for a point far from the surface then casts no ray."""
         from scipy.ndimage import label
 
-        labels, n = label(self.safe)
+        labels, n = label(safe)
         answer = np.full(self.shape, -1, dtype=np.int8)
         if n == 0:
             return answer
@@ -104,7 +104,7 @@ class _BodyGrid:
         per_set = np.full(n + 1, -1, dtype=np.int8)
         agree = inside[: len(first)] == inside[len(first) :]
         per_set[flat[first][agree]] = inside[: len(first)][agree]
-        answer[self.safe] = per_set[labels[self.safe]]
+        answer[safe] = per_set[labels[safe]]
         return answer
 
     def contains(self, points: np.ndarray) -> np.ndarray:
