@@ -484,6 +484,36 @@ def test_polish_drops_a_base_that_is_not_needed():
     assert best.assignment == {2: 1}
 
 
+def test_a_polish_attempt_replaces_a_failed_view_by_an_equal_one_without_solving_again():
+    """With its bases fixed, a polish attempt whose solve chose a view that fails takes a view
+    of the same cost that the same base verifiably serves, in that round (measured on the bundled
+    tank with its mission, seed 0: before, each round solved again and found one more failing
+    view, 8 rounds without an answer; now 1 or 2 rounds and a cheaper plan). A repair that costs
+    more than the round's solve is not taken in its place."""
+    from optcover.joint.polish import solve_with_bases
+
+    # views 0 and 1 both see points 0 and 1 from base 0; view 2 sees point 0 only, view 3 point 1
+    matrix = np.array([[1, 1], [1, 1], [1, 0], [0, 1]], dtype=bool)
+    reach = np.ones((4, 1), dtype=bool)
+    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
+    target = np.ones(2, dtype=bool)
+    for bad in ({(0, 0)}, {(1, 0)}):  # whichever of the two equal views the solve picks fails
+        solve, rounds = _solver()
+        fixed = solve_with_bases(problem, [0], target, ScriptedChecker(bad), solve, max_rounds=1)
+        assert fixed is not None, bad
+        assert len(rounds) == 1  # one solve
+        ((view, base),) = fixed.assignment.items()
+        assert view in (0, 1) and (view, base) not in bad
+    # both wide views fail: the repair (views 2 and 3, 28 s) costs more than the solve's 24 s,
+    # so it is not the round's answer: the attempt solves again and proves it optimal
+    solve, rounds = _solver()
+    fixed = solve_with_bases(
+        problem, [0], target, ScriptedChecker({(0, 0), (1, 0)}), solve, max_rounds=3
+    )
+    assert fixed is not None and fixed.assignment == {2: 0, 3: 0}
+    assert len(rounds) >= 2
+
+
 def test_polish_told_a_cost_to_beat_keeps_the_plan_when_no_variant_beats_it():
     """``beat``: a variant must also cost less than another answer's cost (the pipeline's
     polish of the repair the lazy verification passed over, against the polished answer)."""

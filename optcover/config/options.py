@@ -241,7 +241,8 @@ class JointOptions:
         distance of a minimum base cover's bases (:mod:`optcover.joint.solver`).
     repair_checks : int
         Pair checks a lazy-verification round may spend, per view that failed, replacing the
-        failed views by views the chosen bases verifiably serve (0: always solve again).
+        failed views by views the chosen bases verifiably serve (0: always solve again); the
+        polish's attempts too, where only a repair of the same cost is taken.
     repair_gap : float
         A repair is taken within ``1 + repair_gap`` times the round's solve; a costlier one is the
         incumbent while the loop solves on (tank, seed 0: 552 s against 392 s; solving on: 460 s).

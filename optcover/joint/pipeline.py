@@ -248,7 +248,7 @@ def _verified_answer(problem, lazy, solver, solve, check, nearest, alike, yaws, 
         t0 = time.perf_counter()
         polished = polish(
             result, check, solver.exact, options.joint.polish_rounds, order=nearest, alike=alike,
-            max_drops=options.joint.polish_drops,
+            max_drops=options.joint.polish_drops, repair_checks=options.joint.repair_checks,
         )  # fmt: skip
         alternative = lazy.take_alternative()
         if alternative is not None:  # a repair the loop passed over: polished too
@@ -256,6 +256,7 @@ def _verified_answer(problem, lazy, solver, solve, check, nearest, alike, yaws, 
                 alternative, check, solver.exact, options.joint.polish_rounds,
                 order=nearest, alike=alike, max_drops=options.joint.polish_drops,
                 beat=polished.problem.objective(polished.views, polished.bases),
+                repair_checks=options.joint.repair_checks,
             )  # fmt: skip
             if (
                 other.problem.objective(other.views, other.bases)

@@ -4,8 +4,10 @@ again the fewest views those bases verifiably serve, and keep what lowers the ob
 With the bases fixed the joint model is small (only the views those few bases reach), so HiGHS
 solves it exactly in well under a second where the whole model stops on its time limit; each
 polished answer is verified lazily again (:class:`~optcover.joint.lazy.LazyVerification`, the same
-check, whose answers the verifier caches). A polished answer is kept only if it sees every point
-the original saw and costs less.
+check, whose answers the verifier caches), a round's failed views replaced by views of the same
+cost the fixed bases verifiably serve where there are such (a repair at no extra cost: the
+round's solve is then proven optimal for the attempt). A polished answer is kept only if it sees
+every point the original saw and costs less.
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ def polish(
     alike: Callable | None = None,
     max_drops: int | None = None,
     beat: float | None = None,
+    repair_checks: int = 20,
 ) -> VerifiedPlan:
     """The best of ``plan`` and its polished variants (see the module docstring).
 
@@ -64,6 +67,12 @@ def polish(
         out in turn are those of ``plan`` (not of that variant): what it returns may differ from
         a polish without ``beat`` that beat ``beat`` only after such a step (seeds 0 and 1 of
         the tank: the same plans).
+    repair_checks : int
+        New pair checks an attempt's round may spend per failed view on a repair of the same
+        cost (:class:`LazyVerification`'s ``repair_checks``, at ``repair_gap`` 0; 0: solve
+        again instead). Measured on the bundled tank with its mission, seed 0: without it, both
+        attempts stopped at ``max_rounds`` (8 solves each, one more failing view a round; 7.7 s)
+        and the plan kept 448 s; with it, 2.1 s and 440 s.
 
     Returns
     -------
@@ -84,7 +93,7 @@ def polish(
         tried.add(key)
         return solve_with_bases(
             plan.problem, key, target, check, solve, max_rounds, order=order, alike=alike,
-            cutoff=below,
+            cutoff=below, repair_checks=repair_checks,
         )  # fmt: skip
 
     improved = attempt(plan.bases, cutoff())
@@ -120,6 +129,7 @@ def solve_with_bases(
     order: Callable | None = None,
     alike: Callable | None = None,
     cutoff: float | None = None,
+    repair_checks: int = 20,
 ) -> VerifiedPlan | None:
     """The least-cost views that ``bases`` verifiably serve, seeing every point of ``target``:
     the joint model restricted to those bases, solved exactly and verified lazily; None if those
@@ -132,7 +142,7 @@ def solve_with_bases(
     bases : sequence of int
     target : (n_points,) int
         What must stay seen: ``problem.seen(views)`` of the answer being replaced.
-    check, solve, max_rounds, order, alike
+    check, solve, max_rounds, order, alike, repair_checks
         As for :func:`polish`.
     cutoff : float, optional
         Stop at the first bound not below it (an attempt that cannot improve).
@@ -144,10 +154,11 @@ def solve_with_bases(
     sub = JointProblem(problem.matrix, sub_reach, problem.view_cost, problem.base_cost)
     if (sub.seen(sub.usable) < target).any():
         return None  # these bases cannot see all the original saw
-    # exact solves are cheap here: solve again rather than patch failed views
+    # a round's failed views are replaced only at no extra cost (the solve then proved it
+    # optimal); a costlier repair is the incumbent while the loop solves again
     result = LazyVerification(
-        sub, check, solve, max_rounds, order=order, repair_checks=0, alike=alike,
-        cutoff=cutoff, trial=True,
+        sub, check, solve, max_rounds, order=order, repair_checks=repair_checks, repair_gap=0.0,
+        alike=alike, cutoff=cutoff, trial=True,
     ).run()  # fmt: skip
     if result.stopped or (sub.seen(result.views) < target).any():
         return None
