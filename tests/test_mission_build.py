@@ -143,14 +143,47 @@ def test_a_branch_that_cannot_reach_the_drive_pose_is_dropped_lazily(robot):
     assert ends[0][0] == DRIVE and ends[-1][1] == DRIVE and len(paths) == 3
     for _, _, path, method in paths:
         assert method == "straight" and len(path) == 2
-    # `far` was never asked against the drive pose unless the order put it next to the drive
-    # pose: no motion was planned for a pair the executed order does not hold
-    executed = {(np.asarray(p[0]).tobytes(), np.asarray(p[-1]).tobytes()) for *_, p, _ in paths}
-    tested_far = [k for k in asked if far.tobytes() in k and k not in executed]
-    assert all(near.tobytes() in k or lost.tobytes() in k for k in tested_far)
-    # a branch only the planner could reach is planned from the drive pose first: its failure
-    # drops it, and the motion into it from the view before is never planned
-    assert planned and all(np.array_equal(qa, drive) for qa, _ in planned)
+    # only a motion the executed order needs is planned, and only where no branch of the view
+    # does without the planner: `near` gives way to `far` (which reaches the drive pose
+    # straight) unplanned; `lost`, the only branch of its view, is planned from the drive pose,
+    # and its failure drops it (the motion into it from the view before is never planned)
+    assert [(qa.tobytes(), qb.tobytes()) for qa, qb in planned] == [
+        (drive.tobytes(), lost.tobytes())
+    ]
+
+
+def test_a_motion_between_views_goes_through_the_drive_pose_rather_than_the_planner(robot):
+    """Between two views whose straight segment is blocked, the detour through the drive pose
+    is taken when both of its legs need no planner (measured on the bundled tank: the planner's
+    direct paths took longer to execute than the detour, 7.5 s against 5.4 s and 13.6 against
+    5.8, and 4 of 6 such plans failed); the planner runs only where the detour needs it too."""
+    from optcover.mission.motion import MotionResult
+
+    builder = MissionBuilder(robot, None, MissionOptions(), seed=0)
+    drive = builder.drive_values
+    a, b = drive + 0.2, drive - 0.2
+    planned = []
+
+    def motion(qa, qb, plan=True):
+        if {qa.tobytes(), qb.tobytes()} == {a.tobytes(), b.tobytes()}:  # blocked straight
+            if not plan:
+                return None
+            planned.append((qa, qb))
+            mid = (qa + qb) / 2 + 0.5
+            return MotionResult(True, np.stack([qa, mid, qb]), "planned", None, 0)
+        return MotionResult(True, np.stack([qa, qb]), "straight", None, 0)
+
+    stop = StopInput(3, np.zeros(2), 0.0, (4, 6), np.zeros((2, 3)), np.zeros((2, 3)),
+                     np.zeros((2, robot.nv)))  # fmt: skip
+    order, sequence, configs, paths, left, failed = builder._sequence(
+        stop, {0: np.array([a]), 1: np.array([b])}, motion
+    )
+    assert not failed and not planned and len(paths) == 3
+    start, end, path, method = paths[1]
+    assert (start, end) == tuple(int(stop.views[i]) for i in sequence)
+    np.testing.assert_array_equal(path[len(path) // 2], drive)  # through the drive pose
+    np.testing.assert_array_equal(path[0], configs[0])
+    np.testing.assert_array_equal(path[-1], configs[1])
 
 
 @pytest.mark.parametrize("found", [True, False])

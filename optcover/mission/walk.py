@@ -13,6 +13,16 @@ from .record import DRIVE
 __all__ = ["walk_stop"]
 
 
+def _unplanned_sibling(branches: dict, owner, drive, motion) -> bool:
+    """Whether another branch of the view ``owner = (index, branch)`` reaches the drive pose
+    without the planner (straight or via)."""
+    i, b = owner
+    return any(
+        c != b and (res := motion(drive, q, plan=False)) is not None and res.ok
+        for c, q in enumerate(branches[i])
+    )
+
+
 def walk_stop(stop, branches: dict, motion, drive, cost, order_options, rescue=None):
     """The executed order of ``stop`` (a :class:`~optcover.mission.build.StopInput`) over its
     views' IK ``branches`` ``{view index: (b, nv) configurations}``, with ``motion(qa, qb,
@@ -23,15 +33,19 @@ def walk_stop(stop, branches: dict, motion, drive, cost, order_options, rescue=N
     failed pairs {(view, base): Reason})``, drive pose to drive pose.
 
     The views are ordered over all their branches (:func:`~.order.order_stop`), then the
-    order's motions are planned. A motion that cannot be planned goes through the drive pose
-    instead; a branch that cannot reach the drive pose then is dropped and the stop ordered
-    again, and a view left without branches fails (its pair, with the failed motion's
-    reason). Only the motions a mission executes are planned: a branch is
-    tested against the drive pose only where a motion needs it (lazily). A branch only the
-    planner reaches is first planned from the drive pose (which joins every configuration the
-    walk reached) and dropped at once where that fails, though a planner stopped by its work
-    limit might have found a motion from the view before (tank, seed 2: 23 -> 14 failed
-    plans). A view about to lose its last branch is planned once more from the drive pose
+    order's motions are found. A motion between two views that is neither straight nor via
+    goes through the drive pose where both legs need no planner (measured on the bundled tank,
+    seeds 0 and 1: the planner's direct paths, which stop at each waypoint, took longer to
+    execute than that detour, 7.5 s against 5.4 and 13.6 against 5.8, and 4 of 6 such plans
+    failed after their attempts); else it is planned, and where that fails it goes through the
+    drive pose too; a branch that cannot reach the drive pose then is dropped and the stop
+    ordered again, and a view left without branches fails (its pair, with the failed motion's
+    reason). Only the motions a mission executes are planned: a branch is tested against the
+    drive pose only where a motion needs it (lazily). A branch only the planner reaches is
+    dropped unplanned where another branch of its view reaches the drive pose without it;
+    else it is first planned from the drive pose (which joins every configuration the walk
+    reached) and dropped at once where that fails, though a planner stopped by its work limit
+    might have found a motion from the view before (tank, seed 2: 23 -> 14 failed plans). A view about to lose its last branch is planned once more from the drive pose
     with ``rescue`` (a larger work limit, :attr:`~optcover.config.stages.MissionOptions.rescue_iterations`) before
     it fails: a failed pair makes the planner solve the whole plan again."""
     from .order import order_stop
@@ -52,10 +66,19 @@ def walk_stop(stop, branches: dict, motion, drive, cost, order_options, rescue=N
         for a in range(len(points) - 1 if sequence else 0):  # no views: the arm stays
             res = motion(points[a], points[a + 1], plan=False)
             if res is None and owner[a + 1] is not None:  # a branch the drive pose reaches?
-                back = motion(drive, points[a + 1])
+                back = motion(drive, points[a + 1], plan=False)
+                if back is None and _unplanned_sibling(branches, owner[a + 1], drive, motion):
+                    dropped[owner[a + 1]] = None  # a branch of the view needs no planner
+                    break  # order again without it
+                back = back if back is not None else motion(drive, points[a + 1])
                 if not back.ok:
                     dropped[owner[a + 1]] = back.failure
                     break  # order again without it
+                out = motion(points[a], drive, plan=False) if owner[a] is not None else None
+                if out is not None and out.ok:  # the detour through the drive pose, unplanned
+                    paths.append((ends[a], ends[a + 1], np.vstack([out.path, back.path[1:]]),
+                                  "planned"))  # fmt: skip
+                    continue
             res = res if res is not None else motion(points[a], points[a + 1])
             if res.ok:
                 paths.append((ends[a], ends[a + 1], res.path, res.method))
