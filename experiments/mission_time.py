@@ -81,6 +81,7 @@ def run(name: str, mesh_thunk, options_thunk, repeat: bool, seed: int = 0) -> di
         "straight": stage.get("straight"),
         "via": stage.get("via"),
         "planned": stage.get("planned"),
+        "detour": stage.get("detour"),
         "failed_pairs": sum(mission.get("failed_pairs", {}).values()),
         "resolves": stage.get("resolves"),
         "mission_stage_s": round(timings.get("mission", float("nan")), 2),

@@ -362,6 +362,7 @@ class MissionBuilder:
             "straight": sum(m.method == "straight" for m in motions) if k else 0,
             "planned": sum(m.method == "planned" for m in motions) if k else 0,
             "via": sum(m.method == "via" for m in motions) if k else 0,
+            "detour": sum(m.method == "detour" for m in motions) if k else 0,
             "checks": int(planner.checks + sum(checker.counts.values())),
             "checks_exact": int(checker.counts["exact"]),
             "branches": sum(len(b) for b in branches.values()),
@@ -408,8 +409,8 @@ class MissionBuilder:
                 self._stops.update(zip(todo, answers))
         built, failed = [], {}
         totals = {
-            "motions": 0, "straight": 0, "planned": 0, "via": 0, "checks": 0, "checks_exact": 0,
-            "branches": 0,
+            "motions": 0, "straight": 0, "planned": 0, "via": 0, "detour": 0, "checks": 0,
+            "checks_exact": 0, "branches": 0,
         }  # fmt: skip
         exact, gap, views = 0, 0.0, 0
         previous = None

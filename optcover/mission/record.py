@@ -82,8 +82,8 @@ class Motion:
         ``start`` and ``end``.
     method : str
         ``"straight"`` (one segment), ``"via"`` (two segments through a configuration that moves
-        the shoulder or the wrist joints first) or ``"planned"`` (a sampling planner's
-        simplified path, or two motions joined at the drive pose).
+        the shoulder or the wrist joints first), ``"planned"`` (a sampling planner's
+        simplified path) or ``"detour"`` (two of these joined at the drive pose).
     trajectory : Trajectory
         ``path`` timed; ``trajectory.q[0] == path[0]`` and ``trajectory.q[-1] == path[-1]``.
     """

@@ -10,7 +10,10 @@ from ..errors import InternalError
 from ..plan.reasons import PairFailure, Reason
 from .record import DRIVE
 
-__all__ = ["walk_stop"]
+__all__ = ["DETOUR", "walk_stop"]
+
+#: The method of a motion made of two joined at the drive pose.
+DETOUR = "detour"
 
 
 def _unplanned_sibling(branches: dict, owner, drive, motion) -> bool:
@@ -42,7 +45,8 @@ def walk_stop(stop, branches: dict, motion, drive, cost, order_options, rescue=N
     ordered again, and a view left without branches fails (its pair, with the failed motion's
     reason). Only the motions a mission executes are planned: a branch is tested against the
     drive pose only where a motion needs it (lazily). A branch only the planner reaches is
-    dropped unplanned where another branch of its view reaches the drive pose without it;
+    dropped unplanned where another branch of its view reaches the drive pose without it, and
+    the configuration before it does too;
     else it is first planned from the drive pose (which joins every configuration the walk
     reached) and dropped at once where that fails, though a planner stopped by its work limit
     might have found a motion from the view before (tank, seed 2: 23 -> 14 failed plans). A view about to lose its last branch is planned once more from the drive pose
@@ -66,18 +70,23 @@ def walk_stop(stop, branches: dict, motion, drive, cost, order_options, rescue=N
         for a in range(len(points) - 1 if sequence else 0):  # no views: the arm stays
             res = motion(points[a], points[a + 1], plan=False)
             if res is None and owner[a + 1] is not None:  # a branch the drive pose reaches?
+                # "no planner" below: no new plan (``plan=False`` returns a motion found before)
+                out = motion(points[a], drive, plan=False) if owner[a] is not None else None
                 back = motion(drive, points[a + 1], plan=False)
-                if back is None and _unplanned_sibling(branches, owner[a + 1], drive, motion):
-                    dropped[owner[a + 1]] = None  # a branch of the view needs no planner
+                if (
+                    back is None
+                    and (owner[a] is None or (out is not None and out.ok))
+                    and _unplanned_sibling(branches, owner[a + 1], drive, motion)
+                ):  # another branch of the view, reached from here through the drive pose
+                    dropped[owner[a + 1]] = None
                     break  # order again without it
                 back = back if back is not None else motion(drive, points[a + 1])
                 if not back.ok:
                     dropped[owner[a + 1]] = back.failure
                     break  # order again without it
-                out = motion(points[a], drive, plan=False) if owner[a] is not None else None
-                if out is not None and out.ok:  # the detour through the drive pose, unplanned
+                if out is not None and out.ok:  # the detour through the drive pose
                     paths.append((ends[a], ends[a + 1], np.vstack([out.path, back.path[1:]]),
-                                  "planned"))  # fmt: skip
+                                  DETOUR))  # fmt: skip
                     continue
             res = res if res is not None else motion(points[a], points[a + 1])
             if res.ok:
@@ -86,7 +95,7 @@ def walk_stop(stop, branches: dict, motion, drive, cost, order_options, rescue=N
             out, back = motion(points[a], drive), motion(drive, points[a + 1])
             if out.ok and back.ok:
                 paths.append((ends[a], ends[a + 1], np.vstack([out.path, back.path[1:]]),
-                              "planned"))  # fmt: skip
+                              DETOUR))  # fmt: skip
                 continue
             before = len(dropped)
             for end, res_end in ((a, out), (a + 1, back)):
