@@ -149,6 +149,25 @@ def test_a_map_on_workers_reports_its_progress_and_keeps_task_order(two_workers)
     assert seen == [(1, 3), (2, 3), (3, 3)]
 
 
+def _malloc_environ():
+    import os
+
+    from optcover.parallel.dask_executor import WORKER_MALLOC
+
+    return {k: os.environ.get(k) for k in WORKER_MALLOC}
+
+
+def test_local_workers_keep_glibcs_sliding_mmap_threshold(two_workers):
+    """Dask's own MALLOC_TRIM_THRESHOLD_ (64 KiB) on its own turns off glibc's sliding mmap
+    threshold, which made the pool's visibility tasks 2.7 times as slow on a worker as here;
+    the local cluster's workers get both thresholds (measured in the constant's note)."""
+    from optcover.parallel.dask_executor import WORKER_MALLOC
+
+    want = {k: str(v) for k, v in WORKER_MALLOC.items()}
+    seen = two_workers.client.run(_malloc_environ)
+    assert len(seen) == 2 and all(env == want for env in seen.values()), seen
+
+
 def test_cli_plans_on_two_workers(tmp_path):
     """``optcover plan --workers 2``: the command line passes its progress bars to the stages,
     which then follow the workers' tasks as they end."""

@@ -27,6 +27,16 @@ CONNECT_TIMEOUT = 3.0
 #: Seconds to wait for a scheduler's first worker.
 WORKER_TIMEOUT = 10.0
 
+#: glibc ``malloc`` settings of the local cluster's worker processes (bytes). Dask sets
+#: ``MALLOC_TRIM_THRESHOLD_`` to 64 KiB on its workers, and any fixed trim threshold turns off
+#: glibc's sliding ``mmap`` threshold: every array above 128 KiB is then mapped and zero-filled
+#: afresh, and the pool's visibility tasks (numpy temporaries of a few MB) ran 2.7 times as long
+#: in CPU on a worker as in this process (the 260k-face bunny: 49.7 s against 18.4 s, summed
+#: over its tasks). These are glibc's own steady state (its mmap threshold grows to 32 MiB, the
+#: trim threshold to twice that): 19.2-22.5 s against 17.6-18.4 s, the rest the resources each
+#: worker builds once.
+WORKER_MALLOC = {"MALLOC_MMAP_THRESHOLD_": 32 * 2**20, "MALLOC_TRIM_THRESHOLD_": 64 * 2**20}
+
 
 class DaskExecutor(Executor):
     """Runs tasks on the workers of a ``distributed.Client``.
@@ -119,16 +129,20 @@ def hold(payload):
 
 
 def local_cluster(n_workers: int) -> DaskExecutor:
-    """Start ``n_workers`` worker processes here (one thread each, no dashboard)."""
+    """Start ``n_workers`` worker processes here (one thread each, no dashboard, glibc's
+    ``malloc`` as :data:`WORKER_MALLOC` says)."""
+    import dask
     from distributed import Client, LocalCluster
 
     n = int(n_workers)
     if n < 1:
         raise ConfigError(f"--workers must be at least 1 (or auto), got {n}")
-    cluster = LocalCluster(
-        n_workers=n, processes=True, threads_per_worker=1, dashboard_address=None,
-        silence_logs=logging.ERROR,
-    )  # fmt: skip
+    environ = {f"distributed.nanny.pre-spawn-environ.{k}": v for k, v in WORKER_MALLOC.items()}
+    with dask.config.set(environ):  # read when each nanny starts (and restarts) its worker
+        cluster = LocalCluster(
+            n_workers=n, processes=True, threads_per_worker=1, dashboard_address=None,
+            silence_logs=logging.ERROR,
+        )  # fmt: skip
     client = Client(cluster, set_as_default=False)
     executor = DaskExecutor(client, "local-cluster", cluster)
     check_workers(executor.client, "the local cluster")
