@@ -168,6 +168,69 @@ def test_local_workers_keep_glibcs_sliding_mmap_threshold(two_workers):
     assert len(seen) == 2 and all(env == want for env in seen.values()), seen
 
 
+class _KeyedDisc:
+    """A reach model with a content key: a camera within ``radius`` of the base in the plane,
+    within 60 degrees of its heading (a known answer at every pose, yaw-dependent)."""
+
+    key = "keyed-disc"
+    yaw_invariant = False
+    max_radius = 1.0
+    z_range = (0.0, 2.0)
+
+    def reaches(self, base_xy, base_yaw, positions, directions):
+        rel = np.asarray(positions)[:, :2] - np.asarray(base_xy)
+        bearing = np.arctan2(rel[:, 1], rel[:, 0]) - np.asarray(base_yaw)
+        ahead = np.abs(np.angle(np.exp(1j * bearing))) < np.radians(60)
+        return (np.linalg.norm(rel, axis=1) < self.max_radius) & ahead
+
+    def reaches_yaws(self, base_xy, yaws, positions, directions):
+        return np.stack(
+            [self.reaches(base_xy, np.full(len(base_xy), y), positions, directions) for y in yaws],
+            axis=1,
+        )
+
+
+def test_the_pools_reach_rows_on_workers_are_the_ones_made_here(two_workers, monkeypatch):
+    """The dense pool's map queries in blocks of candidates on workers (pool_reach.reach_on):
+    the same matrix as in-process, over a parking tolerance too; with an extra limit (a callable
+    that may hold the ray caster) or a map without a content key they stay here."""
+    from optcover.floorspace.grid import BaseGrid
+    from optcover.reach.tolerant import TolerantReach
+    from optcover.views import pool_reach
+    from optcover.views.dense_pool import reach_matrix
+
+    monkeypatch.setattr(pool_reach, "REACH_BLOCK", 40)  # several blocks of a small case
+    rng = np.random.default_rng(3)
+    cells = rng.uniform(-2, 2, size=(30, 2))
+    yaws = np.array([0.0, np.pi / 2, np.pi, -np.pi / 2])
+    grid = BaseGrid(
+        xy=np.repeat(cells, 4, axis=0), yaw=np.tile(yaws, 30), cell=np.repeat(np.arange(30), 4),
+        clearance=np.ones(120), step=0.15, yaw_dependent=True,
+    )  # fmt: skip
+    positions = np.column_stack([rng.uniform(-2.5, 2.5, size=(150, 2)), np.ones(150)])
+    directions = np.tile([1.0, 0.0, 0.0], (150, 1))
+    asked = []
+    monkeypatch.setattr(pool_reach, "reach_on", _spy(pool_reach.reach_on, asked))
+    for model in (_KeyedDisc(), TolerantReach(_KeyedDisc(), 0.05, 3.0)):
+        here = reach_matrix(grid, model, positions, directions)
+        there = reach_matrix(grid, model, positions, directions, executor=two_workers)
+        assert here.nnz > 100 and (here != there).nnz == 0
+        assert np.array_equal(here.indptr, there.indptr)
+        assert np.array_equal(here.indices, there.indices)
+    assert len(asked) == 2  # both ran on the workers
+    reach_matrix(grid, _KeyedDisc(), positions, directions, lambda b, p: np.ones(len(b), bool),
+                 executor=two_workers)  # fmt: skip
+    assert len(asked) == 2  # a limit: here
+
+
+def _spy(fn, calls):
+    def spy(*args, **kwargs):
+        calls.append(args)
+        return fn(*args, **kwargs)
+
+    return spy
+
+
 def test_cli_plans_on_two_workers(tmp_path):
     """``optcover plan --workers 2``: the command line passes its progress bars to the stages,
     which then follow the workers' tasks as they end."""

@@ -6,7 +6,7 @@ solves it exactly in well under a second where the whole model stops on its time
 polished answer is verified lazily again (:class:`~optcover.joint.lazy.LazyVerification`, the same
 check, whose answers the verifier caches), a round's failed views replaced by views of the same
 cost the fixed bases verifiably serve where there are such (a repair at no extra cost: the
-round's solve is then proven optimal for the attempt). A polished answer is kept only if it sees
+round's solve, exact to its MIP gap, then bounds the attempt). A polished answer is kept only if it sees
 every point the original saw and costs less.
 """
 
@@ -154,8 +154,8 @@ def solve_with_bases(
     sub = JointProblem(problem.matrix, sub_reach, problem.view_cost, problem.base_cost)
     if (sub.seen(sub.usable) < target).any():
         return None  # these bases cannot see all the original saw
-    # a round's failed views are replaced only at no extra cost (the solve then proved it
-    # optimal); a costlier repair is the incumbent while the loop solves again
+    # a round's failed views are replaced only at no extra cost (the solve's bound then holds
+    # for it); a costlier repair is the incumbent while the loop solves again
     result = LazyVerification(
         sub, check, solve, max_rounds, order=order, repair_checks=repair_checks, repair_gap=0.0,
         alike=alike, cutoff=cutoff, trial=True,

@@ -15,6 +15,8 @@ tank 21 % of the poses the centre reaches, 1.6 s of the pool's 12 s).
 
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 
 __all__ = ["TolerantReach", "within_tolerance"]
@@ -52,6 +54,14 @@ class TolerantReach:
         if self._interior is None:
             self._interior = self.reach.interior(float(np.hypot(*self.offsets[:, :2].T).max()))
         return self._interior
+
+    @property
+    def key(self) -> str | None:
+        """A content key: the map's and the tolerance's (None when the map has none)."""
+        inner = getattr(self.reach, "key", None)
+        if inner is None:
+            return None
+        return hashlib.sha256(f"{inner}:tolerance={self.tolerance!r}".encode()).hexdigest()
 
     @property
     def max_radius(self) -> float:

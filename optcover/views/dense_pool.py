@@ -95,7 +95,9 @@ class DensePool:
         return int(self.matrix.shape[0])
 
 
-def reach_matrix(grid, capmap, positions, directions, limit=None) -> sparse.csr_matrix:
+def reach_matrix(
+    grid, capmap, positions, directions, limit=None, executor=None
+) -> sparse.csr_matrix:
     """Which base poses reach which camera poses on the capability map.
 
     Parameters
@@ -107,16 +109,25 @@ def reach_matrix(grid, capmap, positions, directions, limit=None) -> sparse.csr_
     limit : callable, optional
         ``limit(base_xy, positions) -> bool mask``: an extra limit on each pair (the user's
         ``arm_reach``).
+    executor : optcover.parallel.Executor, optional
+        Where the map's queries run (:func:`optcover.views.pool_reach.reach_on`, in blocks of
+        candidates; None: here). With a ``limit`` (a callable that may hold the ray caster), or
+        a map without a content key, they run here. The matrix is the same on any.
 
     Returns
     -------
     scipy.sparse.csr_matrix of bool, (m, len(grid))
     """
+    from .pool_reach import REACH_BLOCK, reach_key, reach_on
+
     positions = np.asarray(positions, dtype=float).reshape(-1, 3)
     directions = np.asarray(directions, dtype=float).reshape(-1, 3)
     m, b = len(positions), len(grid)
     if m == 0 or b == 0:
         return sparse.csr_matrix((m, b), dtype=bool)
+    parallel = executor is not None and executor.parallel and m > REACH_BLOCK
+    if parallel and limit is None and reach_key(capmap) is not None:
+        return reach_on(executor, grid, capmap, positions, directions)
     # poses of a cell differ only in yaw: pair cameras with cells, then try each yaw
     layout = grid.cell_yaws()
     xy, yaws = (grid.xy, None) if layout is None else layout
@@ -298,7 +309,7 @@ def _sample(
     found = {}  # sample -> its reach row, for the samples kept
 
     def feasible(cand):
-        rows = reach_matrix(grid, capmap, flat[cand], direction[cand], limit)
+        rows = reach_matrix(grid, capmap, flat[cand], direction[cand], limit, executor)
         ok = np.diff(rows.indptr) > 0
         for local in np.flatnonzero(ok):
             found[int(cand[local])] = rows.indices[rows.indptr[local] : rows.indptr[local + 1]]
