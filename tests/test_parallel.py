@@ -197,7 +197,7 @@ def test_the_pools_reach_rows_on_workers_are_the_ones_made_here(two_workers, mon
     from optcover.floorspace.grid import BaseGrid
     from optcover.reach.tolerant import TolerantReach
     from optcover.views import pool_reach
-    from optcover.views.dense_pool import reach_matrix
+    from optcover.views.pool_reach import reach_matrix
 
     monkeypatch.setattr(pool_reach, "REACH_BLOCK", 40)  # several blocks of a small case
     rng = np.random.default_rng(3)

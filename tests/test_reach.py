@@ -378,7 +378,7 @@ def test_reach_bound_contains_every_sample(robot):
 
 def test_reach_matrix_of_a_multi_yaw_grid_agrees_with_reaches_pair_by_pair(tmp_path):
     from optcover.floorspace.grid import BaseGrid
-    from optcover.views.dense_pool import reach_matrix
+    from optcover.views.pool_reach import reach_matrix
 
     pan = 'lower="-6.283185307179586" upper="6.283185307179586" effort="150.0"'
     robot = _robot_variant(tmp_path, pan, 'lower="0" upper="2.75" effort="150.0"')

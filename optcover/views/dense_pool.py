@@ -24,7 +24,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import sparse
-from scipy.spatial import cKDTree
 
 from ..config.options import PlannerOptions
 from ..plan.reasons import Uncoverable
@@ -32,6 +31,7 @@ from ..structure.clearance import surface_distance_at_least
 from ..structure.patches import surface_patches
 from ..structure.surface import inside_closed_bodies
 from .cone import cone_z_range, sample_cones
+from .pool_reach import reach_matrix
 from .pool_visibility import pool_visibility
 from .visibility import sorted_csr, to_csr, unoccluded
 
@@ -48,9 +48,6 @@ REASON_AFTER = {
     3: Uncoverable.INSIDE,
     4: Uncoverable.OCCLUDED,
 }
-
-#: Reach-matrix pairs evaluated at once (bounds memory).
-PAIR_BLOCK = 2_000_000
 
 
 @dataclass(frozen=True)
@@ -93,76 +90,6 @@ class DensePool:
     @property
     def n_candidates(self) -> int:
         return int(self.matrix.shape[0])
-
-
-def reach_matrix(
-    grid, capmap, positions, directions, limit=None, executor=None
-) -> sparse.csr_matrix:
-    """Which base poses reach which camera poses on the capability map.
-
-    Parameters
-    ----------
-    grid : optcover.bases.grid.BaseGrid
-    capmap : optcover.reach.CapabilityMap
-    positions, directions : (m, 3) float
-        Camera poses (metres, unit directions).
-    limit : callable, optional
-        ``limit(base_xy, positions) -> bool mask``: an extra limit on each pair (the user's
-        ``arm_reach``).
-    executor : optcover.parallel.Executor, optional
-        Where the map's queries run (:func:`optcover.views.pool_reach.reach_on`, in blocks of
-        candidates; None: here). With a ``limit`` (a callable that may hold the ray caster), or
-        a map without a content key, they run here. The matrix is the same on any.
-
-    Returns
-    -------
-    scipy.sparse.csr_matrix of bool, (m, len(grid))
-    """
-    from .pool_reach import REACH_BLOCK, reach_key, reach_on
-
-    positions = np.asarray(positions, dtype=float).reshape(-1, 3)
-    directions = np.asarray(directions, dtype=float).reshape(-1, 3)
-    m, b = len(positions), len(grid)
-    if m == 0 or b == 0:
-        return sparse.csr_matrix((m, b), dtype=bool)
-    parallel = executor is not None and executor.parallel and m > REACH_BLOCK
-    if parallel and limit is None and reach_key(capmap) is not None:
-        return reach_on(executor, grid, capmap, positions, directions)
-    # poses of a cell differ only in yaw: pair cameras with cells, then try each yaw
-    layout = grid.cell_yaws()
-    xy, yaws = (grid.xy, None) if layout is None else layout
-    k = 1 if yaws is None else len(yaws)
-    tree = cKDTree(xy)
-    rows_out, cols_out = [], []
-    radius = float(capmap.max_radius)
-    step = max(1, PAIR_BLOCK // max(1, k * _expected_pairs(tree, radius, len(xy))))
-    for start in range(0, m, step):
-        pos = positions[start : start + step]
-        pairs = cKDTree(pos[:, :2]).sparse_distance_matrix(tree, radius, output_type="ndarray")
-        if len(pairs) == 0:
-            continue
-        rows, cols = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
-        dirs = directions[start + rows]
-        if yaws is None:
-            ok = capmap.reaches(xy[cols], grid.yaw[cols], pos[rows], dirs)
-        else:
-            table = capmap.reaches_yaws(xy[cols], yaws, pos[rows], dirs)
-            pair, t = np.nonzero(table)
-            rows, cols = rows[pair], cols[pair] * k + t
-            ok = np.ones(len(rows), dtype=bool)
-        if limit is not None:
-            ok &= limit(grid.xy[cols], pos[rows])
-        rows_out.append(rows[ok] + start)
-        cols_out.append(cols[ok])
-    if not rows_out:
-        return sparse.csr_matrix((m, b), dtype=bool)
-    return to_csr(np.concatenate(rows_out), np.concatenate(cols_out), (m, b))
-
-
-def _expected_pairs(tree, radius, n) -> int:
-    """Rough base poses within ``radius`` of a camera (to size the blocks)."""
-    area = np.ptp(tree.data, axis=0).prod() if n > 1 else 1.0
-    return int(min(n, max(1.0, n * np.pi * radius**2 / max(area, 1e-9))))
 
 
 def build_dense_pool(
