@@ -257,8 +257,10 @@ class JointOptions:
         ``mip_max_nodes`` and ``mip_work`` / nonzeros, at least
         :data:`optcover.joint.problem.MIN_MIP_NODES` (0: ``mip_max_nodes`` alone). A large model then stops on work well inside ``time_limit``
         on a slower machine too: TIAGo on the bundled tank (388 k nonzeros, about 60 ms a node
-        here) reached the 60 s safety net at 958 nodes, which made its plan depend on the
-        machine's speed; the bundled tank's solves (92 k nonzeros) stay under 300 nodes.
+        here) reached a 60 s safety net at 958 nodes, which made its plan depend on the
+        machine's speed; the bundled tank's solves (92 k nonzeros) stay under 300 nodes. A node
+        can cost more than its nonzeros say (TIAGo's coarse solves with the mission: 0.28 s a
+        node at 350 k), which is why ``time_limit`` sits well above.
     lp_bound_nnz : int
         Nonzeros of the view cover up to which its LP relaxation gives the whole model's bound on
         views (beyond: the bound of points no two views share, weaker but one pass).
@@ -370,7 +372,9 @@ class PlannerOptions:
         joint model in each round of the lazy verification; on the limit the ILP returns its
         incumbent with its proven bound (status ``TIME_LIMIT``). A plan whose solve stopped on it
         depends on the machine's speed and load (a warning says so); the joint planner's own work
-        limit is ``joint.mip_max_nodes``.
+        limit is ``joint.mip_max_nodes`` (and ``joint.mip_work``). 180 s: TIAGo on the bundled
+        tank with its mission, seed 11, spent 60 s on 212 of a coarse solve's 285 work-limited
+        nodes (0.28 s a node), so the 60 s net it had decided that plan on this machine.
     verify : bool
         Verify every viewpoint with the robot model (Pinocchio IK, fcl collision) and repair the
         plan until all are verified. Off: the plan says its viewpoints are not verified.
@@ -410,7 +414,7 @@ class PlannerOptions:
     roadmap_neighbors: int = option(10, Integer(1, 1_000))
     keep_per_seed: int = option(8, Integer(1, MAX_COUNT))
     max_candidates: int | None = option(None, Integer(1, optional=True))
-    time_limit: float | None = option(60.0, Number(low=0, low_open=True, optional=True))
+    time_limit: float | None = option(180.0, Number(low=0, low_open=True, optional=True))
     verify: bool = option(True, Boolean())
     ground: bool = option(True, Boolean())
     pipeline: str = option("joint", Choice(("joint", "sequential")))
