@@ -374,7 +374,7 @@ class PlannerOptions:
         depends on the machine's speed and load (a warning says so); the joint planner's own work
         limit is ``joint.mip_max_nodes`` (and ``joint.mip_work``). 180 s: TIAGo on the bundled
         tank with its mission, seed 11, spent 60 s on 212 of a coarse solve's 285 work-limited
-        nodes (0.28 s a node), so the 60 s net it had decided that plan on this machine.
+        nodes (0.28 s a node): a 60 s net, not the work limit, decided that plan here.
     verify : bool
         Verify every viewpoint with the robot model (Pinocchio IK, fcl collision) and repair the
         plan until all are verified. Off: the plan says its viewpoints are not verified.

@@ -48,10 +48,10 @@ def reach_model(problem):
     """The reach model the dense pool chose pairs on, as one callable:
     ``reach(base_xy (n, 2), base_yaw (n,), positions (n, 3), directions (n, 3)) -> (n,) bool``.
 
-    The capability map is asked as :func:`optcover.views.pool_reach.reach_matrix` asks it: at the base pose's
-    yaw where the map depends on it, else at yaw 0 (the plan's yaw then only turns the base towards
-    the work); and the pool's other limits on a pair (:func:`pair_limit`: the user's ``arm_reach``,
-    the shoulder-camera corridor) apply too.
+    The capability map is asked as :func:`optcover.views.pool_reach.reach_matrix` asks it: at the
+    base pose's yaw where the map depends on it, else at yaw 0 (the plan's yaw then only turns the
+    base towards the work); and the pool's other limits on a pair (:func:`pair_limit`: the
+    user's ``arm_reach``, the shoulder-camera corridor) apply too.
     """
     from ..views.visibility import RayCaster
 

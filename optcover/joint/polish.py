@@ -6,8 +6,8 @@ solves it exactly in well under a second where the whole model stops on its time
 polished answer is verified lazily again (:class:`~optcover.joint.lazy.LazyVerification`, the same
 check, whose answers the verifier caches), a round's failed views replaced by views of the same
 cost the fixed bases verifiably serve where there are such (a repair at no extra cost: the
-round's solve, exact to its MIP gap, then bounds the attempt). A polished answer is kept only if it sees
-every point the original saw and costs less.
+round's solve, exact to its MIP gap, then bounds the attempt). A polished answer is kept only if
+it sees every point the original saw and costs less.
 """
 
 from __future__ import annotations

@@ -243,8 +243,9 @@ class MissionBuilder:
         """One stop: ``(Stop, failed {(view, base): Reason}, stats)``; views keep their keys.
 
         The arm part (branches, order, motions, their times) depends only on the base pose and
-        the views with their verified configurations and claimed points (:func:`_arm_key`): a stop the planner keeps when it solves
-        again is taken as built, only its drive leg computed anew."""
+        the views with their verified configurations and claimed points (:func:`_arm_key`): a
+        stop the planner keeps when it solves again is taken as built, only its drive leg
+        computed anew."""
         key = _arm_key(stop)
         if key not in self._stops:  # its stats: the checks that built it, once
             self._stops[key] = self._build_arm(stop)
@@ -391,9 +392,9 @@ class MissionBuilder:
     def build(self, stops, executor=None) -> MissionResult:
         """The mission of ``stops`` (a sequence of :class:`StopInput` in route order).
 
-        With an ``executor`` whose tasks run elsewhere (and a :attr:`verifier_resource`), the stops' arm
-        parts not built yet are built on its workers, one task a stop, and merged in route
-        order: the same mission as built here (each is a pure function of its stop)."""
+        With an ``executor`` whose tasks run elsewhere (and a :attr:`verifier_resource`), the
+        stops' arm parts not built yet are built on its workers, one task a stop, and merged in
+        route order: the same mission as built here (each is a pure function of its stop)."""
         t0 = time.perf_counter()
         stops = list(stops)
         if executor is not None and executor.parallel and self.verifier_resource is not None:

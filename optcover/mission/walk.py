@@ -26,6 +26,12 @@ def _unplanned_sibling(branches: dict, owner, drive, motion) -> bool:
     )
 
 
+def _detour(start, end, out, back) -> tuple:
+    """The walk's path entry ``start -> end`` of the motions ``out`` (into the drive pose) and
+    ``back`` (out of it), joined there."""
+    return start, end, np.vstack([out.path, back.path[1:]]), DETOUR
+
+
 def walk_stop(stop, branches: dict, motion, drive, cost, order_options, rescue=None):
     """The executed order of ``stop`` (a :class:`~optcover.mission.build.StopInput`) over its
     views' IK ``branches`` ``{view index: (b, nv) configurations}``, with ``motion(qa, qb,
@@ -46,12 +52,13 @@ def walk_stop(stop, branches: dict, motion, drive, cost, order_options, rescue=N
     reason). Only the motions a mission executes are planned: a branch is tested against the
     drive pose only where a motion needs it (lazily). A branch only the planner reaches is
     dropped unplanned where another branch of its view reaches the drive pose without it, and
-    the configuration before it does too;
-    else it is first planned from the drive pose (which joins every configuration the walk
-    reached) and dropped at once where that fails, though a planner stopped by its work limit
-    might have found a motion from the view before (tank, seed 2: 23 -> 14 failed plans). A view about to lose its last branch is planned once more from the drive pose
-    with ``rescue`` (a larger work limit, :attr:`~optcover.config.stages.MissionOptions.rescue_iterations`) before
-    it fails: a failed pair makes the planner solve the whole plan again."""
+    the configuration before it does too; else it is first planned from the drive pose (which
+    joins every configuration the walk reached) and dropped at once where that fails, though a
+    planner stopped by its work limit might have found a motion from the view before (tank,
+    seed 2: 23 -> 14 failed plans). A view about to lose its last branch is planned once more
+    from the drive pose with ``rescue`` (a larger work limit,
+    :attr:`~optcover.config.stages.MissionOptions.rescue_iterations`) before it fails: a failed
+    pair makes the planner solve the whole plan again."""
     from .order import order_stop
 
     branches = {i: list(b) for i, b in branches.items()}
@@ -85,8 +92,7 @@ def walk_stop(stop, branches: dict, motion, drive, cost, order_options, rescue=N
                     dropped[owner[a + 1]] = back.failure
                     break  # order again without it
                 if out is not None and out.ok:  # the detour through the drive pose
-                    paths.append((ends[a], ends[a + 1], np.vstack([out.path, back.path[1:]]),
-                                  DETOUR))  # fmt: skip
+                    paths.append(_detour(ends[a], ends[a + 1], out, back))
                     continue
             res = res if res is not None else motion(points[a], points[a + 1])
             if res.ok:
@@ -94,8 +100,7 @@ def walk_stop(stop, branches: dict, motion, drive, cost, order_options, rescue=N
                 continue
             out, back = motion(points[a], drive), motion(drive, points[a + 1])
             if out.ok and back.ok:
-                paths.append((ends[a], ends[a + 1], np.vstack([out.path, back.path[1:]]),
-                              DETOUR))  # fmt: skip
+                paths.append(_detour(ends[a], ends[a + 1], out, back))
                 continue
             before = len(dropped)
             for end, res_end in ((a, out), (a + 1, back)):

@@ -88,14 +88,15 @@ says radians):
   ``drive_s``, ``turn_s``, ``arm_s``, ``capture_s``, ``settle_s``, ``total_s``),
   ``difference_s`` (``measured.total_s - time_s``), ``stage`` (what building it took:
   ``motions``, ``straight``, ``via``, ``planned``, ``detour``, ``checks``, ``checks_exact``,
-  ``branches`` (IK branches per view), ``order_exact`` (stops ordered exactly), ``order_gap_max``, ``failed``,
-  ``resolves``) and ``failed_pairs`` (pairs that failed in the mission and were solved around, by
-  reason). Each stop: ``base`` (index into ``bases``), ``pose`` [x, y, yaw (rad)], ``views``
-  (viewpoint indices, in execution order), ``q`` (packed (k, nv): the executed configuration of
-  each view, the one its ``ik.q`` holds), ``leg_m``, ``drive_s``, ``turn_s`` (the drive leg that
-  brings the base here: the route's floor path at the robot's ``drive_speed``, turns in place at
-  its ``turn_rate``; 0 for the first stop), ``arm_s`` (the motions' durations summed),
-  ``capture_s`` (``mission.capture_s`` per view), ``settle_s``, ``total_s`` (their sum) and
+  ``branches`` (IK branches per view), ``order_exact`` (stops ordered exactly),
+  ``order_gap_max``, ``failed``, ``resolves``) and ``failed_pairs`` (pairs that failed in the
+  mission and were solved around, by reason). Each stop: ``base`` (index into ``bases``),
+  ``pose`` [x, y, yaw (rad)], ``views`` (viewpoint indices, in execution order), ``q`` (packed
+  (k, nv): the executed configuration of each view, the one its ``ik.q`` holds), ``leg_m``,
+  ``drive_s``, ``turn_s`` (the drive leg that brings the base here: the route's floor path at
+  the robot's ``drive_speed``, turns in place at its ``turn_rate``; 0 for the first stop),
+  ``arm_s`` (the motions' durations summed), ``capture_s`` (``mission.capture_s`` per view),
+  ``settle_s``, ``total_s`` (their sum) and
   ``motions``: drive pose -> views -> drive pose (none at a stop without views), each ``start``,
   ``end`` (``"drive"`` or a viewpoint index), ``method`` (``straight``, ``via``, ``planned``, or
   ``detour``: two of these joined at the drive pose),

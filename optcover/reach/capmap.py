@@ -195,17 +195,19 @@ class CapabilityMap:
         -------
         (n, k) bool
         """
-        return self._yaws_table(base_xy, yaws, positions, directions)
+        return self._yaws_table(base_xy, yaws, positions, directions)[0]
 
-    def _yaws_table(self, base_xy, yaws, positions, directions, interior=None, inner=None):
-        """:meth:`reaches_yaws` (and, with ``interior``, ``inner`` set as
-        :meth:`_reach_table` sets it): the arguments validated, the yaws broadcast."""
+    def _yaws_table(self, base_xy, yaws, positions, directions, interior=None):
+        """``(reached (n, k), inner (n, k) or None)``: :meth:`reaches_yaws`, the arguments
+        validated and the yaws broadcast, and with ``interior`` whether each pose lies in one of
+        its cells (as :meth:`_reach_table` sets it)."""
         xy, p, d = self._pairs(base_xy, positions, directions)
         yaws = np.asarray(yaws, dtype=float).reshape(-1)
         if not np.all(np.isfinite(yaws)):
             raise ConfigError("yaws must be finite numbers")
         table = np.broadcast_to(yaws, (len(xy), len(yaws)))
-        return self._reach_table(xy, table, p, d, interior, inner)
+        inner = None if interior is None else np.zeros(table.shape, dtype=bool)
+        return self._reach_table(xy, table, p, d, interior, inner), inner
 
     def cell_index(self, base_xy, base_yaw, positions, directions) -> np.ndarray:
         """The map cell of each camera pose relative to its base pose (elementwise pairs).
@@ -318,9 +320,7 @@ class CapabilityMap:
                 f"interior must have the map's shape {self.occupancy.shape}, got "
                 f"{np.shape(interior)}"
             )
-        n = len(np.asarray(base_xy, dtype=float).reshape(-1, 2))
-        inner = np.zeros((n, np.asarray(yaws).size), dtype=bool)
-        return self._yaws_table(base_xy, yaws, positions, directions, interior, inner), inner
+        return self._yaws_table(base_xy, yaws, positions, directions, interior)
 
     def _reach_table(self, xy, yaws, p, d, interior=None, inner=None) -> np.ndarray:
         """``(n, k)`` bool: pair i reached from yaw ``yaws[i, t]``. The horizontal distance, height

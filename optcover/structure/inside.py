@@ -84,8 +84,9 @@ class _BodyGrid:
         farther than ``h = pitch sqrt(3) / 2`` from each safe point, and every point of the
         segment between two neighbours lies within ``pitch / 2 < h`` of one of them, so no
         segment crosses the surface and a set lies wholly inside or wholly outside the body.
-        Asked once for all sets: a set whose two answers differ (a ray cast gone wrong) is left to the definition point by point (-1). A
-        query for a point far from the surface then casts no ray."""
+        Asked once for all sets: a set whose two answers differ (a ray cast gone wrong) is left
+        to the definition point by point (-1). A query for a point far from the surface then
+        casts no ray."""
         from scipy.ndimage import label
 
         labels, n = label(safe)

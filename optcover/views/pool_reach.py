@@ -12,8 +12,6 @@ candidates left one worker idle half the time: 12.0 s).
 
 from __future__ import annotations
 
-import hashlib
-
 import numpy as np
 from scipy import sparse
 from scipy.spatial import cKDTree
@@ -42,9 +40,9 @@ def reach_matrix(
         ``limit(base_xy, positions) -> bool mask``: an extra limit on each pair (the user's
         ``arm_reach``).
     executor : optcover.parallel.Executor, optional
-        Where the map's queries run (:func:`optcover.views.pool_reach.reach_on`, in blocks of
-        candidates; None: here). With a ``limit`` (a callable that may hold the ray caster), or
-        a map without a content key, they run here. The matrix is the same on any.
+        Where the map's queries run (:func:`reach_on`, in blocks of candidates; None: here).
+        With a ``limit`` (a callable that may hold the ray caster), or a map without a content
+        key, they run here. The matrix is the same on any.
 
     Returns
     -------
@@ -120,15 +118,11 @@ def reach_on(executor, grid, reach, positions, directions) -> sparse.csr_matrix:
     """
     from ..parallel import Resource, blocks
 
-    h = hashlib.sha256(reach_key(reach).encode())
-    for a in (grid.xy, grid.yaw, grid.cell):
-        h.update(a.tobytes())
-    model = Resource(
-        "pool-reach", _model_from, (grid, reach), local=(grid, reach), parts=(h.hexdigest(),)
-    )
+    parts = (reach_key(reach), grid.xy, grid.yaw, grid.cell)  # what the rows depend on
+    model = Resource("pool-reach", _model_from, (grid, reach), local=(grid, reach), parts=parts)
     tasks = [(positions[a:b], directions[a:b]) for a, b in blocks(len(positions), REACH_BLOCK)]
     answers = executor.map(reach_block, tasks, {"model": model})
-    return sparse.vstack(answers, format="csr").astype(bool)
+    return sparse.vstack(answers, format="csr")  # each block boolean, rows sorted
 
 
 def _model_from(payload):
