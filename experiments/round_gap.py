@@ -5,6 +5,7 @@ Cases: the bundled tank (defaults, with its mission) and ElevatedTank (report pa
 ``../shared`` is present). ``round_gap = mip_rel_gap`` is the loop without coarse rounds.
 
     PYTHONPATH=$PWD python experiments/round_gap.py [--seeds 0,1,2,11] [--cases tank,elevated]
+        [--gaps 0.0001,0.03,0.06]
 
 Prints a table; writes experiments/out/round_gap.csv.
 """
@@ -56,6 +57,10 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="0,1,2,11")
     parser.add_argument("--cases", default="tank")
+    parser.add_argument(
+        "--gaps", default=None,
+        help="round gaps to run, comma-separated (default: mip_rel_gap and the default round_gap)",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     rows = []
     for case in args.cases.split(","):
@@ -67,7 +72,12 @@ def main(argv=None) -> int:
             continue
         for seed in (int(s) for s in args.seeds.split(",")):
             options = replace(options_thunk(), seed=seed)
-            for gap in (options.joint.mip_rel_gap, options.joint.round_gap):
+            gaps = (
+                [float(g) for g in args.gaps.split(",")]
+                if args.gaps
+                else [options.joint.mip_rel_gap, options.joint.round_gap]
+            )
+            for gap in gaps:
                 rows.append(run(case, mesh, options, gap))
                 print(json.dumps(rows[-1]), flush=True)
     if rows:

@@ -56,3 +56,16 @@ def test_points_far_from_the_surface_cast_no_ray_once_the_grid_is_built(monkeypa
     expected = definition(bodies, points)
     np.testing.assert_array_equal(answers, expected)
     assert sum(calls) < 0.05 * len(points)  # only those near a surface are asked directly
+
+
+def test_grids_built_ahead_answer_as_the_first_query_would_and_are_not_built_again():
+    bodies = _bodies()
+    points = np.random.default_rng(1).uniform((-1, -1, -0.2), (3, 1, 1.2), size=(3000, 3))
+    ahead = InsideQuery(bodies, max_cells=20_000)
+    ahead.build()
+    grids = ahead._grids
+    assert grids is not None and len(grids) == len(bodies)
+    ahead.build()  # once only
+    assert ahead._grids is grids
+    np.testing.assert_array_equal(ahead(points), InsideQuery(bodies, max_cells=20_000)(points))
+    assert ahead._grids is grids

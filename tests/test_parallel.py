@@ -168,6 +168,51 @@ def test_local_workers_keep_glibcs_sliding_mmap_threshold(two_workers):
     assert len(seen) == 2 and all(env == want for env in seen.values()), seen
 
 
+def _warm_thing(payload):
+    return {"payload": payload, "warmed": False}
+
+
+def _warm(task, thing):
+    thing["warmed"] = True
+
+
+def _warmed(task, thing):
+    return bool(thing["warmed"])
+
+
+def test_warm_builds_a_resource_on_every_worker_ahead_and_not_in_process(two_workers):
+    """Workers build a resource (and what the warm-up asks of it) before a task needs it; the
+    in-process executor builds nothing ahead."""
+    from optcover.parallel.executor import _BUILT
+
+    resource = Resource("warm-test", _warm_thing, ("warm", np.arange(4)))
+    IN_PROCESS.warm(_warm, {"thing": resource})
+    assert resource.key not in _BUILT
+    two_workers.warm(_warm, {"thing": resource})
+    two_workers.client.gather(two_workers._warming)  # what warm() leaves running
+    seen = two_workers.client.run(lambda: __import__("optcover").parallel.executor._BUILT.get(
+        resource.key, {}).get("warmed"))  # fmt: skip
+    assert len(seen) == 2 and all(seen.values()), seen
+    # the tasks that follow find the object warmed, on whichever worker they run
+    assert two_workers.map(_warmed, list(range(6)), {"thing": resource}) == [True] * 6
+
+
+def _profiling():
+    import dask
+
+    return (
+        dask.config.get("distributed.worker.profile.enabled"),
+        dask.config.get("distributed.admin.tick.interval"),
+    )
+
+
+def test_local_workers_do_not_profile_for_a_dashboard_they_do_not_have(two_workers):
+    """Dask's 10 ms stack sampling slowed the verifier's checks on a worker (measured in
+    LOCAL_CONFIG's note); the local cluster's workers run without it."""
+    seen = two_workers.client.run(_profiling)
+    assert len(seen) == 2 and all(v == (False, "1s") for v in seen.values()), seen
+
+
 class _KeyedDisc:
     """A reach model with a content key: a camera within ``radius`` of the base in the plane,
     within 60 degrees of its heading (a known answer at every pose, yaw-dependent)."""

@@ -37,6 +37,17 @@ WORKER_TIMEOUT = 10.0
 #: worker builds once.
 WORKER_MALLOC = {"MALLOC_MMAP_THRESHOLD_": 32 * 2**20, "MALLOC_TRIM_THRESHOLD_": 64 * 2**20}
 
+#: Dask settings of the local cluster (its scheduler and nannies run in this process). Dask's
+#: worker profiler samples the task thread's stack every 10 ms, for a dashboard the local
+#: cluster does not start, and each server's event loop ticks every 20 ms: idle, the cluster
+#: kept 5 % of this machine's two cores busy (819 context switches a second, this process 7 % of
+#: a core); with these, 1.1 % (112). The verifier's checks took 1.23 times as long on a worker as
+#: here with the profiler (median over the bundled tank's 340 checks), 1.15 without it.
+LOCAL_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+}
+
 
 class DaskExecutor(Executor):
     """Runs tasks on the workers of a ``distributed.Client``.
@@ -55,6 +66,7 @@ class DaskExecutor(Executor):
         self.kind = kind
         self.cluster = cluster
         self._scattered: dict[str, object] = {}
+        self._warming: list = []  # the futures of warm(), held until the executor closes
         self.n_tasks = 0
         self.seconds = 0.0
 
@@ -106,6 +118,17 @@ class DaskExecutor(Executor):
         self.seconds += time.perf_counter() - t0
         return list(answers)
 
+    def warm(self, fn, resources) -> None:
+        names = tuple(resources)
+        recipes = tuple((r.key, r.build) for r in resources.values())
+        payloads = [self._payload(r) for r in resources.values()]
+        for address in self.client.scheduler_info(n_workers=-1).get("workers", {}):
+            # a preference, not a restriction: a worker that dies hands it on
+            self._warming.append(self.client.submit(
+                run_task, fn, None, names, recipes, *payloads, workers=[address],
+                allow_other_workers=True, pure=False,
+            ))  # fmt: skip
+
     def info(self) -> dict:
         out = {"kind": self.kind, "workers": int(self.n_workers), "tasks": int(self.n_tasks)}
         if self.kind == "scheduler":
@@ -114,6 +137,7 @@ class DaskExecutor(Executor):
 
     def close(self) -> None:
         self._scattered.clear()
+        self._warming.clear()
         for thing in (self.client, self.cluster):
             if thing is not None:
                 try:
@@ -138,7 +162,8 @@ def local_cluster(n_workers: int) -> DaskExecutor:
     if n < 1:
         raise ConfigError(f"--workers must be at least 1 (or auto), got {n}")
     environ = {f"distributed.nanny.pre-spawn-environ.{k}": v for k, v in WORKER_MALLOC.items()}
-    with dask.config.set(environ):  # read when each nanny starts (and restarts) its worker
+    # read when each nanny starts (and restarts) its worker
+    with dask.config.set({**environ, **LOCAL_CONFIG}):
         cluster = LocalCluster(
             n_workers=n, processes=True, threads_per_worker=1, dashboard_address=None,
             silence_logs=logging.ERROR,

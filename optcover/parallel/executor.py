@@ -147,6 +147,12 @@ class Executor:
         """
         raise NotImplementedError
 
+    def warm(self, fn: Callable, resources: dict) -> None:
+        """Start ``fn(None, **objects)`` on every worker and return at once: the workers build
+        ``resources`` (and what ``fn`` asks of them) while this process goes on with stages that
+        do not need them. Nothing in-process, where each object is built when first used.
+        Answers never depend on it: ``fn`` only builds what a task would build anyway."""
+
     def info(self) -> dict:
         """How it runs, for the plan's ``timings_s["execution"]`` (informational, not an option)."""
         return {"kind": self.kind, "workers": int(self.n_workers)}

@@ -418,6 +418,13 @@ def verifier_from(payload) -> Verifier:
     )
 
 
+def warm_verifier(task, verifier: Verifier) -> None:
+    """A warm-up task (:meth:`optcover.parallel.Executor.warm`): the verifier built on a worker
+    with its structure's BVH and inside grids, before its first check asks for them (the
+    1M-face bunny: about 12 s a worker, which the first checks on workers waited for)."""
+    verifier.structure.inside.build()
+
+
 def check_block(task, verifier: Verifier) -> list:
     """A prefetch task: ``[(ViewpointCheck, seconds), ...]`` for each of ``task``'s requests."""
     import time

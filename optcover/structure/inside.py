@@ -148,14 +148,19 @@ class InsideQuery:
     def __len__(self) -> int:
         return len(self.bodies)
 
+    def build(self) -> None:
+        """Build the grids now (the first query does otherwise): a process that will query
+        builds them ahead, while it has nothing else to do."""
+        if self._grids is None:
+            self._grids = [_BodyGrid(body, self.max_cells) for body in self.bodies]
+
     def __call__(self, points) -> np.ndarray:
         """``(n,)`` bool: inside a closed body, for ``points (n, 3)`` (metres)."""
         points = np.asarray(points, dtype=float).reshape(-1, 3)
         inside = np.zeros(len(points), dtype=bool)
         if not self.bodies or not len(points):
             return inside
-        if self._grids is None:
-            self._grids = [_BodyGrid(body, self.max_cells) for body in self.bodies]
+        self.build()
         for grid in self._grids:
             lo, hi = grid.body.bounds
             cand = ~inside & np.all((points >= lo) & (points <= hi), axis=1)
