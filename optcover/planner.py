@@ -240,14 +240,15 @@ def _robot(surface, options, progress, executor=None):
             drive=options.mission.enabled,
         )
         model = verifier.model
-        if executor is not None and executor.parallel:
-            from .robot.verifier import warm_verifier
-
-            # the workers build their verifier while the map, the roadmap and the pool run
-            executor.warm(warm_verifier, {"verifier": verifier.resource()})
     else:
         verifier, model = None, RobotModel.from_spec(spec)
     capmap = capability_map(model, options.reach, progress=report, executor=executor)
+    if verifier is not None and executor is not None and executor.parallel:
+        from .robot.verifier import warm_verifier
+
+        # the workers build their verifier while the roadmap and the pool run here (after the
+        # map, whose samples, when it is not cached, are the workers' own tasks)
+        executor.warm(warm_verifier, {"verifier": verifier.resource()})
     return capmap, verifier
 
 
