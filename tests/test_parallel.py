@@ -197,6 +197,19 @@ def test_warm_builds_a_resource_on_every_worker_ahead_and_not_in_process(two_wor
     assert two_workers.map(_warmed, list(range(6)), {"thing": resource}) == [True] * 6
 
 
+def test_the_planner_has_the_workers_build_their_verifier_ahead(two_workers, monkeypatch):
+    calls = []
+    real = two_workers.warm
+
+    def spy(fn, resources):
+        calls.append((fn.__name__, {name: r.kind for name, r in resources.items()}))
+        return real(fn, resources)
+
+    monkeypatch.setattr(two_workers, "warm", spy)
+    planner.plan(_box(), _box_options(), executor=two_workers)
+    assert calls == [("warm_verifier", {"verifier": "verifier"})]
+
+
 def _profiling():
     import dask
 
