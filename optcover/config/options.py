@@ -235,7 +235,12 @@ class JointOptions:
         none when it is not above ``mip_rel_gap``). The early answers mostly
         fail verification, and proving each one optimal was up to half the run: the bundled
         tank with its mission, seeds 0, 1, 2, 11: 218 s in all at ``mip_rel_gap`` throughout,
-        168 s with 0.03, the same total objective (``experiments/round_gap.py``).
+        168 s with 0.03, the same total objective (``experiments/round_gap.py``). 0.06 against
+        0.03: the bundled tank's objectives 440/468/464/480 against 440/488/464/484 in the same
+        time, ElevatedTank (report parameters) seeds 0-4 and 11 the same plans, TIAGo on the tank
+        seeds 0/1/2/11 268 s against 346 s in all (seed 11: 736 s against 732 s, the rest the
+        same plans), the 1M-face bunny the same objective, its solve and verification 88.8 s
+        against 97.9 s.
     neighborhood : float, metres
         On a model too large for the exact MIP, the MIP is restricted to base poses within this
         distance of a minimum base cover's bases (:mod:`optcover.joint.solver`).
@@ -308,7 +313,7 @@ class JointOptions:
     yaw_bins: int = option(8, Integer(1, 360))
     max_rounds: int = option(100, Integer(1, 100_000))
     mip_rel_gap: float = option(1e-4, Number(0, 1, high_open=True))
-    round_gap: float = option(0.03, Number(0, 1, high_open=True))
+    round_gap: float = option(0.06, Number(0, 1, high_open=True))
     neighborhood: float = option(0.35, Number(low=0, low_open=True))
     repair_checks: int = option(20, Integer(0, 1_000_000))
     repair_gap: float = option(0.05, Number(low=0))
