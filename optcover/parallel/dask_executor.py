@@ -93,10 +93,7 @@ class DaskExecutor(Executor):
         tasks = list(tasks)
         if not tasks:
             return []
-        resources = resources or {}
-        names = tuple(resources)
-        recipes = tuple((r.key, r.build) for r in resources.values())
-        payloads = [self._payload(r) for r in resources.values()]
+        names, recipes, payloads = self._resources(resources or {})
         t0 = time.perf_counter()
         futures = [
             self.client.submit(run_task, fn, task, names, recipes, *payloads, pure=False)
@@ -118,10 +115,15 @@ class DaskExecutor(Executor):
         self.seconds += time.perf_counter() - t0
         return list(answers)
 
-    def warm(self, fn, resources) -> None:
+    def _resources(self, resources: dict) -> tuple:
+        """``(names, recipes, payloads)`` of a task's resources, as :func:`run_task` takes
+        them: each name, its ``(key, build)``, and the future of its payload."""
         names = tuple(resources)
         recipes = tuple((r.key, r.build) for r in resources.values())
-        payloads = [self._payload(r) for r in resources.values()]
+        return names, recipes, [self._payload(r) for r in resources.values()]
+
+    def warm(self, fn, resources) -> None:
+        names, recipes, payloads = self._resources(resources)
         for address in self.client.scheduler_info(n_workers=-1).get("workers", {}):
             # a preference, not a restriction: a worker that dies hands it on
             self._warming.append(self.client.submit(

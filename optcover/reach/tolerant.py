@@ -15,8 +15,6 @@ tank 21 % of the poses the centre reaches, 1.6 s of the pool's 12 s).
 
 from __future__ import annotations
 
-import hashlib
-
 import numpy as np
 
 __all__ = ["TolerantReach", "within_tolerance"]
@@ -58,10 +56,12 @@ class TolerantReach:
     @property
     def key(self) -> str | None:
         """A content key: the map's and the tolerance's (None when the map has none)."""
+        from ..parallel import content_key
+
         inner = getattr(self.reach, "key", None)
         if inner is None:
             return None
-        return hashlib.sha256(f"{inner}:tolerance={self.tolerance!r}".encode()).hexdigest()
+        return content_key("tolerant-reach", inner, self.tolerance)
 
     @property
     def max_radius(self) -> float:

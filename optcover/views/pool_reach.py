@@ -32,7 +32,7 @@ def reach_matrix(
 
     Parameters
     ----------
-    grid : optcover.bases.grid.BaseGrid
+    grid : optcover.floorspace.grid.BaseGrid
     capmap : optcover.reach.CapabilityMap
     positions, directions : (m, 3) float
         Camera poses (metres, unit directions).
