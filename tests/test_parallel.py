@@ -9,6 +9,7 @@ import socket
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -197,6 +198,28 @@ def test_warm_builds_a_resource_on_every_worker_ahead_and_not_in_process(two_wor
     assert two_workers.map(_warmed, list(range(6)), {"thing": resource}) == [True] * 6
 
 
+def test_on_workers_this_process_never_builds_the_structures_collision_bvh(
+    in_process_plan, two_workers, monkeypatch
+):
+    """The workers check every pair, build the stops and report the collision body: this
+    process has no use for the structure's BVH (about 8 s at a million faces) and builds none;
+    the plan is the one made in-process (its collision body included)."""
+    import optcover.robot as robot
+
+    built = []
+    real = robot.structure_bvh
+
+    def spy(*args, **kwargs):
+        built.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(robot, "structure_bvh", spy)
+    plan = planner.plan(_box(), _box_options(), executor=two_workers)
+    assert built == []
+    assert canonical(plan) == canonical(in_process_plan)
+    assert plan.extra["verification"]["collision_body"]["faces"] > 0
+
+
 def test_the_planner_has_the_workers_build_their_verifier_ahead(two_workers, monkeypatch):
     calls = []
     real = two_workers.warm
@@ -375,32 +398,39 @@ def test_capability_map_built_on_workers_is_the_same(two_workers, tmp_path):
     assert here.key == there.key
 
 
-def test_lazy_verification_with_prefetch_answers_the_same_and_asks_ahead():
-    from dataclasses import dataclass
+@dataclass(frozen=True)
+class _Answer:
+    ok: bool
+    failure: object = None
 
+
+def _scripted(seed, views, points, bases, p_bad, record):
+    """A random joint model and a ``check`` failing a scripted set of its pairs (with a
+    COLLISION reason), each call recorded as ``record((view, base))``."""
     from scipy import sparse
 
-    from optcover.joint import JointProblem, LazyVerification, solve_joint
+    from optcover.joint import JointProblem
     from optcover.plan.reasons import PairFailure, Reason
 
-    @dataclass(frozen=True)
-    class Answer:
-        ok: bool
-        failure: object = None
+    rng = np.random.default_rng(seed)
+    matrix = sparse.csr_matrix(rng.random((views, points)) < 0.3)
+    reach = sparse.csr_matrix(rng.random((views, bases)) < 0.6)
+    bad = {(v, b) for v in range(views) for b in range(bases) if rng.random() < p_bad}
+
+    def check(view, base):
+        record((view, base))
+        ok = (view, base) not in bad
+        return _Answer(ok, None if ok else Reason(PairFailure.COLLISION, "scripted"))
+
+    return JointProblem(matrix, reach, 4.0, 20.0), check
+
+
+def test_lazy_verification_with_prefetch_answers_the_same_and_asks_ahead():
+    from optcover.joint import LazyVerification, solve_joint
 
     def run(seed, prefetch):
-        rng = np.random.default_rng(seed)
-        matrix = sparse.csr_matrix(rng.random((12, 8)) < 0.35)
-        reach = sparse.csr_matrix(rng.random((12, 4)) < 0.6)
-        bad = {(v, b) for v in range(12) for b in range(4) if rng.random() < 0.3}
         calls = []
-
-        def check(view, base):
-            calls.append((view, base))
-            ok = (view, base) not in bad
-            return Answer(ok, None if ok else Reason(PairFailure.COLLISION, "scripted"))
-
-        problem = JointProblem(matrix, reach, 4.0, 20.0)
+        problem, check = _scripted(seed, 12, 8, 4, 0.3, calls.append)
         lazy = LazyVerification(
             problem, check, lambda p, w: solve_joint(p, "ilp"), max_rounds=20, repair_checks=0,
             prefetch=prefetch,
@@ -414,6 +444,83 @@ def test_lazy_verification_with_prefetch_answers_the_same_and_asks_ahead():
         without, calls_plain = run(seed, None)
         assert with_ahead == without and calls == calls_plain  # the same loop, the same checks
         assert set(calls) <= set(asked)  # each pair it checked was handed to prefetch first
+
+
+def test_the_repair_hands_its_next_pairs_to_lookahead_before_it_checks_them():
+    """The repair checks one pair at a time; with a lookahead, the pairs it checks were handed
+    ahead first (never one already checked, none twice), and the loop (answers, checks, their
+    order) is the one without."""
+    from optcover.joint import LazyVerification, solve_joint
+
+    def run(seed, ahead):
+        events = []
+        problem, check = _scripted(seed, 30, 12, 5, 0.4, lambda p: events.append(("check", p)))
+
+        def lookahead(pairs):
+            events.extend(("hand", p) for p in pairs)
+
+        lazy = LazyVerification(
+            problem, check, lambda p, w: solve_joint(p, "ilp"), max_rounds=20, repair_checks=6,
+            repair_gap=1.0, lookahead=lookahead if ahead else None, lookahead_depth=4,
+        )  # fmt: skip
+        plan = lazy.run()
+        return (plan.assignment, plan.rounds, plan.n_checks, plan.n_forbidden), events
+
+    checked_after_handing = 0
+    for seed in range(8):
+        with_ahead, events = run(seed, True)
+        without, plain = run(seed, False)
+        assert with_ahead == without
+        assert [e for e in events if e[0] == "check"] == plain  # the same checks, in order
+        handed, checked = set(), set()
+        for kind, pair in events:
+            if kind == "hand":
+                assert pair not in handed and pair not in checked
+                handed.add(pair)
+            else:
+                checked.add(pair)
+                checked_after_handing += pair in handed
+    assert checked_after_handing > 0  # the scripted failures make the repair run
+
+
+def _double(task):
+    return 2 * task
+
+
+def test_submit_starts_tasks_and_hands_their_answers_in_order(two_workers):
+    from optcover.parallel.executor import Done
+
+    here = IN_PROCESS.submit(_double, [3, 1, 2])
+    assert all(isinstance(h, Done) for h in here)
+    there = two_workers.submit(_double, [3, 1, 2])
+    assert [h.result() for h in reversed(there)][::-1] == [h.result() for h in here] == [6, 2, 4]
+
+
+def test_checks_started_ahead_give_the_answers_computed_here(two_workers):
+    """Verifier.prefetch(wait=False): each check's answer, taken when asked for, is the one this
+    process computes (IK answer, failure), and counts as a check."""
+    from optcover.robot.verifier import Verifier, _Started
+
+    mesh = _box()
+    pairs = [
+        (k, np.array([x, -0.9]), 1.5708, np.array([x, y, 0.5]), np.array([0.0, 1.0, 0.0]))
+        for k, (x, y) in enumerate(((-0.3, -0.55), (0.0, -0.55), (0.3, -0.55), (2.0, 2.0)))
+    ]  # the last one 2.9 m from its base: no IK
+    here = Verifier(None, mesh)
+    expected = [here.check(k, xy, yaw, p, d) for k, xy, yaw, p, d in pairs]
+    there = Verifier(None, mesh)
+    started = there.prefetch(
+        [(k, xy, yaw, p, d, None, False, None) for k, xy, yaw, p, d in pairs], two_workers,
+        wait=False,
+    )  # fmt: skip
+    assert started == len(pairs)
+    assert all(isinstance(a, _Started) for a in there._ahead.values())
+    got = [there.check(k, xy, yaw, p, d) for k, xy, yaw, p, d in pairs]
+    assert there._ahead == {} and there.n_checks == len(pairs)
+    for a, b in zip(got, expected, strict=True):
+        assert a.ok == b.ok and np.array_equal(a.q, b.q)
+        assert getattr(a.failure, "kind", None) == getattr(b.failure, "kind", None)
+    assert any(a.ok for a in got) and not all(a.ok for a in got)
 
 
 @pytest.mark.parametrize("address", ["nonsense", "inproc://x", "udp://127.0.0.1:1", ""])

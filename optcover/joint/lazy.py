@@ -22,8 +22,9 @@ import numpy as np
 
 from ..cover.problem import OPTIMAL
 from ..errors import InternalError
+from .pairs import handed_ahead
 from .problem import JointProblem
-from .verified import VerifiedPlan
+from .verified import VerifiedPlan, failure_kind, failure_kinds
 
 log = logging.getLogger(__name__)
 
@@ -67,6 +68,14 @@ class LazyVerification:
         would check them, so that they can be computed ahead in parallel (the planner: on Dask
         workers). It must not change any answer: ``check`` still answers every pair, and only the
         pairs it is asked for count as checked.
+    lookahead : callable, optional
+        ``lookahead(pairs)``: as ``prefetch``, but it returns at once, and ``check`` waits for
+        the pair it is asked for while the rest are computed (the planner: one task per check on
+        Dask workers). The repair, which checks one pair at a time in an order only its answers
+        end, hands it the next ``lookahead_depth`` pairs of that order as it goes. It must not
+        change any answer either.
+    lookahead_depth : int
+        Pairs the repair keeps handed to ``lookahead`` ahead of the one it checks.
     cutoff : float, optional
         Stop (``stopped``, nothing verified that round) as soon as a solve's proven lower bound
         reaches it: every answer the loop could still return costs at least that bound (each
@@ -99,8 +108,12 @@ class LazyVerification:
         trial: bool = False,
         repair_gap: float = 0.05,
         coarse: Callable | None = None,
+        lookahead: Callable | None = None,
+        lookahead_depth: int = 6,
     ):
         self._problem = problem
+        self._lookahead = lookahead
+        self.lookahead_depth = int(lookahead_depth)
         self._coarse = coarse
         self.cutoff = None if cutoff is None else float(cutoff)
         self.trial = bool(trial)
@@ -286,7 +299,7 @@ class LazyVerification:
             log.info(
                 "lazy verification round %d: %d of %d views have no verified base (failed this "
                 "round: %s); %d pairs forbidden in all, solving again",
-                self.rounds, len(unserved), len(solution.views), _kinds(self.results, failed),
+                self.rounds, len(unserved), len(solution.views), failure_kinds(self.results, failed),
                 len(self.forbidden),
             )  # fmt: skip
             if self.rounds >= self.max_rounds:
@@ -407,41 +420,59 @@ class LazyVerification:
             order = np.argsort(-gain, kind="stable")
             order = order[gain[order] > 0]
             found = False
-            for k in order:
-                view = int(served[k])
-                if view in added:
+            pairs = self._in_order(served[order], reach, chosen, anywhere, added)
+            for view, base in pairs:
+                if (view, base) in self.forbidden:
                     continue
-                row = reach.indices[reach.indptr[view] : reach.indptr[view + 1]]
-                mine = [b for b in row.tolist() if b in chosen]
-                others = [b for b in row.tolist() if b not in chosen] if anywhere else []
-                if self._order is not None and len(others) > 1:
-                    others = [int(b) for b in self._order(view, np.array(others))]
-                for base in mine + others:
-                    if (view, base) in self.forbidden:
-                        continue
-                    if (view, base) not in self.results:
-                        left[0] -= 1
-                    result = self._result(view, base)
-                    if result.ok:
-                        added[view], extra[view] = base, result
-                        chosen.add(base)
-                        missing[matrix.indices[matrix.indptr[view] : matrix.indptr[view + 1]]] = (
-                            False
-                        )
-                        found = True
-                        break
-                    self._forbid([(view, base)])
-                    if left[0] <= 0:
-                        break
-                if found or left[0] <= 0:
+                if (view, base) not in self.results:
+                    left[0] -= 1
+                result = self._result(view, base)
+                if result.ok:
+                    added[view], extra[view] = base, result
+                    chosen.add(base)
+                    missing[matrix.indices[matrix.indptr[view] : matrix.indptr[view + 1]]] = False
+                    found = True
+                    break
+                self._forbid([(view, base)])
+                if left[0] <= 0:
                     break
             if not found:
                 return
 
+    def _in_order(self, views, reach, chosen, anywhere, added):
+        """The pairs :meth:`_cover_missing` tries, in its order: each of ``views`` not yet
+        ``added``, from the ``chosen`` bases that reach it, then (``anywhere``) from the others in
+        ``order``'s order. The next :attr:`lookahead_depth` pairs not yet checked are handed to
+        ``lookahead`` as it goes (:func:`~optcover.joint.pairs.handed_ahead`)."""
+
+        def every():
+            for view in views.tolist():
+                if view in added:
+                    continue
+                row = reach.indices[reach.indptr[view] : reach.indptr[view + 1]].tolist()
+                mine = [b for b in row if b in chosen]
+                others = [b for b in row if b not in chosen] if anywhere else []
+                if self._order is not None and len(others) > 1:
+                    others = [int(b) for b in self._order(view, np.array(others))]
+                for base in mine + others:
+                    yield view, int(base)
+
+        if self._lookahead is None:
+            return every()
+
+        def hand(pairs):
+            self._asked.update(pairs)
+            self._lookahead(pairs)
+
+        def known(pair) -> bool:
+            return pair in self.results or pair in self.forbidden or pair in self._asked
+
+        return handed_ahead(every(), self.lookahead_depth, known, hand)
+
     def _answer(self, solution, problem, assignment, checks, stopped) -> VerifiedPlan:
         from collections import Counter
 
-        failures = Counter(_kind(r) for r in self.results.values() if not r.ok)
+        failures = Counter(failure_kind(r) for r in self.results.values() if not r.ok)
         pairs = Counter(
             label
             for key in sorted(self.results)
@@ -465,20 +496,3 @@ class LazyVerification:
             stopped=stopped,
             failure_pairs=dict(sorted(pairs.items(), key=lambda kv: (-kv[1], kv[0]))),
         )
-
-
-def _kind(result):
-    """The failure kind of a check's answer: its ``failure``'s kind when that is a
-    :class:`~optcover.reasons.Reason`, else the ``failure`` itself (None when it gave none)."""
-    from ..plan.reasons import Reason
-
-    failure = getattr(result, "failure", None)
-    return failure.kind if isinstance(failure, Reason) else failure
-
-
-def _kinds(results, pairs) -> str:
-    """``"3 NO_IK, 1 COLLISION"``: the failure kinds of checked ``pairs``."""
-    from collections import Counter
-
-    counts = Counter(_kind(results[p]) for p in pairs if p in results)
-    return ", ".join(f"{n} {getattr(k, 'name', k)}" for k, n in counts.most_common()) or "none"

@@ -131,17 +131,45 @@ def alike_pairs(capmap, pool, grid: BaseGrid, yaws):
     return alike
 
 
-def pair_prefetcher(verifier, executor, pool, sight=None):
+def pair_prefetcher(verifier, executor, pool, sight=None, wait: bool = True):
     """``prefetch(requests)`` of ``(view, base_xy (2,), yaw, q_init)``: the verifier's checks of
-    pool views computed ahead on ``executor`` (:meth:`optcover.robot.verifier.Verifier.prefetch`),
-    with the points each view claims when ``sight`` (a
-    :class:`~optcover.robot.occlusion.SightCheck`) is given."""
+    pool views computed ahead on ``executor`` (:meth:`optcover.robot.verifier.Verifier.prefetch`;
+    ``wait`` False: started, and it returns at once), with the points each view claims when
+    ``sight`` (a :class:`~optcover.robot.occlusion.SightCheck`) is given."""
 
     def prefetch(requests):
         verifier.prefetch(
             [(v, xy, yaw, pool.positions[v], pool.directions[v], q, False,
               None if sight is None else sight.targets(v)) for v, xy, yaw, q in requests],
-            executor,
+            executor, wait=wait,
         )  # fmt: skip
 
     return prefetch
+
+
+def handed_ahead(stream, depth: int, known, hand):
+    """The items of ``stream`` in order, the next ``depth`` of them handed ahead as it goes:
+    each item not ``known(item)`` when it enters the window of ``depth`` items ahead of the one
+    yielded goes to ``hand(items)`` (a batch per step; the lazy verification's repair hands its
+    next pairs to be checked on workers while it checks one). ``depth`` <= 0: nothing is handed.
+    """
+    from collections import deque
+
+    if depth <= 0:
+        yield from stream
+        return
+    window: deque = deque()
+    while True:
+        fresh = []
+        while len(window) < depth:
+            item = next(stream, None)
+            if item is None:
+                break
+            window.append(item)
+            if not known(item):
+                fresh.append(item)
+        if fresh:
+            hand(fresh)
+        if not window:
+            return
+        yield window.popleft()

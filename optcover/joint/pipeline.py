@@ -38,6 +38,15 @@ from .verified import VerifiedPlan
 
 log = logging.getLogger(__name__)
 
+#: Pair checks the lazy verification's repair keeps started ahead per worker, on an executor that
+#: runs them elsewhere (:meth:`optcover.robot.verifier.Verifier.prefetch` with ``wait`` False):
+#: never an answer, only where it is computed.
+LOOKAHEAD_PER_WORKER = 3
+
+
+def _workers(executor) -> int:
+    return int(executor.n_workers) if executor is not None and executor.parallel else 0
+
 
 def build_joint_pool(
     surface, footprint, roadmap, capmap, options, rng, caster, progress=None, executor=None
@@ -138,7 +147,7 @@ def solve_joint_plan(problem) -> Plan:
 
     verifier = problem.verifier if options.verify else None
     executor = problem.executor
-    prefetch = None
+    prefetch = lookahead = None
     if verifier is not None:
         sight = sight_check(problem)
 
@@ -153,6 +162,11 @@ def solve_joint_plan(problem) -> Plan:
 
             def prefetch(pairs):
                 ahead([(v, grid.xy[b], yaws[b], None) for v, b in pairs])
+
+            started = pair_prefetcher(verifier, executor, pool, sight, wait=False)
+
+            def lookahead(pairs):
+                started([(v, grid.xy[b], yaws[b], None) for v, b in pairs])
 
     else:
 
@@ -170,6 +184,7 @@ def solve_joint_plan(problem) -> Plan:
         model, check, solve, options.joint.max_rounds, order=nearest,
         repair_checks=options.joint.repair_checks, alike=alike, prefetch=prefetch,
         repair_gap=options.joint.repair_gap, coarse=solve.coarse if solver.coarsens else None,
+        lookahead=lookahead, lookahead_depth=LOOKAHEAD_PER_WORKER * _workers(executor),
     )  # fmt: skip
     builder = None
     if verifier is not None and options.mission.enabled:
@@ -177,7 +192,8 @@ def solve_joint_plan(problem) -> Plan:
 
         on_workers = executor is not None and executor.parallel
         builder = MissionBuilder(
-            verifier.model, verifier.structure, options.mission, options.seed,
+            verifier.model, (lambda: verifier.structure) if on_workers else verifier.structure,
+            options.mission, options.seed,
             verifier.options.collision_margin,
             verifier_resource=verifier.resource() if on_workers else None,
         )  # fmt: skip
@@ -511,7 +527,7 @@ def _assemble(
         verification = {
             "ik": True,
             "collision": True,
-            "collision_body": verifier.collision_body(),
+            "collision_body": verifier.collision_body(problem.executor),
             "verified": len(viewpoints),
             "rounds": result.rounds,
             "pairs_checked": result.n_checks,

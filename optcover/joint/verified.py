@@ -9,7 +9,7 @@ import numpy as np
 
 from .problem import JointProblem, JointSolution
 
-__all__ = ["VerifiedPlan"]
+__all__ = ["VerifiedPlan", "failure_kind", "failure_kinds"]
 
 
 @dataclass(frozen=True)
@@ -68,3 +68,20 @@ class VerifiedPlan:
     @property
     def bases(self) -> np.ndarray:
         return np.array(sorted(set(self.assignment.values())), dtype=int)
+
+
+def failure_kind(result):
+    """The failure kind of a check's answer: its ``failure``'s kind when that is a
+    :class:`~optcover.reasons.Reason`, else the ``failure`` itself (None when it gave none)."""
+    from ..plan.reasons import Reason
+
+    failure = getattr(result, "failure", None)
+    return failure.kind if isinstance(failure, Reason) else failure
+
+
+def failure_kinds(results, pairs) -> str:
+    """``"3 NO_IK, 1 COLLISION"``: the failure kinds of checked ``pairs``."""
+    from collections import Counter
+
+    counts = Counter(failure_kind(results[p]) for p in pairs if p in results)
+    return ", ".join(f"{n} {getattr(k, 'name', k)}" for k, n in counts.most_common()) or "none"

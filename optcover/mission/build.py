@@ -130,8 +130,9 @@ class MissionBuilder:
     Parameters
     ----------
     model : optcover.robot.RobotModel
-    structure : optcover.robot.Structure
-        :func:`optcover.robot.structure_bvh` of the structure.
+    structure : optcover.robot.Structure or callable
+        :func:`optcover.robot.structure_bvh` of the structure, or a function of no argument
+        giving it when a stop is first built here (the planner with workers, which build their own).
     options : MissionOptions
     seed : int
         Seed of the IK branch search and the motion planner.
@@ -162,7 +163,7 @@ class MissionBuilder:
         from .timing import TimingOptions
 
         self.model = model
-        self.structure = structure
+        self._structure = structure
         self.options = options
         self.seed = int(seed)
         self.margin = float(margin)
@@ -183,6 +184,13 @@ class MissionBuilder:
         self._stops: dict = {}  # a stop's arm part, kept across re-solves (see build_stop)
         self.vmax = np.asarray(model.velocity_limits, dtype=float)
         self.amax = np.asarray(model.acceleration_limits, dtype=float)
+
+    @property
+    def structure(self):
+        """The structure's :class:`~optcover.robot.Structure` (given, or built on first use)."""
+        if callable(self._structure):
+            self._structure = self._structure()
+        return self._structure
 
     # ------------------------------------------------------------------ one stop
 

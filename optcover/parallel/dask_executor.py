@@ -115,6 +115,18 @@ class DaskExecutor(Executor):
         self.seconds += time.perf_counter() - t0
         return list(answers)
 
+    def submit(self, fn, tasks, resources=None) -> list:
+        tasks = list(tasks)
+        if not tasks:
+            return []
+        names, recipes, payloads = self._resources(resources or {})
+        self.n_tasks += len(tasks)
+        return [
+            _Pending(self, self.client.submit(run_task, fn, task, names, recipes, *payloads,
+                                              pure=False))
+            for task in tasks
+        ]  # fmt: skip
+
     def _resources(self, resources: dict) -> tuple:
         """``(names, recipes, payloads)`` of a task's resources, as :func:`run_task` takes
         them: each name, its ``(key, build)``, and the future of its payload."""
@@ -147,6 +159,23 @@ class DaskExecutor(Executor):
                 except Exception as exc:  # closing a cluster a worker of which died
                     log.debug("closing %s: %s", type(thing).__name__, exc)
         self.client = self.cluster = None
+
+
+class _Pending:
+    """The handle of a task :meth:`DaskExecutor.submit` started: ``result()`` waits for its
+    answer (the wait counts in the executor's seconds)."""
+
+    __slots__ = ("_executor", "_future")
+
+    def __init__(self, executor: DaskExecutor, future):
+        self._executor, self._future = executor, future
+
+    def result(self):
+        t0 = time.perf_counter()
+        try:
+            return self._future.result()
+        finally:
+            self._executor.seconds += time.perf_counter() - t0
 
 
 def hold(payload):

@@ -26,7 +26,7 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Executor", "InProcess", "Resource", "content_key", "resolve"]
+__all__ = ["Done", "Executor", "InProcess", "Resource", "content_key", "resolve"]
 
 
 class Resource:
@@ -147,6 +147,13 @@ class Executor:
         """
         raise NotImplementedError
 
+    def submit(self, fn: Callable, tasks: Sequence, resources: dict | None = None) -> list:
+        """Start ``fn(task, **objects)`` for each task and return at once: one handle per task,
+        in the tasks' order, whose ``result()`` waits for that task's answer (the answer
+        :meth:`map` gives). Here (not :attr:`parallel`) each task runs now, so a stage submits
+        only what it would compute anyway, or only on a parallel executor."""
+        return [Done(answer) for answer in self.map(fn, tasks, resources)]
+
     def warm(self, fn: Callable, resources: dict) -> None:
         """Start ``fn(None, **objects)`` on every worker and return at once: the workers build
         ``resources`` (and what ``fn`` asks of them) while this process goes on with stages that
@@ -166,6 +173,18 @@ class Executor:
     def __exit__(self, *exc):
         self.close()
         return False
+
+
+class Done:
+    """The handle of an answer already computed (:meth:`Executor.submit` in this process)."""
+
+    __slots__ = ("_answer",)
+
+    def __init__(self, answer):
+        self._answer = answer
+
+    def result(self):
+        return self._answer
 
 
 class InProcess(Executor):

@@ -99,9 +99,15 @@ class Verifier:
             self._structure = self.robot.structure_bvh(self._mesh, self.options.collision_faces)
         return self._structure
 
-    def collision_body(self) -> dict:
+    def collision_body(self, executor=None) -> dict:
         """What the structure's collision checks test against (``plan.verification``'s
-        ``collision_body``; :attr:`~optcover.robot.collision.Structure.deviation`)."""
+        ``collision_body``; :attr:`~optcover.robot.collision.Structure.deviation`).
+
+        With an ``executor`` that runs tasks elsewhere, a structure not built here is asked of a
+        worker (which holds the same one) rather than built here for this record alone."""
+        if self._structure is None and executor is not None and executor.parallel:
+            (body,) = executor.map(collision_body_of, [None], {"verifier": self.resource()})
+            return body
         copy, n = self.structure.copy, len(self._mesh.faces)
         return {"faces": len(copy.faces), "mesh_faces": n, "deviation_m": float(copy.deviation)}
 
@@ -148,7 +154,7 @@ class Verifier:
         cache_key = (*pose, quick)
         ahead = self._ahead.pop(_ahead_key(pose, quick, q_init), None)
         if ahead is not None:  # computed ahead on a worker: the same answer, counted here
-            result, seconds = ahead
+            result, seconds = ahead.answer() if isinstance(ahead, _Started) else ahead
             self._cache[cache_key] = result
             self.n_checks += 1
             self.seconds += seconds
@@ -289,12 +295,18 @@ class Verifier:
             self._resource = Resource("verifier", verifier_from, payload, local=self, parts=parts)
         return self._resource
 
-    def prefetch(self, requests, executor) -> int:
+    def prefetch(self, requests, executor, wait: bool = True) -> int:
         """Compute checks ahead on ``executor``'s workers; :meth:`check` then takes each answer
         (and counts it) instead of computing it, only if and when it is asked for.
 
         The answers are those :meth:`check` would compute (a check is a pure function of its
         arguments), so what a plan holds does not depend on what was prefetched.
+
+        ``wait``: return once every answer is here (tasks of :data:`CHECK_BLOCK` checks), or at
+        once (``False``: a task per check, started in the requests' order): :meth:`check` then
+        waits for the answer it is asked for, while the workers go on with the others (the
+        lookahead of a loop that asks one check at a time, :class:`optcover.joint.lazy.
+        LazyVerification`'s repair).
 
         Parameters
         ----------
@@ -330,8 +342,14 @@ class Verifier:
                                  targets)))  # fmt: skip
         if not todo:
             return 0
+        resources = {"verifier": self.resource()}
+        if not wait:
+            handles = executor.submit(check_block, [[args] for _, args in todo], resources)
+            for (ahead, _), handle in zip(todo, handles, strict=True):
+                self._ahead[ahead] = _Started(handle)
+            return len(todo)
         tasks = [[args for _, args in todo[a:b]] for a, b in blocks(len(todo), CHECK_BLOCK)]
-        answers = executor.map(check_block, tasks, {"verifier": self.resource()})
+        answers = executor.map(check_block, tasks, resources)
         flat = [answer for block in answers for answer in block]
         for (ahead, _), answer in zip(todo, flat):
             self._ahead[ahead] = answer
@@ -385,6 +403,21 @@ class Verifier:
         return self.robot.camera_pose(self.model, q, base_xy, yaw)
 
 
+class _Started:
+    """A check started on a worker and not yet taken (:meth:`Verifier.prefetch` with ``wait``
+    False): its task's handle, a block of one check."""
+
+    __slots__ = ("handle",)
+
+    def __init__(self, handle):
+        self.handle = handle
+
+    def answer(self) -> tuple:
+        """``(result, seconds)``, waiting for the worker if need be."""
+        (answer,) = self.handle.result()
+        return answer
+
+
 def _per_configuration(fn):
     """``fn(q)`` remembered per joint values ``q`` (their bytes)."""
     answers: dict = {}
@@ -423,6 +456,11 @@ def warm_verifier(task, verifier: Verifier) -> None:
     with its structure's BVH and inside grids, before its first check asks for them (the
     1M-face bunny: about 12 s a worker, which the first checks on workers waited for)."""
     verifier.structure.inside.build()
+
+
+def collision_body_of(task, verifier: Verifier) -> dict:
+    """A worker's task: its verifier's :meth:`Verifier.collision_body` (``task`` unused)."""
+    return verifier.collision_body()
 
 
 def check_block(task, verifier: Verifier) -> list:
