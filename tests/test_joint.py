@@ -939,3 +939,34 @@ def test_with_rows_empties_the_other_columns_in_any_block_size(block):
     assert np.allclose(row_products(matrix, x), dense.astype(float) @ x)
     assert np.array_equal(row_products(matrix, x > 0.5), dense.astype(float) @ (x > 0.5))
     assert np.array_equal(problem.seen([0, 9]), dense[[0, 9]].any(axis=0))
+
+
+def test_lexicographic_objectives_take_a_repair_only_at_no_extra_cost(monkeypatch):
+    """The planner's lazy loop gets ``joint.repair_gap`` with the time objective and 0 with
+    ``views`` and ``bases``: 5 % of their count lets one more view (or base) through."""
+    import trimesh
+
+    from optcover import planner
+    from optcover.config.options import PlannerOptions, PoolOptions, replace
+    from optcover.config.stages import CapabilityMapOptions
+    from optcover.joint import pipeline
+
+    gaps = []
+    real = pipeline.LazyVerification
+
+    def spy(*args, **kwargs):
+        gaps.append(kwargs["repair_gap"])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "LazyVerification", spy)
+    box = trimesh.creation.box(extents=(1.0, 0.6, 0.8))
+    box.apply_translation((0.0, 0.0, 0.4))
+    base = PlannerOptions(
+        seed=0, roadmap_samples=300, pool=PoolOptions(candidates_per_patch=12),
+        reach=CapabilityMapOptions(samples=150_000), joint=JointOptions(repair_gap=0.2),
+    )  # fmt: skip
+    for objective, want in (("time", 0.2), ("views", 0.0), ("bases", 0.0)):
+        gaps.clear()
+        plan = planner.plan(box, replace(base, objective=objective))
+        assert gaps == [want], objective
+        assert plan.options["joint"]["repair_gap"] == 0.2  # the option, as given

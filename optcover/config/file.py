@@ -81,7 +81,7 @@ HELP = {
     "restricted_pairs": "pairs a restricted joint MIP may hold before its neighbourhood is halved",
     "polish": "with ilp: re-choose the views of the verified bases exactly (and try one base fewer)",
     "repair_checks": "pair checks per failed view a lazy round may spend replacing it before solving again",
-    "repair_gap": "a repaired answer is taken within this share over the round's solve (else solve again)",
+    "repair_gap": "a repaired answer is taken within this share over the round's solve (else solve again; time objective)",
     "enabled": "build the executable mission (ordered views, collision-free timed arm motions)",
     "resolution_m": "largest move of any robot point between two collision checks of a motion (m)",
     "capture_s": "dwell at each view: settle the arm and capture (s)",

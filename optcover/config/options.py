@@ -251,6 +251,8 @@ class JointOptions:
     repair_gap : float
         A repair is taken within ``1 + repair_gap`` times the round's solve; a costlier one is the
         incumbent while the loop solves on (tank, seed 0: 552 s against 392 s; solving on: 460 s).
+        The ``time`` objective's only: the lexicographic objectives take a repair only at no
+        extra cost (:func:`optcover.joint.pipeline.repair_gap`).
     mip_max_nodes : int
         Branch-and-bound nodes each joint MIP (and each set-cover ILP of the joint planner) may
         explore: a work limit, so the same options give the same plan on any machine. A solve

@@ -44,6 +44,15 @@ log = logging.getLogger(__name__)
 LOOKAHEAD_PER_WORKER = 3
 
 
+def repair_gap(options) -> float:
+    """The lazy verification's repair gap: ``joint.repair_gap`` for the ``time`` objective, 0
+    for the lexicographic ones (``views``, ``bases``). A share of their cost lets one more of
+    what they minimise through: 5 % of 35 views is more than a view. Measured on the bundled
+    tank with ``--objective views``, seeds 0, 1, 2, 11: 36, 36, 35, 35 views at 5 %, 35, 35,
+    35, 34 at 0 (in 53, 81, 85, 47 s against 88, 89, 88, 42 s)."""
+    return float(options.joint.repair_gap) if options.objective == "time" else 0.0
+
+
 def _workers(executor) -> int:
     return int(executor.n_workers) if executor is not None and executor.parallel else 0
 
@@ -183,7 +192,7 @@ def solve_joint_plan(problem) -> Plan:
     lazy = LazyVerification(
         model, check, solve, options.joint.max_rounds, order=nearest,
         repair_checks=options.joint.repair_checks, alike=alike, prefetch=prefetch,
-        repair_gap=options.joint.repair_gap, coarse=solve.coarse if solver.coarsens else None,
+        repair_gap=repair_gap(options), coarse=solve.coarse if solver.coarsens else None,
         lookahead=lookahead, lookahead_depth=LOOKAHEAD_PER_WORKER * _workers(executor),
     )  # fmt: skip
     builder = None
