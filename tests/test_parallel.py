@@ -447,40 +447,47 @@ def test_lazy_verification_with_prefetch_answers_the_same_and_asks_ahead():
 
 
 def test_the_repair_hands_its_next_pairs_to_lookahead_before_it_checks_them():
-    """The repair checks one pair at a time; with a lookahead, the pairs it checks were handed
-    ahead first (never one already checked, none twice), and the loop (answers, checks, their
-    order) is the one without."""
+    """With ``prefetch`` (the rounds' checks) and ``lookahead`` (the repair's), every pair the
+    loop checks was handed to one of them first, never after it was checked; without the
+    lookahead some of the repair's were not; the loop (answers, checks, their order) is the same
+    either way."""
     from optcover.joint import LazyVerification, solve_joint
 
     def run(seed, ahead):
         events = []
         problem, check = _scripted(seed, 30, 12, 5, 0.4, lambda p: events.append(("check", p)))
 
-        def lookahead(pairs):
+        def hand(pairs):
             events.extend(("hand", p) for p in pairs)
 
         lazy = LazyVerification(
             problem, check, lambda p, w: solve_joint(p, "ilp"), max_rounds=20, repair_checks=6,
-            repair_gap=1.0, lookahead=lookahead if ahead else None, lookahead_depth=4,
+            repair_gap=1.0, prefetch=hand, lookahead=hand if ahead else None, lookahead_depth=4,
         )  # fmt: skip
         plan = lazy.run()
         return (plan.assignment, plan.rounds, plan.n_checks, plan.n_forbidden), events
 
-    checked_after_handing = 0
+    def unhanded(events) -> int:
+        handed, checked, missed = set(), set(), 0
+        for kind, pair in events:
+            if kind == "hand":
+                assert pair not in checked  # never handed once checked
+                handed.add(pair)
+            else:
+                checked.add(pair)
+                missed += pair not in handed
+        return missed
+
+    missed_without = 0
     for seed in range(8):
         with_ahead, events = run(seed, True)
         without, plain = run(seed, False)
         assert with_ahead == without
-        assert [e for e in events if e[0] == "check"] == plain  # the same checks, in order
-        handed, checked = set(), set()
-        for kind, pair in events:
-            if kind == "hand":
-                assert pair not in handed and pair not in checked
-                handed.add(pair)
-            else:
-                checked.add(pair)
-                checked_after_handing += pair in handed
-    assert checked_after_handing > 0  # the scripted failures make the repair run
+        checks = [e for e in events if e[0] == "check"]
+        assert checks == [e for e in plain if e[0] == "check"]  # the same checks, in order
+        assert unhanded(events) == 0
+        missed_without += unhanded(plain)
+    assert missed_without > 0  # the repair ran, and only the lookahead hands its pairs
 
 
 def _double(task):
@@ -521,6 +528,26 @@ def test_checks_started_ahead_give_the_answers_computed_here(two_workers):
         assert a.ok == b.ok and np.array_equal(a.q, b.q)
         assert getattr(a.failure, "kind", None) == getattr(b.failure, "kind", None)
     assert any(a.ok for a in got) and not all(a.ok for a in got)
+
+
+def test_a_check_whose_task_gave_no_answer_is_computed_here():
+    """A check started on a worker whose task failed (its workers gone, its executor closed)
+    is computed where it is asked for: the same answer, counted once, nothing left ahead."""
+    from optcover.robot.frames import pose_key
+    from optcover.robot.verifier import Verifier, _ahead_key, _Started
+
+    class Gone:
+        def result(self):
+            raise RuntimeError("scheduler closed")
+
+    k, xy, yaw = 0, np.array([0.0, -0.9]), 1.5708
+    p, d = np.array([0.0, -0.55, 0.5]), np.array([0.0, 1.0, 0.0])
+    verifier = Verifier(None, _box())
+    verifier._ahead[_ahead_key((k, *pose_key(xy, yaw)), False, None)] = _Started(Gone())
+    got = verifier.check(k, xy, yaw, p, d)
+    expected = Verifier(None, _box()).check(k, xy, yaw, p, d)
+    assert got.ok and got.ok == expected.ok and np.array_equal(got.q, expected.q)
+    assert verifier.n_checks == 1 and verifier._ahead == {}
 
 
 @pytest.mark.parametrize("address", ["nonsense", "inproc://x", "udp://127.0.0.1:1", ""])

@@ -75,7 +75,7 @@ class LazyVerification:
         end, hands it the next ``lookahead_depth`` pairs of that order as it goes. It must not
         change any answer either.
     lookahead_depth : int
-        Pairs the repair keeps handed to ``lookahead`` ahead of the one it checks.
+        Pairs of the repair's order kept handed to ``lookahead``, the one it checks included.
     cutoff : float, optional
         Stop (``stopped``, nothing verified that round) as soon as a solve's proven lower bound
         reaches it: every answer the loop could still return costs at least that bound (each
@@ -442,8 +442,9 @@ class LazyVerification:
     def _in_order(self, views, reach, chosen, anywhere, added):
         """The pairs :meth:`_cover_missing` tries, in its order: each of ``views`` not yet
         ``added``, from the ``chosen`` bases that reach it, then (``anywhere``) from the others in
-        ``order``'s order. The next :attr:`lookahead_depth` pairs not yet checked are handed to
-        ``lookahead`` as it goes (:func:`~optcover.joint.pairs.handed_ahead`)."""
+        the order the ``order`` collaborator gives. The pairs of a window of
+        :attr:`lookahead_depth` not yet checked are handed to ``lookahead`` as it goes
+        (:func:`~optcover.joint.pairs.handed_ahead`)."""
 
         def every():
             for view in views.tolist():

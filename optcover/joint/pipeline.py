@@ -38,9 +38,10 @@ from .verified import VerifiedPlan
 
 log = logging.getLogger(__name__)
 
-#: Pair checks the lazy verification's repair keeps started ahead per worker, on an executor that
-#: runs them elsewhere (:meth:`optcover.robot.verifier.Verifier.prefetch` with ``wait`` False):
-#: never an answer, only where it is computed.
+#: The lazy verification's repair window (the pair it checks and those started ahead), per
+#: worker, on an executor that runs checks elsewhere
+#: (:meth:`optcover.robot.verifier.Verifier.prefetch` with ``wait`` False): never an answer,
+#: only where it is computed.
 LOOKAHEAD_PER_WORKER = 3
 
 
@@ -189,11 +190,15 @@ def solve_joint_plan(problem) -> Plan:
     alike = None
     if verifier is not None and options.joint.alike:
         alike = alike_pairs(problem.capmap, pool, grid, yaws)
+    # where the checks are computed, for the lazy loop and the polish's attempts alike
+    computed = {
+        "prefetch": prefetch, "lookahead": lookahead,
+        "lookahead_depth": LOOKAHEAD_PER_WORKER * _workers(executor),
+    }  # fmt: skip
     lazy = LazyVerification(
         model, check, solve, options.joint.max_rounds, order=nearest,
-        repair_checks=options.joint.repair_checks, alike=alike, prefetch=prefetch,
-        repair_gap=repair_gap(options), coarse=solve.coarse if solver.coarsens else None,
-        lookahead=lookahead, lookahead_depth=LOOKAHEAD_PER_WORKER * _workers(executor),
+        repair_checks=options.joint.repair_checks, alike=alike, repair_gap=repair_gap(options),
+        coarse=solve.coarse if solver.coarsens else None, **computed,
     )  # fmt: skip
     builder = None
     if verifier is not None and options.mission.enabled:
@@ -212,8 +217,9 @@ def solve_joint_plan(problem) -> Plan:
     while True:
         if answer is None:
             result, before, refined, positions, route = _verified_answer(
-                problem, lazy, solver, solve, check, nearest, alike, yaws, verifier, timings
-            )
+                problem, lazy, solver, solve, check, nearest, alike, yaws, verifier, timings,
+                computed,
+            )  # fmt: skip
         else:
             result, refined, positions, route = answer
         if builder is None:
@@ -248,9 +254,12 @@ def solve_joint_plan(problem) -> Plan:
     )  # fmt: skip
 
 
-def _verified_answer(problem, lazy, solver, solve, check, nearest, alike, yaws, verifier, timings):
+def _verified_answer(
+    problem, lazy, solver, solve, check, nearest, alike, yaws, verifier, timings, computed
+):
     """The lazy verification run (again), polished, refined and routed:
-    ``(result, before, refined, positions, route)``; adds to ``timings``."""
+    ``(result, before, refined, positions, route)``; adds to ``timings``. ``computed``: the
+    ``prefetch``, ``lookahead`` and ``lookahead_depth`` of the polish's loops (the lazy loop's)."""
     options = problem.options
     t0 = time.perf_counter()
     result = lazy.run()
@@ -274,6 +283,7 @@ def _verified_answer(problem, lazy, solver, solve, check, nearest, alike, yaws, 
         polished = polish(
             result, check, solver.exact, options.joint.polish_rounds, order=nearest, alike=alike,
             max_drops=options.joint.polish_drops, repair_checks=options.joint.repair_checks,
+            **computed,
         )  # fmt: skip
         alternative = lazy.take_alternative()
         if alternative is not None:  # a repair the loop passed over: polished too
@@ -281,7 +291,7 @@ def _verified_answer(problem, lazy, solver, solve, check, nearest, alike, yaws, 
                 alternative, check, solver.exact, options.joint.polish_rounds,
                 order=nearest, alike=alike, max_drops=options.joint.polish_drops,
                 beat=polished.problem.objective(polished.views, polished.bases),
-                repair_checks=options.joint.repair_checks,
+                repair_checks=options.joint.repair_checks, **computed,
             )  # fmt: skip
             if (
                 other.problem.objective(other.views, other.bases)
@@ -323,7 +333,7 @@ def _repaired(problem, lazy, result, failed, yaws, verifier, timings):
     alone saw covered again by other verified views, from the answer's bases first
     (:meth:`LazyVerification.repair`, a few checks), refined and routed: ``(result, refined,
     positions, route)``. None when the repair does not cover it, or costs more than ``1 +
-    joint.repair_gap`` times the answer did: then the whole model is solved again
+    repair_gap(options)`` times the answer did: then the whole model is solved again
     (:func:`_verified_answer`). Cheap: the stops that keep their views keep their missions
     (:class:`~optcover.mission.build.MissionBuilder` caches them)."""
     if not len(result.bases):

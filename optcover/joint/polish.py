@@ -41,6 +41,9 @@ def polish(
     max_drops: int | None = None,
     beat: float | None = None,
     repair_checks: int = 20,
+    prefetch: Callable | None = None,
+    lookahead: Callable | None = None,
+    lookahead_depth: int = 0,
 ) -> VerifiedPlan:
     """The best of ``plan`` and its polished variants (see the module docstring).
 
@@ -73,6 +76,9 @@ def polish(
         again instead). Measured on the bundled tank with its mission, seed 0: without it, both
         attempts stopped at ``max_rounds`` (8 solves each, one more failing view a round; 7.7 s)
         and the plan kept 448 s; with it, 2.1 s and 440 s.
+    prefetch, lookahead, lookahead_depth :
+        As for :class:`LazyVerification` (where each attempt's checks are computed: on an
+        executor's workers, in the planner).
 
     Returns
     -------
@@ -94,6 +100,7 @@ def polish(
         return solve_with_bases(
             plan.problem, key, target, check, solve, max_rounds, order=order, alike=alike,
             cutoff=below, repair_checks=repair_checks,
+            ahead={"prefetch": prefetch, "lookahead": lookahead, "lookahead_depth": lookahead_depth},
         )  # fmt: skip
 
     improved = attempt(plan.bases, cutoff())
@@ -130,6 +137,7 @@ def solve_with_bases(
     alike: Callable | None = None,
     cutoff: float | None = None,
     repair_checks: int = 20,
+    ahead: dict | None = None,
 ) -> VerifiedPlan | None:
     """The least-cost views that ``bases`` verifiably serve, seeing every point of ``target``:
     the joint model restricted to those bases, solved exactly and verified lazily; None if those
@@ -146,6 +154,8 @@ def solve_with_bases(
         As for :func:`polish`.
     cutoff : float, optional
         Stop at the first bound not below it (an attempt that cannot improve).
+    ahead : dict, optional
+        ``prefetch``, ``lookahead`` and ``lookahead_depth`` of the :class:`LazyVerification`.
     """
     mask = np.zeros(problem.n_bases, dtype=np.float64)
     mask[[int(b) for b in bases]] = 1.0
@@ -158,7 +168,7 @@ def solve_with_bases(
     # for it); a costlier repair is the incumbent while the loop solves again
     result = LazyVerification(
         sub, check, solve, max_rounds, order=order, repair_checks=repair_checks, repair_gap=0.0,
-        alike=alike, cutoff=cutoff, trial=True,
+        alike=alike, cutoff=cutoff, trial=True, **(ahead or {}),
     ).run()  # fmt: skip
     if result.stopped or (sub.seen(result.views) < target).any():
         return None

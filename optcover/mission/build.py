@@ -410,7 +410,7 @@ class MissionBuilder:
             for stop in stops:
                 todo.setdefault(_arm_key(stop), stop)
             todo = {k: v for k, v in todo.items() if k not in self._stops}
-            if len(todo) > 1:
+            if todo:
                 key = self.verifier_resource.key
                 settings = (self.options, self.seed, self.margin, key)
                 tasks = [(stop, settings) for stop in todo.values()]

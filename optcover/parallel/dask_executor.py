@@ -111,7 +111,7 @@ class DaskExecutor(Executor):
             answers = self.client.gather(futures)  # in the order submitted
         finally:
             del futures
-        self.n_tasks += len(tasks)
+            self.n_tasks += len(tasks)  # tasks started, as submit counts them
         self.seconds += time.perf_counter() - t0
         return list(answers)
 

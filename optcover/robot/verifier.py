@@ -153,8 +153,10 @@ class Verifier:
             return hit
         cache_key = (*pose, quick)
         ahead = self._ahead.pop(_ahead_key(pose, quick, q_init), None)
+        if isinstance(ahead, _Started):
+            ahead = ahead.answer()  # None if the task failed: computed here
         if ahead is not None:  # computed ahead on a worker: the same answer, counted here
-            result, seconds = ahead.answer() if isinstance(ahead, _Started) else ahead
+            result, seconds = ahead
             self._cache[cache_key] = result
             self.n_checks += 1
             self.seconds += seconds
@@ -412,9 +414,15 @@ class _Started:
     def __init__(self, handle):
         self.handle = handle
 
-    def answer(self) -> tuple:
-        """``(result, seconds)``, waiting for the worker if need be."""
-        (answer,) = self.handle.result()
+    def answer(self) -> tuple | None:
+        """``(result, seconds)``, waiting for the worker if need be; None if its task did not
+        answer (its workers died past Dask's retries, or its executor was closed): the check is
+        then computed where it is asked for, with the same answer (a check is pure)."""
+        try:
+            (answer,) = self.handle.result()
+        except Exception as exc:  # the task's own error (a bug) is raised again by _compute
+            log.warning("a check started on a worker gave no answer (%s): computed here", exc)
+            return None
         return answer
 
 
