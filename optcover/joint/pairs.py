@@ -4,7 +4,9 @@
   shoulder-camera corridor), the one definition the dense pool and the base refinement use
   (:func:`reach_model`);
 - :func:`alike_pairs`: after a pair fails verification, the pairs likely to fail alike (set aside
-  unchecked by :class:`~optcover.joint.lazy.LazyVerification`).
+  unchecked by :class:`~optcover.joint.lazy.LazyVerification`);
+- :func:`pair_prefetcher` and :func:`handed_ahead`: pairs checked ahead on an executor's
+  workers, in batches or one at a time ahead of a loop that checks them in turn.
 """
 
 from __future__ import annotations

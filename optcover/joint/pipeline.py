@@ -168,15 +168,12 @@ def solve_joint_plan(problem) -> Plan:
             )  # fmt: skip
 
         if executor is not None and executor.parallel:
-            ahead = pair_prefetcher(verifier, executor, pool, sight)
 
-            def prefetch(pairs):
-                ahead([(v, grid.xy[b], yaws[b], None) for v, b in pairs])
+            def on_grid(fetch):  # pairs (view, base pose) as the prefetcher's requests
+                return lambda pairs: fetch([(v, grid.xy[b], yaws[b], None) for v, b in pairs])
 
-            started = pair_prefetcher(verifier, executor, pool, sight, wait=False)
-
-            def lookahead(pairs):
-                started([(v, grid.xy[b], yaws[b], None) for v, b in pairs])
+            prefetch = on_grid(pair_prefetcher(verifier, executor, pool, sight))
+            lookahead = on_grid(pair_prefetcher(verifier, executor, pool, sight, wait=False))
 
     else:
 
@@ -191,14 +188,14 @@ def solve_joint_plan(problem) -> Plan:
     if verifier is not None and options.joint.alike:
         alike = alike_pairs(problem.capmap, pool, grid, yaws)
     # where the checks are computed, for the lazy loop and the polish's attempts alike
-    computed = {
+    ahead = {
         "prefetch": prefetch, "lookahead": lookahead,
         "lookahead_depth": LOOKAHEAD_PER_WORKER * _workers(executor),
     }  # fmt: skip
     lazy = LazyVerification(
         model, check, solve, options.joint.max_rounds, order=nearest,
         repair_checks=options.joint.repair_checks, alike=alike, repair_gap=repair_gap(options),
-        coarse=solve.coarse if solver.coarsens else None, **computed,
+        coarse=solve.coarse if solver.coarsens else None, **ahead,
     )  # fmt: skip
     builder = None
     if verifier is not None and options.mission.enabled:
@@ -206,8 +203,7 @@ def solve_joint_plan(problem) -> Plan:
 
         on_workers = executor is not None and executor.parallel
         builder = MissionBuilder(
-            verifier.model, (lambda: verifier.structure) if on_workers else verifier.structure,
-            options.mission, options.seed,
+            verifier.model, lambda: verifier.structure, options.mission, options.seed,
             verifier.options.collision_margin,
             verifier_resource=verifier.resource() if on_workers else None,
         )  # fmt: skip
@@ -217,9 +213,8 @@ def solve_joint_plan(problem) -> Plan:
     while True:
         if answer is None:
             result, before, refined, positions, route = _verified_answer(
-                problem, lazy, solver, solve, check, nearest, alike, yaws, verifier, timings,
-                computed,
-            )  # fmt: skip
+                problem, lazy, solver, solve, check, nearest, alike, yaws, verifier, timings, ahead
+            )
         else:
             result, refined, positions, route = answer
         if builder is None:
@@ -255,11 +250,11 @@ def solve_joint_plan(problem) -> Plan:
 
 
 def _verified_answer(
-    problem, lazy, solver, solve, check, nearest, alike, yaws, verifier, timings, computed
+    problem, lazy, solver, solve, check, nearest, alike, yaws, verifier, timings, ahead
 ):
     """The lazy verification run (again), polished, refined and routed:
-    ``(result, before, refined, positions, route)``; adds to ``timings``. ``computed``: the
-    ``prefetch``, ``lookahead`` and ``lookahead_depth`` of the polish's loops (the lazy loop's)."""
+    ``(result, before, refined, positions, route)``; adds to ``timings``. ``ahead``: where the
+    polish's checks are computed (:func:`~optcover.joint.polish.polish`; the lazy loop's)."""
     options = problem.options
     t0 = time.perf_counter()
     result = lazy.run()
@@ -283,7 +278,7 @@ def _verified_answer(
         polished = polish(
             result, check, solver.exact, options.joint.polish_rounds, order=nearest, alike=alike,
             max_drops=options.joint.polish_drops, repair_checks=options.joint.repair_checks,
-            **computed,
+            ahead=ahead,
         )  # fmt: skip
         alternative = lazy.take_alternative()
         if alternative is not None:  # a repair the loop passed over: polished too
@@ -291,7 +286,7 @@ def _verified_answer(
                 alternative, check, solver.exact, options.joint.polish_rounds,
                 order=nearest, alike=alike, max_drops=options.joint.polish_drops,
                 beat=polished.problem.objective(polished.views, polished.bases),
-                repair_checks=options.joint.repair_checks, **computed,
+                repair_checks=options.joint.repair_checks, ahead=ahead,
             )  # fmt: skip
             if (
                 other.problem.objective(other.views, other.bases)

@@ -41,9 +41,7 @@ def polish(
     max_drops: int | None = None,
     beat: float | None = None,
     repair_checks: int = 20,
-    prefetch: Callable | None = None,
-    lookahead: Callable | None = None,
-    lookahead_depth: int = 0,
+    ahead: dict | None = None,
 ) -> VerifiedPlan:
     """The best of ``plan`` and its polished variants (see the module docstring).
 
@@ -76,9 +74,10 @@ def polish(
         again instead). Measured on the bundled tank with its mission, seed 0: without it, both
         attempts stopped at ``max_rounds`` (8 solves each, one more failing view a round; 7.7 s)
         and the plan kept 448 s; with it, 2.1 s and 440 s.
-    prefetch, lookahead, lookahead_depth :
-        As for :class:`LazyVerification` (where each attempt's checks are computed: on an
-        executor's workers, in the planner).
+    ahead : dict, optional
+        ``prefetch``, ``lookahead`` and ``lookahead_depth`` of each attempt's
+        :class:`LazyVerification`: where its checks are computed (on an executor's workers, in
+        the planner).
 
     Returns
     -------
@@ -99,8 +98,7 @@ def polish(
         tried.add(key)
         return solve_with_bases(
             plan.problem, key, target, check, solve, max_rounds, order=order, alike=alike,
-            cutoff=below, repair_checks=repair_checks,
-            ahead={"prefetch": prefetch, "lookahead": lookahead, "lookahead_depth": lookahead_depth},
+            cutoff=below, repair_checks=repair_checks, ahead=ahead,
         )  # fmt: skip
 
     improved = attempt(plan.bases, cutoff())
@@ -155,7 +153,7 @@ def solve_with_bases(
     cutoff : float, optional
         Stop at the first bound not below it (an attempt that cannot improve).
     ahead : dict, optional
-        ``prefetch``, ``lookahead`` and ``lookahead_depth`` of the :class:`LazyVerification`.
+        As for :func:`polish`.
     """
     mask = np.zeros(problem.n_bases, dtype=np.float64)
     mask[[int(b) for b in bases]] = 1.0

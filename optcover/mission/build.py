@@ -132,7 +132,7 @@ class MissionBuilder:
     model : optcover.robot.RobotModel
     structure : optcover.robot.Structure or callable
         :func:`optcover.robot.structure_bvh` of the structure, or a function of no argument
-        giving it when a stop is first built here (the planner with workers, which build their own).
+        giving it when a stop is first built here (the planner: on workers, none may be).
     options : MissionOptions
     seed : int
         Seed of the IK branch search and the motion planner.

@@ -89,16 +89,21 @@ class DaskExecutor(Executor):
             self._scattered[resource.key] = future
         return future
 
+    def _start(self, fn, tasks, resources) -> list:
+        """The futures of ``fn`` over ``tasks`` (with ``resources``), started in their order."""
+        names, recipes, payloads = self._resources(resources or {})
+        self.n_tasks += len(tasks)
+        return [
+            self.client.submit(run_task, fn, task, names, recipes, *payloads, pure=False)
+            for task in tasks
+        ]
+
     def map(self, fn, tasks, resources=None, progress=None) -> list:
         tasks = list(tasks)
         if not tasks:
             return []
-        names, recipes, payloads = self._resources(resources or {})
         t0 = time.perf_counter()
-        futures = [
-            self.client.submit(run_task, fn, task, names, recipes, *payloads, pure=False)
-            for task in tasks
-        ]
+        futures = self._start(fn, tasks, resources)
         try:
             if progress is not None:
                 from distributed import as_completed
@@ -111,21 +116,11 @@ class DaskExecutor(Executor):
             answers = self.client.gather(futures)  # in the order submitted
         finally:
             del futures
-            self.n_tasks += len(tasks)  # tasks started, as submit counts them
         self.seconds += time.perf_counter() - t0
         return list(answers)
 
     def submit(self, fn, tasks, resources=None) -> list:
-        tasks = list(tasks)
-        if not tasks:
-            return []
-        names, recipes, payloads = self._resources(resources or {})
-        self.n_tasks += len(tasks)
-        return [
-            _Pending(self, self.client.submit(run_task, fn, task, names, recipes, *payloads,
-                                              pure=False))
-            for task in tasks
-        ]  # fmt: skip
+        return [_Pending(self, future) for future in self._start(fn, list(tasks), resources)]
 
     def _resources(self, resources: dict) -> tuple:
         """``(names, recipes, payloads)`` of a task's resources, as :func:`run_task` takes
