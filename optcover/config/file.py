@@ -55,6 +55,8 @@ HELP = {
     "max_points": "above this many faces, one inspection point per patch sized for about this many",
     "patch_size": "side of the cells that cut the surface into patches (m)",
     "oversample": "cone samples drawn per candidate wanted",
+    "second_round_below": "a point fewer first-round candidates see seeds a second round of its own",
+    "second_oversample": "cone samples per candidate wanted in the second round (capped: at most the first round's in all)",
     "dominance_work": "word operations the removal of dominated candidates may spend (a work limit)",
     "corridor": "a base reaches a camera only if its shoulder-camera segment misses the structure",
     "stop_s": "time of one base stop: drive in, settle, localise, unfold (s)",

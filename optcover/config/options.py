@@ -33,6 +33,7 @@ from .stages import (
     IKOptions,
     MissionOptions,
     PlacementOptions,
+    PoolOptions,
     RefineOptions,
     RepairOptions,
     VerifyOptions,
@@ -153,38 +154,6 @@ class RobotParams:
     camera_frame: str = option("camera_optical_frame", Text("a frame name"))
     optical_axis: str = option("z", Choice(("x", "y", "z", "-x", "-y", "-z")))
     spec: str | None = option(None, Text("a file path (str)", optional=True), label="robot spec")
-
-
-@dataclass(frozen=True)
-class PoolOptions:
-    """The dense candidate pool of the joint planner (:mod:`optcover.dense`).
-
-    Attributes
-    ----------
-    candidates_per_patch : int
-        Camera poses kept per surface patch (those the capability map says some base reaches).
-    patch_size : float, metres
-        Side of the cubic cells that, with 26 normal bins, cut the surface into patches.
-    oversample : int
-        Cone samples drawn per candidate wanted (most fail a filter near the structure's top or
-        the floor).
-    dominance_work : int
-        About how many word operations the removal of dominated candidates may spend in all (a
-        work limit, so the same pool gives the same answer on any machine): on huge pools fewer
-        supersets are tried per candidate (never fewer than 8), and some dominated candidates
-        stay.
-    corridor : bool
-        A base pose reaches a camera only if the straight segment from its shoulder (the base
-        centre, ``arm_base_height`` up) to the camera misses the structure: the arm does not reach
-        through it. The capability map knows nothing of the structure; this is its cheapest test
-        (one ray per pair).
-    """
-
-    candidates_per_patch: int = option(96, Integer(1, 100_000))
-    patch_size: float = option(0.25, Number(low=0, low_open=True))
-    oversample: int = option(4, Integer(1, 1000))
-    dominance_work: int = option(400_000_000, Integer(0, 10**15))
-    corridor: bool = option(False, Boolean())
 
 
 @dataclass(frozen=True)

@@ -1,9 +1,9 @@
-"""Options of the stages after the candidate pool: IK, the robot verification, the sequential path's
-base placement and repair loop, and the joint planner's base refinement.
+"""Options of the stages: the joint planner's candidate pool, IK, the robot verification, the
+sequential path's base placement and repair loop, and the joint planner's base refinement.
 
 Declared like every option (``name: type = option(default, Constraint)``, :mod:`.constraints`),
 nested in :class:`~optcover.config.options.PlannerOptions` (``verify``, ``placement``, ``repair``,
-``refine``), validated by the one validator and recorded in ``plan.options``. The algorithms that
+``refine``, ``pool``), validated by the one validator and recorded in ``plan.options``. The algorithms that
 read them are :func:`optcover.robot.solve_ik`, :class:`optcover.robot.verifier.Verifier`,
 :func:`optcover.sequential.placement.place_base`, :mod:`optcover.sequential.pipeline` and
 :func:`optcover.joint.refine.refine_bases`.
@@ -20,10 +20,52 @@ __all__ = [
     "IKOptions",
     "MissionOptions",
     "PlacementOptions",
+    "PoolOptions",
     "RefineOptions",
     "RepairOptions",
     "VerifyOptions",
 ]
+
+
+@dataclass(frozen=True)
+class PoolOptions:
+    """The dense candidate pool of the joint planner (:mod:`optcover.views.dense_pool`).
+
+    Attributes
+    ----------
+    candidates_per_patch : int
+        Camera poses kept per surface patch (those the capability map says some base reaches).
+    patch_size : float, metres
+        Side of the cubic cells that, with 26 normal bins, cut the surface into patches.
+    oversample : int
+        Cone samples drawn per candidate wanted (most fail a filter near the structure's top or
+        the floor).
+    second_round_below : int
+        A point fewer of the first round's candidates see seeds a second round of its own (1:
+        only the points none sees; see :mod:`optcover.views.dense_pool`).
+    second_oversample : int
+        Cone samples drawn per candidate wanted in the second round (at most the first round's
+        samples in all).
+    dominance_work : int
+        About how many word operations the removal of dominated candidates may spend in all (a
+        work limit, so the same pool gives the same answer on any machine): on huge pools fewer
+        supersets are tried per candidate (never fewer than 8), and some dominated candidates
+        stay.
+    corridor : bool
+        A base pose reaches a camera only if the straight segment from its shoulder (the base
+        centre, ``arm_base_height`` up) to the camera misses the structure: the arm does not reach
+        through it. The capability map knows nothing of the structure; this is its cheapest test
+        (one ray per pair).
+    """
+
+    candidates_per_patch: int = option(96, Integer(1, 100_000))
+    patch_size: float = option(0.25, Number(low=0, low_open=True))
+    oversample: int = option(4, Integer(1, 1000))
+    second_round_below: int = option(48, Integer(1, 100_000))
+    second_oversample: int = option(80, Integer(1, 100_000))
+    dominance_work: int = option(400_000_000, Integer(0, 10**15))
+    corridor: bool = option(False, Boolean())
+
 
 #: Objectives of a base placement (:class:`PlacementOptions`).
 PLACEMENT_OBJECTIVES = ("max_margin", "standoff")

@@ -12,7 +12,13 @@ pose is kept only if
 - it is outside every closed body and at least ``clearance`` from the surface, and
 - it sees its representative point (a ray cast).
 
-Points that no pose of their patch sees seed a second, smaller round of their own. The visibility
+Points that fewer than ``second_round_below`` of these poses see (of any patch; none, or only a
+few that one or two bases reach: a point at the edge of its patch, or seen only through a narrow
+gap) seed a second, smaller round of their own, with more samples each (``second_oversample``:
+such a point's cone is mostly occluded), the round drawing at most as many samples as the first.
+On ElevatedTank the first round's poses leave a base cover of 15 or 16 that poses of the points'
+own give 12 or 13; on the bundled tank (seeds 0, 1, 2 and 11) the plans' objective falls 8 %
+(1,852 to 1,696 s in all). The visibility
 matrix is then built patch by patch (memory-bounded), and dominated candidates (their points and their
 bases both subsets of another candidate's) are removed before the solve.
 """
@@ -143,18 +149,20 @@ def build_dense_pool(
     )
     # the visibility of the first round, patch by patch
     rows, cols = pool_visibility(surface, found, caster, options, progress, 0, len(reps), executor)
-    seen = np.zeros(n, dtype=bool)
-    seen[cols] = True
-    # second round: points their patch's candidates do not see seed candidates of their own
+    seen_by = np.bincount(cols, minlength=n)  # first-round candidates seeing each point
+    # second round: points few of the first round's candidates see seed candidates of their own
     low, high = cone_z_range(points, normals, options.sensor)
     in_band = (high >= options.min_height) & (low <= options.max_height)
-    second = np.flatnonzero(~seen & in_band)
+    second = np.flatnonzero((seen_by < popts.second_round_below) & in_band)
     n_second = 0
     if len(second):
-        extra = _sample(surface, grid, capmap, options, rng, caster, second,
-                        max(4, popts.candidates_per_patch // 4), limit, executor)  # fmt: skip
+        k = max(4, popts.candidates_per_patch // 4)
+        extra = _sample(surface, grid, capmap, options, rng, caster, second, k, limit, executor,
+                        draws=second_draws(popts, k, len(second), found.n_drawn))  # fmt: skip
         n_sampled += extra.n_drawn
-        stage[second] = extra.stage  # each point's own cone says best why it stays unseen
+        # each point's own cone says best why a point none sees stays unseen
+        unseen = seen_by[second] == 0
+        stage[second[unseen]] = extra.stage[unseen]
         r2, c2 = pool_visibility(surface, extra, caster, options, None, 0, len(second), executor)
         rows = np.concatenate([rows, (r2 + len(found.positions)).astype(np.int32)])
         cols = np.concatenate([cols, c2])
@@ -196,6 +204,15 @@ def build_dense_pool(
     )
 
 
+def second_draws(popts, k: int, n_points: int, first_draws: int) -> int:
+    """Cone samples each point of the second round draws: ``second_oversample * k``, but the
+    round draws at most as many samples in all as the first round did (``first_draws``; at scale
+    most of its points are hopeless, the bunny's underside), and never fewer a point than the first
+    round's ``oversample * k``."""
+    share = first_draws // max(n_points, 1)
+    return max(popts.oversample * k, min(popts.second_oversample * k, share))
+
+
 @dataclass(frozen=True)
 class _Sampled:
     positions: np.ndarray  # (m, 3)
@@ -207,9 +224,10 @@ class _Sampled:
 
 
 def _sample(
-    surface, grid, capmap, options, rng, caster, seeds, k, limit, executor=None
+    surface, grid, capmap, options, rng, caster, seeds, k, limit, executor=None, draws=None
 ) -> _Sampled:
-    """Up to ``k`` feasible candidates looking at each of ``seeds`` (point indices).
+    """Up to ``k`` feasible candidates looking at each of ``seeds`` (point indices), from
+    ``draws`` cone samples each (default ``options.pool.oversample * k``).
 
     The cheap filters (height band, inside a closed body, sees its seed) run on every sample; the
     costly ones (some base reaches it on the map, clearance from the surface) only on as many
@@ -217,7 +235,7 @@ def _sample(
     """
     points, normals = surface.points, surface.normals
     seeds = np.asarray(seeds, dtype=int)
-    draws = options.pool.oversample * k
+    draws = options.pool.oversample * k if draws is None else int(draws)
     samples = sample_cones(points[seeds], normals[seeds], draws, options.sensor, rng)
     owner = np.repeat(np.arange(len(seeds)), draws)
     flat = samples.reshape(-1, 3)
