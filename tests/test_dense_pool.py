@@ -47,3 +47,39 @@ def test_points_few_candidates_see_get_candidates_of_their_own(cube):
     covered = np.unique(unseen_only.matrix.indices)
     assert not set(covered.tolist()) <= set(unseen_only.seed_points.tolist())
     assert len(np.unique(unseen_only.seed_points)) <= unseen_only.n_patches
+
+
+@pytest.mark.parametrize("below", [14, 16])  # the cube's points are seen by 0 to 16
+def test_the_second_round_takes_exactly_the_thinly_seen_points(cube, monkeypatch, below):
+    from optcover.views import dense_pool
+    from optcover.views.cone import cone_z_range
+
+    calls, seen = [], []
+    sample, visibility = dense_pool._sample, dense_pool.pool_visibility
+
+    def spy_sample(surface, grid, capmap, options, rng, caster, seeds, k, limit, *a, **kw):
+        calls.append((np.array(seeds), k, kw.get("draws")))
+        return sample(surface, grid, capmap, options, rng, caster, seeds, k, limit, *a, **kw)
+
+    def spy_visibility(*args, **kwargs):
+        out = visibility(*args, **kwargs)
+        seen.append(out[1])
+        return out
+
+    monkeypatch.setattr(dense_pool, "_sample", spy_sample)
+    monkeypatch.setattr(dense_pool, "pool_visibility", spy_visibility)
+    options = PlannerOptions(seed=0, samples=60)
+    pool = replace(options.pool, patch_size=1.0, candidates_per_patch=16, second_round_below=below)
+    options = replace(options, pool=pool)
+    problem = planner.build_problem(cube, options)
+    points, normals = problem.surface.points, problem.surface.normals
+    low, high = cone_z_range(points, normals, options.sensor)
+    in_band = (high >= options.min_height) & (low <= options.max_height)
+    seen_by = np.bincount(seen[0], minlength=len(points))  # the first round's candidates
+    expected = np.flatnonzero((seen_by < below) & in_band)
+    assert len(expected) and np.any(seen_by[expected] > 0)  # some seen ones among them
+    (first, k1, _), (second, k, draws) = calls
+    assert np.array_equal(second, expected)
+    assert k == 4 and draws == dense_pool.second_draws(pool, 4, len(expected), len(first) * 64)
+    # what the pool reports drawing: the first round's samples and the second's
+    assert problem.pool.n_sampled == len(first) * 16 * 4 + len(expected) * draws

@@ -2,11 +2,12 @@
 sequential path's base placement and repair loop, and the joint planner's base refinement.
 
 Declared like every option (``name: type = option(default, Constraint)``, :mod:`.constraints`),
-nested in :class:`~optcover.config.options.PlannerOptions` (``verify``, ``placement``, ``repair``,
-``refine``, ``pool``), validated by the one validator and recorded in ``plan.options``. The algorithms that
-read them are :func:`optcover.robot.solve_ik`, :class:`optcover.robot.verifier.Verifier`,
-:func:`optcover.sequential.placement.place_base`, :mod:`optcover.sequential.pipeline` and
-:func:`optcover.joint.refine.refine_bases`.
+nested in :class:`~optcover.config.options.PlannerOptions` (``verify``, ``placement``,
+``repair``, ``refine``, ``pool``), validated by the one validator and recorded in
+``plan.options``. The algorithms that read them are
+:func:`optcover.views.dense_pool.build_dense_pool`, :func:`optcover.robot.solve_ik`,
+:class:`optcover.robot.verifier.Verifier`, :func:`optcover.sequential.placement.place_base`,
+:mod:`optcover.sequential.pipeline` and :func:`optcover.joint.refine.refine_bases`.
 """
 
 from __future__ import annotations
@@ -41,11 +42,13 @@ class PoolOptions:
         Cone samples drawn per candidate wanted (most fail a filter near the structure's top or
         the floor).
     second_round_below : int
-        A point fewer of the first round's candidates see seeds a second round of its own (1:
-        only the points none sees; see :mod:`optcover.views.dense_pool`).
+        A point seen by fewer of the first round's candidates (of any patch) seeds a second
+        round of its own (see :mod:`optcover.views.dense_pool`). With 1 (only the points none
+        sees) and ``second_oversample`` 4, the pools and plans of optcover before these two
+        options existed.
     second_oversample : int
-        Cone samples drawn per candidate wanted in the second round (at most the first round's
-        samples in all).
+        Cone samples drawn per candidate wanted in the second round, while the round draws no
+        more samples in all than the first (:func:`~optcover.views.dense_pool.second_draws`).
     dominance_work : int
         About how many word operations the removal of dominated candidates may spend in all (a
         work limit, so the same pool gives the same answer on any machine): on huge pools fewer

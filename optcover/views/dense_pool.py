@@ -15,11 +15,11 @@ pose is kept only if
 Points that fewer than ``second_round_below`` of these poses see (of any patch; none, or only a
 few that one or two bases reach: a point at the edge of its patch, or seen only through a narrow
 gap) seed a second, smaller round of their own, with more samples each (``second_oversample``:
-such a point's cone is mostly occluded), the round drawing at most as many samples as the first.
-On ElevatedTank the first round's poses leave a base cover of 15 or 16 that poses of the points'
-own give 12 or 13; on the bundled tank (seeds 0, 1, 2 and 11) the plans' objective falls 8 %
-(1,852 to 1,696 s in all). The visibility
-matrix is then built patch by patch (memory-bounded), and dominated candidates (their points and their
+such a point's cone is mostly occluded; :func:`second_draws` keeps the round's samples within the
+first round's). On ElevatedTank (seed 0, no parking tolerance) the first round's poses alone need
+15 bases where the points' own poses need 13; on the bundled tank (seeds 0, 1, 2 and 11) the
+plans' objective fell 8 % with this round (1,852 to 1,696 s in all). The visibility matrix is
+then built patch by patch (memory-bounded), and dominated candidates (their points and their
 bases both subsets of another candidate's) are removed before the solve.
 """
 
@@ -205,10 +205,13 @@ def build_dense_pool(
 
 
 def second_draws(popts, k: int, n_points: int, first_draws: int) -> int:
-    """Cone samples each point of the second round draws: ``second_oversample * k``, but the
-    round draws at most as many samples in all as the first round did (``first_draws``; at scale
-    most of its points are hopeless, the bunny's underside), and never fewer a point than the first
-    round's ``oversample * k``."""
+    """Cone samples each of the second round's ``n_points`` points draws for its ``k``
+    candidates: ``second_oversample * k``, but no more than the first round's samples
+    (``first_draws``) shared among them (at scale most of its points are hopeless: the bunny's
+    underside), and never fewer than the first round's ``oversample * k``, the floor that can take
+    the round past the first round's samples (more than ``first_draws / (oversample * k)``
+    points: four a patch with the defaults; the 16k bunny's round has 1,790 points, its 1,087
+    patches allow 4,348)."""
     share = first_draws // max(n_points, 1)
     return max(popts.oversample * k, min(popts.second_oversample * k, share))
 
