@@ -15,6 +15,7 @@ says so (``stopped``).
 
 from __future__ import annotations
 
+import functools
 import logging
 from collections.abc import Callable
 
@@ -69,11 +70,10 @@ class LazyVerification:
         workers). It must not change any answer: ``check`` still answers every pair, and only the
         pairs it is asked for count as checked.
     lookahead : callable, optional
-        ``lookahead(pairs)``: as ``prefetch``, but it returns at once, and ``check`` waits for
-        the pair it is asked for while the rest are computed (the planner: one task per check on
-        Dask workers). The repair, which checks one pair at a time in an order only its answers
-        end, hands it the next ``lookahead_depth`` pairs of that order as it goes. It must not
-        change any answer either.
+        ``lookahead(pairs)``: as ``prefetch``, but it returns at once, and ``check`` waits for the
+        pair it is asked for while the rest are computed (the planner: a task a check on Dask
+        workers). The repair, which checks one pair at a time in an order only its answers end,
+        hands it the next ``lookahead_depth`` pairs as it goes. It must not change any answer.
     lookahead_depth : int
         Pairs of the repair's order kept handed to ``lookahead``, the one it checks included.
     cutoff : float, optional
@@ -169,8 +169,12 @@ class LazyVerification:
             ]  # fmt: skip
             pairs.extend(todo[:depth])
         if pairs:
-            self._asked.update(pairs)
-            self._prefetch(pairs)
+            self._hand(self._prefetch, pairs)
+
+    def _hand(self, to, pairs) -> None:
+        """Hand ``pairs`` to ``prefetch`` or ``lookahead`` (``to``), remembered as asked."""
+        self._asked.update(pairs)
+        to(pairs)
 
     def _set_aside(self, pairs) -> None:
         """Forbid unchecked pairs alike to a failed one (never one that passed)."""
@@ -461,13 +465,10 @@ class LazyVerification:
         if self._lookahead is None:
             return every()
 
-        def hand(pairs):
-            self._asked.update(pairs)
-            self._lookahead(pairs)
-
         def known(pair) -> bool:
             return pair in self.results or pair in self.forbidden or pair in self._asked
 
+        hand = functools.partial(self._hand, self._lookahead)
         return handed_ahead(every(), self.lookahead_depth, known, hand)
 
     def _answer(self, solution, problem, assignment, checks, stopped) -> VerifiedPlan:

@@ -157,6 +157,7 @@ def solve_joint_plan(problem) -> Plan:
 
     verifier = problem.verifier if options.verify else None
     executor = problem.executor
+    workers = _workers(executor)  # 0: every check computed here
     prefetch = lookahead = None
     if verifier is not None:
         sight = sight_check(problem)
@@ -167,7 +168,7 @@ def solve_joint_plan(problem) -> Plan:
                 targets=None if sight is None else sight.targets(view),
             )  # fmt: skip
 
-        if executor is not None and executor.parallel:
+        if workers:
 
             def on_grid(fetch):  # pairs (view, base pose) as the prefetcher's requests
                 return lambda pairs: fetch([(v, grid.xy[b], yaws[b], None) for v, b in pairs])
@@ -190,7 +191,7 @@ def solve_joint_plan(problem) -> Plan:
     # where the checks are computed, for the lazy loop and the polish's attempts alike
     ahead = {
         "prefetch": prefetch, "lookahead": lookahead,
-        "lookahead_depth": LOOKAHEAD_PER_WORKER * _workers(executor),
+        "lookahead_depth": LOOKAHEAD_PER_WORKER * workers,
     }  # fmt: skip
     lazy = LazyVerification(
         model, check, solve, options.joint.max_rounds, order=nearest,
@@ -201,11 +202,10 @@ def solve_joint_plan(problem) -> Plan:
     if verifier is not None and options.mission.enabled:
         from ..mission.build import MissionBuilder
 
-        on_workers = executor is not None and executor.parallel
         builder = MissionBuilder(
             verifier.model, lambda: verifier.structure, options.mission, options.seed,
             verifier.options.collision_margin,
-            verifier_resource=verifier.resource() if on_workers else None,
+            verifier_resource=verifier.resource() if workers else None,
         )  # fmt: skip
     timings["solve_verify"] = timings["mission"] = 0.0
     resolves, mission_failed = 0, {}

@@ -90,7 +90,10 @@ class DaskExecutor(Executor):
         return future
 
     def _start(self, fn, tasks, resources) -> list:
-        """The futures of ``fn`` over ``tasks`` (with ``resources``), started in their order."""
+        """The futures of ``fn`` over ``tasks`` (with ``resources``), started in their order
+        (none, and nothing scattered, for no task)."""
+        if not tasks:
+            return []
         names, recipes, payloads = self._resources(resources or {})
         self.n_tasks += len(tasks)
         return [
