@@ -19,7 +19,16 @@ from optcover import planner
 from optcover.config.options import PlannerOptions, PoolOptions
 from optcover.config.stages import CapabilityMapOptions
 from optcover.errors import ConfigError
-from optcover.parallel import IN_PROCESS, Resource, blocks, make_executor, parse_workers, resolve
+from optcover.parallel import (
+    IN_PROCESS,
+    Executor,
+    Resource,
+    blocks,
+    make_executor,
+    parse_workers,
+    resolve,
+    runs_elsewhere,
+)
 
 
 def _box_options() -> PlannerOptions:
@@ -72,6 +81,15 @@ def test_in_process_map_keeps_task_order_and_uses_the_local_object():
     assert built == []  # the local object is used, nothing built
     assert blocks(5, 2) == [(0, 2), (2, 4), (4, 5)]
     assert resolve("k-test", lambda p: [p], 3) is resolve("k-test", lambda p: [p], 4)  # kept
+
+
+def test_only_an_executor_with_workers_runs_tasks_elsewhere():
+    class Elsewhere(Executor):
+        parallel = True
+
+    assert not runs_elsewhere(None)  # the stages' default: this process
+    assert not runs_elsewhere(IN_PROCESS)
+    assert runs_elsewhere(Elsewhere())
 
 
 @pytest.mark.parametrize("bad", ["0", "-2", "two", 0, -1, "1.5"])

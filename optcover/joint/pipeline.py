@@ -23,7 +23,7 @@ import numpy as np
 from ..config import options as cfg
 from ..cover.problem import relative_gap
 from ..floorspace.grid import BaseGrid, base_grid
-from ..parallel import timings_record
+from ..parallel import runs_elsewhere, timings_record
 from ..plan.record import Base, Plan, Viewpoint
 from .lazy import LazyVerification
 from .mission_stage import Failed as _Failed
@@ -55,7 +55,7 @@ def repair_gap(options) -> float:
 
 
 def _workers(executor) -> int:
-    return int(executor.n_workers) if executor is not None and executor.parallel else 0
+    return int(executor.n_workers) if runs_elsewhere(executor) else 0
 
 
 def build_joint_pool(
@@ -380,7 +380,7 @@ def _refine(problem, result: VerifiedPlan, yaws, verifier):
                 targets=None if sight is None else sight.targets(view),
             )  # fmt: skip
 
-        if problem.executor is not None and problem.executor.parallel:
+        if runs_elsewhere(problem.executor):
             prefetch = pair_prefetcher(verifier, problem.executor, pool, sight)
 
     else:

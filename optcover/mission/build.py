@@ -49,6 +49,7 @@ import numpy as np
 from ..config.constraints import validate
 from ..config.stages import MissionOptions
 from ..errors import ConfigError
+from ..parallel import content_key, resolve, runs_elsewhere
 from ..plan.reasons import PairFailure, Reason
 from ..robot.frames import pose_key
 from ..robot.tolerance import tolerance_corners
@@ -405,7 +406,7 @@ class MissionBuilder:
         route order: the same mission as built here (each is a pure function of its stop)."""
         t0 = time.perf_counter()
         stops = list(stops)
-        if executor is not None and executor.parallel and self.verifier_resource is not None:
+        if runs_elsewhere(executor) and self.verifier_resource is not None:
             todo = {}  # arm key -> its stop, in route order
             for stop in stops:
                 todo.setdefault(_arm_key(stop), stop)
@@ -468,7 +469,6 @@ def arm_task(task, verifier):
     (:meth:`MissionBuilder.build_stop`'s), by a builder made once per worker from its verifier's
     robot model and structure and the settings ``(options, seed, margin, the verifier's
     resource key)``."""
-    from ..parallel import content_key, resolve
 
     stop, settings = task
     options, seed, margin, _ = settings

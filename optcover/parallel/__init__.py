@@ -12,7 +12,16 @@ from __future__ import annotations
 import os
 
 from ..errors import ConfigError
-from .executor import IN_PROCESS, Executor, InProcess, Resource, blocks, content_key, resolve
+from .executor import (
+    IN_PROCESS,
+    Executor,
+    InProcess,
+    Resource,
+    blocks,
+    content_key,
+    resolve,
+    runs_elsewhere,
+)
 
 __all__ = [
     "IN_PROCESS",
@@ -24,6 +33,7 @@ __all__ = [
     "make_executor",
     "parse_workers",
     "resolve",
+    "runs_elsewhere",
     "timings_record",
 ]
 

@@ -175,6 +175,13 @@ class Executor:
         return False
 
 
+def runs_elsewhere(executor) -> bool:
+    """Whether ``executor`` (an :class:`Executor` or None, the in-process default) runs tasks
+    elsewhere (:attr:`Executor.parallel`): the one test a stage makes before it submits work
+    ahead or asks a worker for what it would otherwise build here."""
+    return executor is not None and bool(executor.parallel)
+
+
 class Done:
     """The handle of an answer already computed (:meth:`Executor.submit` in this process)."""
 

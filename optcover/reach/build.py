@@ -17,6 +17,7 @@ import numpy as np
 
 from ..config.stages import CapabilityMapOptions
 from ..errors import ConfigError
+from ..parallel import Resource, runs_elsewhere
 from ..robot.capsules import SelfScreen
 from .capmap import MAP_FORMAT, CapabilityMap, in_boxes, validate_map_options
 from .chain_fk import ChainKinematics
@@ -272,7 +273,7 @@ class _Stream:
         self.screen = SelfScreen(robot_model) if options.self_clear else None
         self.occ = np.zeros(grid.shape, dtype=bool)
         self.done = self.kept = 0
-        self.executor = executor if executor is not None and executor.parallel else None
+        self.executor = executor if runs_elsewhere(executor) else None
         self.progress = progress
 
     def extend(self, total: int) -> None:
@@ -295,7 +296,6 @@ class _Stream:
                 self.progress(self.done, total)
 
     def _extend_on_workers(self, total: int) -> None:
-        from ..parallel import Resource
 
         start, tasks = self.done, []
         screened = self.screen is not None

@@ -16,6 +16,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..config.stages import IKOptions, VerifyOptions
+from ..parallel import Resource, blocks, runs_elsewhere
 from ..plan.reasons import PairFailure, Reason, contact_pairs, contact_words
 from .corners import CornerIK
 from .frames import pose_key
@@ -105,7 +106,7 @@ class Verifier:
 
         With an ``executor`` that runs tasks elsewhere, a structure not built here is asked of a
         worker (which holds the same one) rather than built here for this record alone."""
-        if self._structure is None and executor is not None and executor.parallel:
+        if self._structure is None and runs_elsewhere(executor):
             (body,) = executor.map(collision_body_of, [None], {"verifier": self.resource()})
             return body
         copy, n = self.structure.copy, len(self._mesh.faces)
@@ -281,8 +282,6 @@ class Verifier:
             import hashlib
             from pathlib import Path
 
-            from ..parallel import Resource
-
             v = np.asarray(self._mesh.vertices, dtype=float)
             f = np.asarray(self._mesh.faces, dtype=np.int64)
             payload = (
@@ -323,9 +322,8 @@ class Verifier:
         int
             Checks computed ahead.
         """
-        if executor is None or not executor.parallel:
+        if not runs_elsewhere(executor):
             return 0
-        from ..parallel import blocks
 
         todo, seen = [], set()
         for key, base_xy, yaw, position, direction, q_init, quick, targets in requests:

@@ -16,6 +16,7 @@ import numpy as np
 from scipy import sparse
 from scipy.spatial import cKDTree
 
+from ..parallel import Resource, blocks, runs_elsewhere
 from .visibility import to_csr
 
 #: Candidates per reach task (fixed: the answer never depends on the workers).
@@ -53,7 +54,7 @@ def reach_matrix(
     m, b = len(positions), len(grid)
     if m == 0 or b == 0:
         return sparse.csr_matrix((m, b), dtype=bool)
-    parallel = executor is not None and executor.parallel and m > REACH_BLOCK
+    parallel = runs_elsewhere(executor) and m > REACH_BLOCK
     if parallel and limit is None and reach_key(capmap) is not None:
         return reach_on(executor, grid, capmap, positions, directions)
     # poses of a cell differ only in yaw: pair cameras with cells, then try each yaw
@@ -116,7 +117,6 @@ def reach_on(executor, grid, reach, positions, directions) -> sparse.csr_matrix:
     -------
     scipy.sparse.csr_matrix of bool, (m, len(grid))
     """
-    from ..parallel import Resource, blocks
 
     parts = (reach_key(reach), grid.xy, grid.yaw, grid.cell)  # what the rows depend on
     model = Resource("pool-reach", _model_from, (grid, reach), local=(grid, reach), parts=parts)

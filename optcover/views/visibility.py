@@ -27,6 +27,7 @@ from scipy import sparse
 
 from ..config.options import SensorModel
 from ..errors import ConfigError
+from ..parallel import Resource, blocks, runs_elsewhere
 from ..structure.floor import FLOOR_EPS
 
 log = logging.getLogger(__name__)
@@ -87,7 +88,6 @@ class RayCaster:
     def resource(self):
         """This caster as an :class:`optcover.parallel.Resource`: what a worker builds the same
         caster from (the mesh's vertices, faces and face normals, the tolerance), once."""
-        from ..parallel import Resource
 
         if self._resource is None:
             v = np.asarray(self.mesh.vertices, dtype=float)
@@ -183,12 +183,11 @@ def unoccluded(caster: RayCaster, origins, targets, executor=None) -> np.ndarray
     -------
     (k,) bool
     """
-    from ..parallel import blocks
 
     if len(origins) <= RAY_BLOCK:
         return caster.unoccluded(origins, targets)
     spans = blocks(len(origins), RAY_BLOCK)
-    if executor is None or not executor.parallel:  # blocks here too: bounded temporaries
+    if not runs_elsewhere(executor):  # blocks here too: bounded temporaries
         return np.concatenate([caster.unoccluded(origins[a:b], targets[a:b]) for a, b in spans])
     tasks = [(origins[a:b], targets[a:b]) for a, b in spans]
     answers = executor.map(unoccluded_block, tasks, {"caster": caster.resource()})
