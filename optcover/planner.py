@@ -238,13 +238,14 @@ def _robot(surface, options, progress, executor=None):
             ik_options=options.ik,
             tolerance=parking_tolerance(options),
             drive=options.mission.enabled,
+            closed_bodies=surface.closed_bodies,
         )
         model = verifier.model
     else:
         verifier, model = None, RobotModel.from_spec(spec)
     capmap = capability_map(model, options.reach, progress=report, executor=executor)
     if verifier is not None and executor is not None and executor.parallel:
-        from .robot.verifier import warm_verifier
+        from .robot.verifier_tasks import warm_verifier
 
         # the workers build their verifier while the roadmap and the pool run here (after the
         # map, whose samples, when it is not cached, are the workers' own tasks)

@@ -140,3 +140,33 @@ def test_a_mesh_of_one_point_is_its_own_copy():
     faces = np.tile([0, 1, 2], (2000, 1))
     copy = covering_copy(vertices, faces, 1000)
     assert copy.deviation == 0.0 and len(copy.faces) == 2000
+
+
+def test_the_deviation_counts_only_the_vertices_of_faces_the_copy_moved():
+    # a grid of vertices 0.25 m apart, one a cell of 0.1 m: each its cell's mean, nothing moves;
+    # far from it a 1 mm triangle in one cell collapses to a point no proper face has, so the
+    # copy keeps it as it is, and its vertices (each about 0.5 mm from their mean) do not count
+    n = 6
+    xy = np.stack(np.meshgrid(np.arange(n), np.arange(n), indexing="ij"), axis=-1).reshape(-1, 2)
+    grid = np.column_stack([0.25 * xy, np.zeros(len(xy))])
+    quads = [(i * n + j, (i + 1) * n + j, (i + 1) * n + j + 1, i * n + j + 1)
+             for i in range(n - 1) for j in range(n - 1)]  # fmt: skip
+    faces = [f for a, b, c, d in quads for f in ((a, b, c), (a, c, d))]
+    tiny = np.array([[3.03, 3.03, 0.03], [3.031, 3.03, 0.03], [3.03, 3.031, 0.03]])
+    vertices = np.vstack([grid, tiny])
+    faces = np.array([*faces, (len(grid), len(grid) + 1, len(grid) + 2)])
+    copy = cluster_vertices(vertices, faces, 0.1)
+    assert len(copy.faces) == len(faces)
+    assert np.allclose(copy.vertices[copy.faces[-1]], tiny)  # kept as it is, last
+    assert copy.deviation == 0.0
+
+
+def test_membership_by_binary_search_is_isin():
+    from optcover.structure.reduce import _sorted_member
+
+    rng = np.random.default_rng(5)
+    keys = np.unique(rng.integers(0, 1000, 300))
+    values = rng.integers(-50, 1100, 2000)  # below, among and above the keys
+    assert np.array_equal(_sorted_member(values, keys), np.isin(values, keys))
+    assert not _sorted_member(values, keys[:0]).any()
+    assert _sorted_member(values[:0], keys).shape == (0,)

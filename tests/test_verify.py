@@ -196,3 +196,36 @@ def test_a_branch_that_fails_at_a_corner_gives_way_to_one_that_holds(far):
             assert np.linalg.norm(p - position) <= 1e-3
             assert np.degrees(np.arccos(np.clip(d @ direction, -1, 1))) <= 1.0
     assert rescued
+
+
+def test_known_closed_bodies_are_used_here_and_travel_to_a_worker(monkeypatch):
+    import optcover.robot.collision as collision
+    from optcover.robot.verifier import verifier_from
+
+    block = _box([0.4, 0.4, 0.4], [3.0, 0.0, 0.2])  # a closed body, the structure itself
+    sheet = trimesh.Trimesh(  # an open sheet beside it: no body
+        [[5.0, 0.0, 0.0], [6.0, 0.0, 0.0], [5.0, 1.0, 0.0]], [[0, 1, 2]], process=False
+    )
+    mesh = trimesh.util.concatenate([block, sheet])
+    own = collision.closed_bodies(mesh)
+    assert len(own) == 1 and own[0] is not mesh
+
+    def search(mesh, parts=None):
+        raise AssertionError("the closed bodies were searched for again")
+
+    monkeypatch.setattr(collision, "closed_bodies", search)
+    for bodies, payload in (((mesh,), ((),)), (own, None), ((), ())):
+        verifier = Verifier(None, mesh, seed=0, closed_bodies=bodies)
+        assert verifier.structure.closed_bodies == tuple(bodies)  # the given ones, no search
+        travelled = verifier.resource().payload[-1]
+        if payload is not None:  # the structure's own mesh travels once, as ()
+            assert travelled == payload
+        worker = verifier_from(verifier.resource().payload).structure
+        assert len(worker.closed_bodies) == len(bodies)
+        for a, b in zip(worker.closed_bodies, bodies, strict=True):
+            assert np.array_equal(a.vertices, b.vertices) and np.array_equal(a.faces, b.faces)
+    # two verifiers that know different bodies are different resources (a worker keeps one each)
+    keys = {
+        Verifier(None, mesh, seed=0, closed_bodies=b).resource().key for b in ((), own, (mesh,))
+    }
+    assert len(keys) == 3

@@ -77,7 +77,7 @@ class Structure:
         return float(self.copy.deviation)
 
 
-def structure_bvh(mesh, max_faces: int | None = None) -> Structure:
+def structure_bvh(mesh, max_faces: int | None = None, bodies=None) -> Structure:
     """Build the fcl BVH of a structure mesh once, for :func:`in_collision`.
 
     Parameters
@@ -88,6 +88,11 @@ def structure_bvh(mesh, max_faces: int | None = None) -> Structure:
         Above this many faces, the BVH holds a coarser copy of the mesh within a measured
         distance of it (:attr:`Structure.deviation`; python-fcl takes about 490 bytes a face);
         None: always the mesh itself. The closed bodies are always the mesh's own.
+    bodies : tuple of trimesh.Trimesh, optional
+        The mesh's closed bodies when already known
+        (:attr:`optcover.structure.surface.Surface.closed_bodies` of the surface ``mesh`` is made
+        from): finding them again costs as much as the load's own search (17 s on the 4 M-face
+        bunny, which has none). None: :func:`~optcover.structure.surface.closed_bodies` of ``mesh``.
 
     Raises
     ------
@@ -110,7 +115,8 @@ def structure_bvh(mesh, max_faces: int | None = None) -> Structure:
     bvh.addSubModel(copy.vertices, copy.faces)
     bvh.endModel()
     obj = fcl.CollisionObject(bvh, fcl.Transform())
-    bodies = closed_bodies(mesh)  # the one definition of a closed body (structure/surface.py)
+    # the one definition of a closed body (structure/surface.py)
+    bodies = closed_bodies(mesh) if bodies is None else tuple(bodies)
     logger.debug("structure: %d faces, %d closed bodies", len(mesh.faces), len(bodies))
     return Structure(
         mesh=mesh,

@@ -22,6 +22,7 @@ from .corners import CornerIK
 from .frames import pose_key
 from .occlusion import sight_failure
 from .tolerance import tolerance_corners
+from .verifier_tasks import bodies_payload, check_block, collision_body_of
 from .viewpoint_check import ViewpointCheck
 
 log = logging.getLogger(__name__)
@@ -55,6 +56,12 @@ class Verifier:
         base, else it fails with :attr:`~optcover.plan.reasons.PairFailure.DRIVE_POSE` before
         IK (full checks only; once per base pose): the mission's requirement, tested where it
         is cheap.
+    closed_bodies : tuple of trimesh.Trimesh, optional
+        The structure's closed bodies when already known (the planner passes
+        :attr:`optcover.structure.surface.Surface.closed_bodies`, which the load found: the same
+        search again cost 17 s on the 4 M-face bunny, in this process and on each worker);
+        None: found from ``mesh`` when the structure is built
+        (:func:`~optcover.robot.collision.structure_bvh`).
     """
 
     def __init__(
@@ -66,6 +73,7 @@ class Verifier:
         ik_options: IKOptions | None = None,
         tolerance: tuple = (0.0, 0.0),
         drive: bool = False,
+        closed_bodies: tuple | None = None,
     ):
         from .. import robot
 
@@ -87,6 +95,7 @@ class Verifier:
         self._cache: dict = {}
         self._ahead: dict = {}  # answers computed ahead (prefetch), taken by check()
         self._mesh = mesh
+        self._bodies = None if closed_bodies is None else tuple(closed_bodies)
         self._resource = None
         self._params = None
         self.n_checks = 0
@@ -97,7 +106,9 @@ class Verifier:
         """The structure's fcl BVH (:func:`optcover.robot.structure_bvh`), built on first use: a
         run whose checks all run on workers never builds it here."""
         if self._structure is None:
-            self._structure = self.robot.structure_bvh(self._mesh, self.options.collision_faces)
+            self._structure = self.robot.structure_bvh(
+                self._mesh, self.options.collision_faces, bodies=self._bodies
+            )
         return self._structure
 
     def collision_body(self, executor=None) -> dict:
@@ -284,14 +295,17 @@ class Verifier:
 
             v = np.asarray(self._mesh.vertices, dtype=float)
             f = np.asarray(self._mesh.faces, dtype=np.int64)
+            bodies = bodies_payload(self._bodies, self._mesh)
             payload = (
                 self.spec, v, f, self.options, self.seed, self.ik_options, self.tolerance,
-                self.drive,
+                self.drive, bodies,
             )  # fmt: skip
             urdf = hashlib.sha256(Path(self.spec.urdf).read_bytes()).hexdigest()
             parts = (
                 repr(self.spec), urdf, v, f, repr(self.options), self.seed,
                 repr(self.ik_options), self.tolerance, self.drive,
+                repr(None if bodies is None else [len(body) for body in bodies]),
+                *(() if bodies is None else [x for body in bodies for x in body]),
             )  # fmt: skip
             self._resource = Resource("verifier", verifier_from, payload, local=self, parts=parts)
         return self._resource
@@ -450,32 +464,13 @@ def verifier_from(payload) -> Verifier:
     """The :class:`Verifier` of :meth:`Verifier.resource`'s payload (on a worker)."""
     import trimesh
 
-    spec, vertices, faces, options, seed, ik_options, tolerance, drive = payload
+    spec, vertices, faces, options, seed, ik_options, tolerance, drive, bodies = payload
     mesh = trimesh.Trimesh(vertices, faces, process=False)
+    if bodies is not None:  # known: none looked for here (a body () is the mesh itself)
+        bodies = tuple(
+            mesh if len(body) == 0 else trimesh.Trimesh(*body, process=False) for body in bodies
+        )
     return Verifier(
-        spec, mesh, options, seed, ik_options=ik_options, tolerance=tolerance, drive=drive
-    )
-
-
-def warm_verifier(task, verifier: Verifier) -> None:
-    """A warm-up task (:meth:`optcover.parallel.Executor.warm`): the verifier built on a worker
-    with its structure's BVH and inside grids, before its first check asks for them (the
-    1M-face bunny: about 12 s a worker, which the first checks on workers waited for)."""
-    verifier.structure.inside.build()
-
-
-def collision_body_of(task, verifier: Verifier) -> dict:
-    """A worker's task: its verifier's :meth:`Verifier.collision_body` (``task`` unused)."""
-    return verifier.collision_body()
-
-
-def check_block(task, verifier: Verifier) -> list:
-    """A prefetch task: ``[(ViewpointCheck, seconds), ...]`` for each of ``task``'s requests."""
-    import time
-
-    out = []
-    for args in task:
-        t0 = time.perf_counter()
-        result = verifier._compute(*args)
-        out.append((result, time.perf_counter() - t0))
-    return out
+        spec, mesh, options, seed, ik_options=ik_options, tolerance=tolerance, drive=drive,
+        closed_bodies=bodies,
+    )  # fmt: skip

@@ -205,6 +205,7 @@ def _verifier(problem, options):
         seed=options.seed,
         ik_options=options.ik,
         tolerance=parking_tolerance(options),
+        closed_bodies=problem.surface.closed_bodies,
     )
     model = verifier.params
     if abs(model.arm_base_height - robot.arm_base_height) > 1e-3:

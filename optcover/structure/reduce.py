@@ -151,14 +151,27 @@ def cluster_vertices(vertices, faces, cell: float) -> CoveringCopy:
     lost = np.zeros(len(faces), dtype=bool)
     lost[point] = ~on_vertex[a[point]]
     ends = np.sort(g.corners[segment], axis=1)  # (s, 3): the two distinct cells are min and max
-    lost[segment] = ~np.isin(ends[:, 0] * k + ends[:, 2], edge_keys)
+    lost[segment] = ~_sorted_member(ends[:, 0] * k + ends[:, 2], edge_keys)
     extra = faces[lost]
     used, inverse = np.unique(extra.ravel(), return_inverse=True)
     out_vertices = np.vstack([g.centre, vertices[used]])
     out_faces = np.vstack([kept, k + inverse.reshape(-1, 3)]) if len(extra) else kept
-    # a kept original face moved nothing; the bound over every vertex still holds
-    deviation = float(moved[np.unique(faces[~lost].ravel())].max()) if (~lost).any() else 0.0
+    # a kept original face moved nothing; the bound over every vertex still holds. The
+    # vertices of the faces that moved, as a mask (a sort of every corner took 3 of the 4 s of
+    # an attempt on the 4 M-face bunny)
+    moving = np.zeros(len(vertices), dtype=bool)
+    moving[faces[~lost].ravel()] = True
+    deviation = float(moved[moving].max()) if moving.any() else 0.0
     return CoveringCopy(out_vertices, out_faces.astype(np.int64), deviation, float(cell))
+
+
+def _sorted_member(values: np.ndarray, sorted_unique: np.ndarray) -> np.ndarray:
+    """``np.isin(values, sorted_unique)`` for a sorted array of distinct keys, by binary search
+    (no sort of ``values``)."""
+    if len(sorted_unique) == 0:
+        return np.zeros(len(values), dtype=bool)
+    at = np.minimum(np.searchsorted(sorted_unique, values), len(sorted_unique) - 1)
+    return sorted_unique[at] == values
 
 
 def covering_copy(vertices, faces, max_faces: int | None) -> CoveringCopy:
