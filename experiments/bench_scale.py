@@ -46,13 +46,16 @@ def bunny(level: int):
 
 
 class Sampler:
-    """RSS of this process and of its children (the Dask workers), every ``dt`` seconds."""
+    """RSS of this process and of its children (the Dask workers), every ``dt`` seconds; the list
+    of children is found again every ``refresh`` seconds only (psutil finds it by a scan of every
+    process in /proc: every 50 ms, it kept this thread busy for 54 of a 4 M run's 345 sampled
+    seconds, beside the run it measures)."""
 
-    def __init__(self, dt: float = 0.05):
+    def __init__(self, dt: float = 0.05, refresh: float = 1.0):
         import psutil
 
         self.proc = psutil.Process()
-        self.dt = dt
+        self.dt, self.refresh = dt, refresh
         self.samples: list[tuple[float, int, int]] = []  # (time, own rss, workers' rss)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
@@ -60,10 +63,13 @@ class Sampler:
     def _run(self):
         import psutil
 
+        children, found = [], -float("inf")
         while not self._stop.is_set():
             own = self.proc.memory_info().rss
+            if time.perf_counter() - found >= self.refresh:
+                children, found = self.proc.children(recursive=True), time.perf_counter()
             kids = 0
-            for child in self.proc.children(recursive=True):
+            for child in children:
                 try:
                     kids += child.memory_info().rss
                 except psutil.Error:
