@@ -221,6 +221,7 @@ def build_problem(
 
 def _robot(surface, options, progress, executor=None):
     """The capability map of the options' robot, and its verifier when ``options.verify``."""
+    from .parallel import runs_elsewhere
     from .reach.build import capability_map
     from .robot import RobotModel
     from .robot.derive import robot_spec
@@ -244,7 +245,7 @@ def _robot(surface, options, progress, executor=None):
     else:
         verifier, model = None, RobotModel.from_spec(spec)
     capmap = capability_map(model, options.reach, progress=report, executor=executor)
-    if verifier is not None and executor is not None and executor.parallel:
+    if verifier is not None and runs_elsewhere(executor):
         from .robot.verifier_tasks import warm_verifier
 
         # the workers build their verifier while the roadmap and the pool run here (after the

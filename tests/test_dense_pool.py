@@ -30,11 +30,15 @@ def cube():
     return box
 
 
-def _pool(cube, below: int):
+def _options(below: int) -> PlannerOptions:
     # patches of 1 m: one a face of the cube, its candidates all looking at its central point
     options = PlannerOptions(seed=0, samples=60)
     pool = replace(options.pool, patch_size=1.0, candidates_per_patch=16, second_round_below=below)
-    return planner.build_problem(cube, replace(options, pool=pool)).pool
+    return replace(options, pool=pool)
+
+
+def _pool(cube, below: int):
+    return planner.build_problem(cube, _options(below)).pool
 
 
 def test_points_few_candidates_see_get_candidates_of_their_own(cube):
@@ -68,9 +72,8 @@ def test_the_second_round_takes_exactly_the_thinly_seen_points(cube, monkeypatch
 
     monkeypatch.setattr(dense_pool, "_sample", spy_sample)
     monkeypatch.setattr(dense_pool, "pool_visibility", spy_visibility)
-    options = PlannerOptions(seed=0, samples=60)
-    pool = replace(options.pool, patch_size=1.0, candidates_per_patch=16, second_round_below=below)
-    options = replace(options, pool=pool)
+    options = _options(below)
+    pool = options.pool
     problem = planner.build_problem(cube, options)
     points, normals = problem.surface.points, problem.surface.normals
     low, high = cone_z_range(points, normals, options.sensor)

@@ -469,7 +469,6 @@ def arm_task(task, verifier):
     (:meth:`MissionBuilder.build_stop`'s), by a builder made once per worker from its verifier's
     robot model and structure and the settings ``(options, seed, margin, the verifier's
     resource key)``."""
-
     stop, settings = task
     options, seed, margin, _ = settings
     key = content_key("mission-builder", repr(settings))

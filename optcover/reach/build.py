@@ -296,7 +296,6 @@ class _Stream:
                 self.progress(self.done, total)
 
     def _extend_on_workers(self, total: int) -> None:
-
         start, tasks = self.done, []
         screened = self.screen is not None
         while self.done < total:

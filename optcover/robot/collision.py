@@ -87,7 +87,8 @@ def structure_bvh(mesh, max_faces: int | None = None, bodies=None) -> Structure:
     max_faces : int or None
         Above this many faces, the BVH holds a coarser copy of the mesh within a measured
         distance of it (:attr:`Structure.deviation`; python-fcl takes about 490 bytes a face);
-        None: always the mesh itself. The closed bodies are always the mesh's own.
+        None: always the mesh itself. The closed bodies are always the mesh's own, never the
+        copy's.
     bodies : tuple of trimesh.Trimesh, optional
         The mesh's closed bodies when already known
         (:attr:`optcover.structure.surface.Surface.closed_bodies` of the surface ``mesh`` is made

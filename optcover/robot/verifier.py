@@ -22,7 +22,7 @@ from .corners import CornerIK
 from .frames import pose_key
 from .occlusion import sight_failure
 from .tolerance import tolerance_corners
-from .verifier_tasks import bodies_payload, check_block, collision_body_of
+from .verifier_tasks import bodies_from, bodies_payload, check_block, collision_body_of
 from .viewpoint_check import ViewpointCheck
 
 log = logging.getLogger(__name__)
@@ -338,7 +338,6 @@ class Verifier:
         """
         if not runs_elsewhere(executor):
             return 0
-
         todo, seen = [], set()
         for key, base_xy, yaw, position, direction, q_init, quick, targets in requests:
             base_xy = np.asarray(base_xy, dtype=float)
@@ -466,11 +465,7 @@ def verifier_from(payload) -> Verifier:
 
     spec, vertices, faces, options, seed, ik_options, tolerance, drive, bodies = payload
     mesh = trimesh.Trimesh(vertices, faces, process=False)
-    if bodies is not None:  # known: none looked for here (a body () is the mesh itself)
-        bodies = tuple(
-            mesh if len(body) == 0 else trimesh.Trimesh(*body, process=False) for body in bodies
-        )
     return Verifier(
         spec, mesh, options, seed, ik_options=ik_options, tolerance=tolerance, drive=drive,
-        closed_bodies=bodies,
+        closed_bodies=bodies_from(bodies, mesh),
     )  # fmt: skip

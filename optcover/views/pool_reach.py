@@ -117,7 +117,6 @@ def reach_on(executor, grid, reach, positions, directions) -> sparse.csr_matrix:
     -------
     scipy.sparse.csr_matrix of bool, (m, len(grid))
     """
-
     parts = (reach_key(reach), grid.xy, grid.yaw, grid.cell)  # what the rows depend on
     model = Resource("pool-reach", _model_from, (grid, reach), local=(grid, reach), parts=parts)
     tasks = [(positions[a:b], directions[a:b]) for a, b in blocks(len(positions), REACH_BLOCK)]

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..parallel import IN_PROCESS, blocks, runs_elsewhere
 from .visibility import visible_pairs
 
 #: Patches (seed groups) per visibility task (fixed: the answer never depends on the workers).
@@ -20,8 +21,6 @@ PATCH_BLOCK = 48
 def pool_visibility(surface, sampled, caster, options, progress, lo, hi, executor=None):
     """Visibility rows of the sampled candidates, seed by seed: ``(rows, cols)`` pairs, in blocks
     of :data:`PATCH_BLOCK` seeds on ``executor`` (merged in seed order)."""
-    from ..parallel import IN_PROCESS, blocks
-
     executor = IN_PROCESS if executor is None else executor
     seeds = sampled.seeds
     if len(seeds) == 0:
@@ -45,7 +44,7 @@ def pool_visibility(surface, sampled, caster, options, progress, lo, hi, executo
     for (g0, _), (r, c, n_rays, seconds) in zip(blocks(total, PATCH_BLOCK), answers):
         rows_out.append((r + starts[g0]).astype(np.int32))  # 4 bytes a pair, not 8
         cols_out.append(c.astype(np.int32))
-        if executor.parallel:  # the caster counted them here when it ran here
+        if runs_elsewhere(executor):  # the caster counted them here when it ran here
             caster.n_rays += n_rays
             caster.ray_seconds += seconds
     return np.concatenate(rows_out), np.concatenate(cols_out)

@@ -88,7 +88,6 @@ class RayCaster:
     def resource(self):
         """This caster as an :class:`optcover.parallel.Resource`: what a worker builds the same
         caster from (the mesh's vertices, faces and face normals, the tolerance), once."""
-
         if self._resource is None:
             v = np.asarray(self.mesh.vertices, dtype=float)
             f = np.asarray(self.mesh.faces, dtype=np.int64)
@@ -183,7 +182,6 @@ def unoccluded(caster: RayCaster, origins, targets, executor=None) -> np.ndarray
     -------
     (k,) bool
     """
-
     if len(origins) <= RAY_BLOCK:
         return caster.unoccluded(origins, targets)
     spans = blocks(len(origins), RAY_BLOCK)
