@@ -258,7 +258,7 @@ def stages(row: dict) -> str:
     parts = [
         f"{short.get(k[2:], k[2:])} {v:.1f}"
         for k, v in row.items()
-        if k.startswith("t_") and k[2:] not in skip and v is not None and v >= 0.05
+        if k.startswith("t_") and k[2:] not in skip and isinstance(v, (int, float)) and v >= 0.05
     ]
     return " ".join(parts)
 

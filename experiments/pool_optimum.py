@@ -13,8 +13,10 @@ them) and solves, without the robot's verifier:
 - ``map alone`` (cases with ``robot.arm_reach``): the default pool without the reach sphere
   (the capability map alone), restricted to the same points.
 
-and, with ``--plans``, the planner's verified plan with the same options. The verified plan
-can be no cheaper than the pool's optimum of its own model: the verification only forbids pairs.
+and, with ``--plans``, the planner's verified plan from the same pool. A verified plan that
+covers every coverable point can be no cheaper than the pool's optimum: the verification only
+forbids pairs (a plan whose failed pairs left points unseen covers fewer, compare
+``plan_covered`` with ``coverable``). The costs are the objective's (:func:`costs_for`).
 
     PYTHONPATH=$PWD python experiments/pool_optimum.py [--cases tank,elevated]
         [--seeds 0,1,2,3,4,11] [--dense 2] [--plans] [--time-limit 300]
@@ -32,7 +34,7 @@ from common import OUT, REPORT, benchmark_mesh, print_table, write_csv
 
 from optcover import cover, planner
 from optcover.config.options import PlannerOptions, replace
-from optcover.joint.problem import JointProblem, solve_joint
+from optcover.joint.problem import JointProblem, costs_for, solve_joint
 
 #: (mesh factory, options factory, seeds by default)
 CASES = {
@@ -41,13 +43,12 @@ CASES = {
 }
 
 
-def joint_problem(mesh, options: PlannerOptions) -> JointProblem:
-    """The joint model of the planner's pool, at the options' time model."""
-    pool = planner.build_problem(mesh, options).pool
-    time_model = options.time_model
-    return JointProblem(
-        pool.matrix.tocsr(), pool.reach.tocsr(), time_model.view_s, time_model.stop_s
-    )
+def joint_problem(mesh, options: PlannerOptions):
+    """The planner's problem and the joint model of its pool, at the objective's costs."""
+    problem = planner.build_problem(mesh, options)
+    pool = problem.pool
+    view_cost, base_cost = costs_for(options.objective, options.time_model, pool.matrix.shape[1])
+    return problem, JointProblem(pool.matrix.tocsr(), pool.reach.tocsr(), view_cost, base_cost)
 
 
 def on_points(problem: JointProblem, points) -> JointProblem:
@@ -71,8 +72,9 @@ def optimum(problem: JointProblem, options: PlannerOptions, time_limit: float) -
     }
 
 
-def fewest(problem: JointProblem, time_limit: float) -> tuple[int, int]:
-    """(fewest bases, fewest views) covering the model's coverable points, exactly."""
+def fewest(problem: JointProblem, time_limit: float) -> tuple[str, str]:
+    """(fewest bases, fewest views) covering the model's coverable points: the count, with the
+    status after it where the set cover is not proven optimal."""
     matrix = problem.matrix.tocsr().astype(np.float64)
     reach = problem.reach.tocsr().astype(np.float64)
     base_points = (reach.T @ matrix).tocsr()[:, problem.coverable].tocsr()
@@ -82,9 +84,7 @@ def fewest(problem: JointProblem, time_limit: float) -> tuple[int, int]:
     n = []
     for m in (base_points[bases].tocsr(), views):
         res = cover.solve(m, strategy="ilp", time_limit=time_limit, seed=0)
-        if res.status != "OPTIMAL":
-            raise RuntimeError(f"set cover not proven optimal ({res.status})")
-        n.append(len(res.chosen))
+        n.append(str(len(res.chosen)) + ("" if res.status == "OPTIMAL" else f" ({res.status})"))
     return n[0], n[1]
 
 
@@ -92,7 +92,7 @@ def one(case: str, seed: int, args) -> dict:
     make_mesh, make_options, _ = CASES[case]
     mesh, options = make_mesh(), replace(make_options(), seed=seed)
     row: dict = {"case": case, "seed": seed}
-    base = joint_problem(mesh, options)
+    built, base = joint_problem(mesh, options)
     points = base.coverable
     row["coverable"] = len(points)
     row["fewest_bases"], row["fewest_views"] = fewest(base, args.time_limit)
@@ -108,7 +108,7 @@ def one(case: str, seed: int, args) -> dict:
                 oversample=pool.oversample * 2,
             ),
         )
-        dense = joint_problem(mesh, dense_options)
+        _, dense = joint_problem(mesh, dense_options)
         row["dense_coverable"] = len(dense.coverable)
         shared = np.intersect1d(points, dense.coverable)
         row["dense_on_same"] = len(shared)
@@ -116,7 +116,9 @@ def one(case: str, seed: int, args) -> dict:
         for key, value in result.items():
             row[f"dense_{key}"] = value
     if options.robot.arm_reach is not None:
-        alone = joint_problem(mesh, replace(options, robot=replace(options.robot, arm_reach=None)))
+        _, alone = joint_problem(
+            mesh, replace(options, robot=replace(options.robot, arm_reach=None))
+        )
         shared = np.intersect1d(points, alone.coverable)
         row["map_alone_on_same"] = len(shared)
         result = optimum(on_points(alone, shared), options, args.time_limit)
@@ -124,13 +126,13 @@ def one(case: str, seed: int, args) -> dict:
             row[f"map_alone_{key}"] = value
     if args.plans:
         t0 = time.perf_counter()
-        plan = planner.plan(mesh, options)
+        plan = planner.solve_problem(built)  # the same pool
         objective = plan.extra.get("objective", {})
         row["plan_objective"] = objective.get("value")
         row["plan_bound"] = objective.get("lower_bound")
         row["plan_views"], row["plan_bases"] = plan.n_viewpoints, plan.n_bases
         row["plan_covered"] = plan.coverage["covered"]
-        row["plan_seconds"] = round(time.perf_counter() - t0, 1)
+        row["plan_solve_seconds"] = round(time.perf_counter() - t0, 1)
     return row
 
 
@@ -148,6 +150,7 @@ def main(argv=None) -> int:
         for seed in seeds:
             rows.append(one(case, seed, args))
             print_table(rows[-1:])
+            write_csv(rows, OUT / "pool_optimum.csv")  # as rows finish
     keys = list(dict.fromkeys(k for r in rows for k in r))
     print_table([{k: r.get(k, "") for k in keys} for r in rows])
     print("written", write_csv(rows, OUT / "pool_optimum.csv"))

@@ -267,12 +267,13 @@ class JointOptions:
     exact_pairs : int
         Base-view pairs up to which the whole joint MIP is solved (beyond: restricted to base
         poses near a minimum base cover, whose answer claims only the weaker bound of the fewest
-        bases and views). ElevatedTank (the report's parameters, 276 faces) has 203k to 208k
-        pairs on seeds 0-4 and 11: restricted (at the former 200k), its plans cost 464, 460,
-        500, 452, 516 and 460 s with gaps of 9.7 to 17.1 %; whole, 460, 452, 460, 432, 464 and
-        456 s with gaps of 0.9 to 4.4 %, in 25 to 90 s a run instead of 18 to 30 s. The bundled
-        tank (1.3 M pairs; its whole MIP still 412 against a bound of 344 after 300 s, seed 0)
-        and TIAGo on it (2.4 M) stay restricted.
+        bases' and the fewest views' costs, the views' by their LP). ElevatedTank (the report's
+        parameters, 276 faces) has 203k to 208k pairs on seeds 0-4 and 11: restricted (at the
+        former 200k), its plans cost 464, 460, 500, 452, 516 and 460 s with gaps of 9.7 to
+        17.1 %; whole, 460, 452, 460, 432, 464 and 456 s with gaps of 0.9 to 4.4 %, in 25 to 90 s
+        a run instead of 18 to 30 s (without the mission up to 153 s). The bundled tank (1.3 M
+        pairs; its whole MIP still 412 against a bound of 344 after 300 s, seed 0) and TIAGo on
+        it (2.4 M) stay restricted.
     restricted_pairs : int
         Pairs a restricted model may hold before its neighbourhood is halved (HiGHS closes models
         of about this size in seconds; the bundled tank's holds 72k at 0.35 m).
