@@ -35,6 +35,7 @@ from common import OUT, REPORT, benchmark_mesh, print_table, write_csv
 from optcover import cover, planner
 from optcover.config.options import PlannerOptions, replace
 from optcover.joint.problem import JointProblem, costs_for, solve_joint
+from optcover.joint.rows import point_bases, with_rows
 
 #: (mesh factory, options factory, seeds by default)
 CASES = {
@@ -49,12 +50,6 @@ def joint_problem(mesh, options: PlannerOptions):
     pool = problem.pool
     view_cost, base_cost = costs_for(options.objective, options.time_model, pool.matrix.shape[1])
     return problem, JointProblem(pool.matrix.tocsr(), pool.reach.tocsr(), view_cost, base_cost)
-
-
-def on_points(problem: JointProblem, points) -> JointProblem:
-    """The same model with only ``points`` to cover."""
-    matrix = problem.matrix.tocsc()[:, np.asarray(points)].tocsr()
-    return JointProblem(matrix, problem.reach, problem.view_cost, problem.base_cost)
 
 
 def optimum(problem: JointProblem, options: PlannerOptions, time_limit: float) -> dict:
@@ -75,12 +70,9 @@ def optimum(problem: JointProblem, options: PlannerOptions, time_limit: float) -
 def fewest(problem: JointProblem, time_limit: float) -> tuple[str, str]:
     """(fewest bases, fewest views) covering the model's coverable points: the count, with the
     status after it where the set cover is not proven optimal."""
-    matrix = problem.matrix.tocsr().astype(np.float64)
-    reach = problem.reach.tocsr().astype(np.float64)
-    base_points = (reach.T @ matrix).tocsr()[:, problem.coverable].tocsr()
-    base_points.data[:] = 1.0
+    base_points = point_bases(problem, problem.coverable)
     bases = np.flatnonzero(np.diff(base_points.indptr) > 0)
-    views = matrix[problem.usable][:, problem.coverable].tocsr()
+    views = problem.matrix.tocsr()[problem.usable][:, problem.coverable].tocsr()
     n = []
     for m in (base_points[bases].tocsr(), views):
         res = cover.solve(m, strategy="ilp", time_limit=time_limit, seed=0)
@@ -112,7 +104,7 @@ def one(case: str, seed: int, args) -> dict:
         row["dense_coverable"] = len(dense.coverable)
         shared = np.intersect1d(points, dense.coverable)
         row["dense_on_same"] = len(shared)
-        result = optimum(on_points(dense, shared), options, args.time_limit)
+        result = optimum(with_rows(dense, shared), options, args.time_limit)
         for key, value in result.items():
             row[f"dense_{key}"] = value
     if options.robot.arm_reach is not None:
@@ -121,7 +113,7 @@ def one(case: str, seed: int, args) -> dict:
         )
         shared = np.intersect1d(points, alone.coverable)
         row["map_alone_on_same"] = len(shared)
-        result = optimum(on_points(alone, shared), options, args.time_limit)
+        result = optimum(with_rows(alone, shared), options, args.time_limit)
         for key, value in result.items():
             row[f"map_alone_{key}"] = value
     if args.plans:

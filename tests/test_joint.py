@@ -158,6 +158,18 @@ def test_uncoverable_points_are_reported_not_covered():
     assert solution.views.tolist() == [0, 1]
 
 
+def test_point_bases_says_which_base_can_cover_which_point():
+    from optcover.joint.rows import point_bases
+
+    # views 0 and 1 served by base 0, view 2 by base 1, view 3 by none
+    matrix = np.array([[1, 0, 0], [0, 1, 0], [0, 1, 1], [1, 1, 1]], dtype=bool)
+    reach = np.array([[1, 0], [1, 0], [0, 1], [0, 0]], dtype=bool)
+    problem = JointProblem(sparse.csr_matrix(matrix), sparse.csr_matrix(reach), 4.0, 20.0)
+    expected = np.array([[1, 1, 0], [0, 1, 1]], dtype=bool)  # view 3 serves nobody: not counted
+    assert np.array_equal(point_bases(problem).toarray(), expected)
+    assert np.array_equal(point_bases(problem, [2, 0]).toarray(), expected[:, [2, 0]])
+
+
 def test_verify_refuses_a_non_cover():
     matrix = np.array([[1, 0], [0, 1]], dtype=bool)
     reach = np.array([[1], [1]], dtype=bool)

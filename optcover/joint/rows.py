@@ -84,6 +84,18 @@ def with_rows(problem: JointProblem, rows, block: int = ROW_BLOCK) -> JointProbl
     return JointProblem(matrix, problem.reach, problem.view_cost, problem.base_cost)
 
 
+def point_bases(problem: JointProblem, points=None) -> sparse.csr_matrix:
+    """``(n_bases, n_points)`` bool: base b can cover point i with some view it serves (only the
+    columns ``points``, in their order, when given)."""
+    usable = problem.usable
+    matrix = problem.matrix if points is None else problem.matrix.tocsc()[:, points]
+    a = matrix.tocsr()[usable].astype(np.int32)
+    r = problem.reach.tocsr()[usable].astype(np.int32)
+    pb = (r.T @ a).tocsr()
+    pb.data[:] = 1
+    return pb.astype(bool)
+
+
 class RowGeneration:
     """``solver(problem, warm) -> JointSolution`` over every row (see the module docstring).
 

@@ -31,6 +31,7 @@ from scipy.spatial import cKDTree
 from ..cover.problem import TIME_LIMIT
 from ..errors import InternalError
 from .problem import JointProblem, JointSolution, bound_status, solve_joint
+from .rows import point_bases
 
 log = logging.getLogger(__name__)
 
@@ -180,7 +181,7 @@ class JointSolver:
 
     def _widened(self, problem: JointProblem, missing) -> np.ndarray:
         """The restriction plus, greedily, base poses whose views see the ``missing`` points."""
-        pb = self._point_bases(problem, missing)
+        pb = point_bases(problem, missing)
         allowed = self._allowed.copy()
         left = np.ones(len(missing), dtype=bool)
         while left.any():
@@ -216,22 +217,11 @@ class JointSolver:
         reach.eliminate_zeros()
         return JointProblem(problem.matrix, reach, problem.view_cost, problem.base_cost)
 
-    def _point_bases(self, problem: JointProblem, points=None) -> sparse.csr_matrix:
-        """``(bases, points)``: base b can cover point i with some view it serves (only the
-        columns ``points``, in their order, when given)."""
-        usable = problem.usable
-        matrix = problem.matrix if points is None else problem.matrix.tocsc()[:, points]
-        a = matrix.tocsr()[usable].astype(np.int32)
-        r = problem.reach.tocsr()[usable].astype(np.int32)
-        pb = (r.T @ a).tocsr()
-        pb.data[:] = 1
-        return pb.astype(bool)
-
     def _restriction(self, problem: JointProblem, warm) -> np.ndarray:
         if self._first_cover is not None:  # the whole bound's base cover, on the same model
             centres, self._first_cover = self._first_cover, None
         else:
-            pb = self._point_bases(problem)
+            pb = point_bases(problem)
             useful = np.flatnonzero(np.diff(pb.indptr) > 0)
             result = self._base_cover(pb[useful])
             centres = useful[result.chosen]
@@ -275,7 +265,7 @@ class JointSolver:
         from ..cover.highs import solve_lp
         from ..cover.problem import make_problem
 
-        pb = self._point_bases(problem)
+        pb = point_bases(problem)
         useful = np.flatnonzero(np.diff(pb.indptr) > 0)
         bases = self._base_cover(pb[useful])
         if self._allowed is None:  # the restriction, still to choose, will start from it
