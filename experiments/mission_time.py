@@ -120,6 +120,15 @@ def main(argv=None) -> int:
     rows = []
     seeds = [int(s) for s in args.seeds.split(",")]
     for name in args.cases.split(","):
+        try:
+            # untimed: the process's start-up (imports, the capability map from its cache, the
+            # ray caster) would otherwise fall on the first case's first plan alone, with the
+            # mission, and inflate what the mission adds (the tank, seed 0: a fresh process
+            # 37.6 s without the mission, the same plan 26.9 s once warm)
+            planner.build_problem(table[name][0](), table[name][1]())
+        except (FileNotFoundError, SystemExit) as exc:
+            print(f"{name}: skipped ({exc})")
+            continue
         for seed in seeds:
             try:
                 rows.append(run(name, *table[name], repeat=not args.no_repeat, seed=seed))
