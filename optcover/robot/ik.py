@@ -95,6 +95,7 @@ def _dls(model: RobotModel, q0, p_t, d_t, opts: IKOptions, tol_p, tol_a, q_ref):
     best_q, best_score = q.copy(), math.inf
     last_progress, it = 0, 0
     world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    eye = np.eye(nv)
     for it in range(1, opts.max_iterations + 1):
         pin.computeJointJacobians(m, data, q)
         M = pin.updateFramePlacement(m, data, fid)
@@ -147,7 +148,7 @@ def _dls(model: RobotModel, q0, p_t, d_t, opts: IKOptions, tol_p, tol_a, q_ref):
         if q_ref is not None and opts.null_space_gain > 0:
             pinv = Jt.T @ np.linalg.inv(A)
             pull = opts.null_space_gain * pin.difference(m, q, q_ref)
-            dq += (np.eye(nv) - pinv @ Jt) @ pull
+            dq += (eye - pinv @ Jt) @ pull
         q = model.clip(pin.integrate(m, q, opts.step * dq))
     return best_q, it, best_score
 
@@ -268,18 +269,23 @@ def solve_ik(
     # converge well inside the tolerances so that the FK check below cannot fail on rounding
     tol_p_in, tol_a_in = 0.1 * tol_p, 0.1 * tol_a
 
-    seeds = []
-    if ref is not None:
-        seeds.append(ref)
-    aimed = _pan_towards(model, model.home, p_t)
-    seeds.append(model.home if aimed is None else aimed)
+    # the home pose turned towards the target, made only when it is tried (a tracking solve
+    # seeded near its answer rarely gets there)
+    seeds = [] if ref is None else [ref]
+    seeds.append(None)
 
     wrap_ref = model.home if ref is None else ref
     best = None  # (q, score, accepted)
     iterations = rejected = tried = 0
     total_seeds = len(seeds) + options.restarts
     while tried < total_seeds:
-        seed = seeds[tried] if tried < len(seeds) else model.random_configuration(gen)
+        if tried < len(seeds):
+            seed = seeds[tried]
+            if seed is None:
+                aimed = _pan_towards(model, model.home, p_t)
+                seed = model.home if aimed is None else aimed
+        else:
+            seed = model.random_configuration(gen)
         tried += 1
         q, its, score = _dls(model, seed, p_t, d_t, options, tol_p_in, tol_a_in, ref)
         iterations += its
