@@ -6,6 +6,9 @@ and robot files on this machine). ``record`` writes each digest (SHA-256 of the 
 summary (views, bases, covered points, objective) to ``experiments/identity_baseline.json``;
 ``compare`` plans again and prints, per case, whether the digest is the same, and where it is not
 the first keys that differ (from the canonical plans kept in ``experiments/out/identity/``).
+The baseline also records the versions of the dependencies that compute a plan
+(:data:`DEPENDENCIES`): a plan can change with them (a fresh environment's newer cvxpy, trimesh or
+HiGHS) with optcover unchanged, and ``compare`` names those that differ from the recording.
 
     python experiments/plan_identity.py record            # before a change
     python experiments/plan_identity.py compare           # after it: exit 1 on any difference
@@ -37,6 +40,28 @@ KEEP = OUT / "identity"
 RUN_KEYS = {"timings_s", "time_s"}
 #: Sections where ``time_s`` is a planned mission time, kept.
 PLANNED_TIME = {"mission", "objective"}
+#: The distributions whose versions can change a plan with optcover unchanged.
+DEPENDENCIES = (
+    "numpy", "scipy", "trimesh", "embreex", "shapely", "cvxpy", "clarabel", "highspy",
+    "python-fcl", "pin", "ompl", "toppra",
+)  # fmt: skip
+#: The baseline's key for them (not a case).
+ENVIRONMENT = "_environment"
+
+
+def environment() -> dict:
+    """``{distribution: version}`` of :data:`DEPENDENCIES` here (None: not installed)."""
+    from importlib import metadata
+
+    out = {}
+    for name in DEPENDENCIES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
 #: Keys holding this machine's absolute paths.
 PATH_KEYS = {"path", "urdf", "spec", "srdf", "package_dirs"}
 
@@ -181,6 +206,19 @@ def main(argv=None) -> int:
     if unknown:
         parser.error(f"unknown case(s) {unknown}; known: {sorted(all_cases)}")
     baseline = json.loads(BASELINE.read_text()) if BASELINE.exists() else {}
+    here = environment()
+    if args.mode == "record":
+        baseline[ENVIRONMENT] = here
+    else:
+        recorded_env = baseline.get(ENVIRONMENT, {})
+        changed_env = [
+            f"{k} {recorded_env.get(k, '?')} -> {v}"
+            for k, v in here.items()
+            if recorded_env.get(k, "?") != v
+        ]
+        if changed_env:
+            print("the environment differs from the recording (a plan may differ for it alone): "
+                  + "; ".join(changed_env), flush=True)  # fmt: skip
     KEEP.mkdir(parents=True, exist_ok=True)
     differ = 0
     for name in names:
