@@ -3,8 +3,7 @@ seconds against the whole run (and against a run without the mission), the measu
 against the model's estimate, the tolerance verified at every base, `optcover check`, determinism.
 
 Cases: the bundled tank (defaults), ElevatedTank (report parameters), the bunny (2 m, defaults)
-and TIAGo on the tank. Each case is planned twice with the mission (determinism: canonical JSON of
-experiments/plan_identity.py) and once without (``mission.enabled = false``: what the mission adds).
+and TIAGo on the tank; each case at each seed.
 
 Every measured plan runs in a fresh Python process of its own, as ``optcover plan`` does: planned
 one after the other in one process, the second plan finds the first's caches warm (the capability
@@ -23,10 +22,13 @@ also turns the tolerance off). ``stage_adds``: the mission stage's own seconds o
 its run; ``adds``: the plan with the mission and its tolerance against the plan without, both as
 ``plan_s`` ratios minus one; ``tolerance_adds`` and ``mission_adds`` split that into the
 tolerance's part (the same mission verified at the tolerance's 8 corners, with the lazy rounds
-that the corners' failures cause) and the rest.
+that the corners' failures cause) and the rest. Then ``optcover check`` of the first plan, and
+(unless ``--no-repeat``) the same plan again in another process: the canonical plan.json must be
+the same. ``--mission-only``: the first plan, its check and the repeat only (every plan holds a
+complete mission that checks, on more seeds in less time).
 
     PYTHONPATH=$PWD python experiments/mission_time.py [--cases tank,tiago-tank] [--seeds 0,1,2,11]
-        [--no-repeat]
+        [--no-repeat] [--mission-only]
 
 Prints a table; writes experiments/out/mission_time.csv.
 """
@@ -64,8 +66,10 @@ def cases() -> dict:
 
 
 #: The plans of a case and seed (the child's mode): the mission with its tolerance, the mission
-#: without a tolerance, no mission.
-MODES = ("on", "notol", "off")
+#: without a tolerance, no mission; ``"warm"`` builds the problem only.
+MODES = ("on", "notol", "off", "warm")
+#: The child's exit status when the case's benchmark mesh is not in ../shared.
+MISSING_MESH = 3
 
 
 def _options(name: str, seed: int, mode: str) -> PlannerOptions:
@@ -83,7 +87,13 @@ def child(name: str, seed: int, mode: str, out: Path) -> None:
     ``mode`` ``"warm"``: only build the problem, untimed (the capability map's disk cache)."""
     from optcover import planner
 
-    mesh = cases()[name][0]()
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    try:
+        mesh = cases()[name][0]()
+    except SystemExit as exc:  # benchmark_mesh: the mesh is not in ../shared
+        print(exc, file=sys.stderr)
+        raise SystemExit(MISSING_MESH) from None
     if mode == "warm":
         planner.build_problem(mesh, _options(name, seed, "on"))
         return
@@ -107,7 +117,7 @@ def fresh(name: str, seed: int, flag: str, out: Path) -> tuple[dict, dict]:
     process_s = time.perf_counter() - start
     if proc.returncode != 0:
         tail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
-        if "not found" in tail:
+        if proc.returncode == MISSING_MESH:
             raise FileNotFoundError(tail)
         raise RuntimeError(f"{name} seed {seed} mission {flag}: {tail}")
     if flag == "warm":
@@ -117,7 +127,12 @@ def fresh(name: str, seed: int, flag: str, out: Path) -> tuple[dict, dict]:
     return plan, {**meta, "process_s": process_s}
 
 
-def run(name: str, repeat: bool, seed: int, tmp: Path) -> dict:
+def _adds(seconds: float, base_s: float) -> float:
+    """How much longer ``seconds`` is than ``base_s``: the ratio minus one."""
+    return round(seconds / max(base_s, 1e-9) - 1, 3)
+
+
+def run(name: str, repeat: bool, seed: int, tmp: Path, compare: bool = True) -> dict:
     from optcover.check import check_plan
 
     data, meta = fresh(name, seed, "on", tmp / "with")
@@ -166,16 +181,17 @@ def run(name: str, repeat: bool, seed: int, tmp: Path) -> dict:
         "check_failed": ",".join(report.failed),
         "check_s": round(check_s, 1),
     }
-    _, meta1 = fresh(name, seed, "notol", tmp / "notol")
-    row["plan_no_tolerance_s"] = round(meta1["plan_s"], 1)
-    without, meta0 = fresh(name, seed, "off", tmp / "without")
-    row["plan_without_mission_s"] = round(meta0["plan_s"], 1)
-    row["cpu_without_mission_s"] = round(meta0["cpu_s"], 1)
-    row["run_without_mission_s"] = round(without["timings_s"]["total"], 2)
-    row["adds"] = round(meta["plan_s"] / max(meta0["plan_s"], 1e-9) - 1, 3)
-    row["adds_cpu"] = round(meta["cpu_s"] / max(meta0["cpu_s"], 1e-9) - 1, 3)
-    row["tolerance_adds"] = round(meta["plan_s"] / max(meta1["plan_s"], 1e-9) - 1, 3)
-    row["mission_adds"] = round(meta1["plan_s"] / max(meta0["plan_s"], 1e-9) - 1, 3)
+    if compare:
+        _, meta1 = fresh(name, seed, "notol", tmp / "notol")
+        row["plan_no_tolerance_s"] = round(meta1["plan_s"], 1)
+        without, meta0 = fresh(name, seed, "off", tmp / "without")
+        row["plan_without_mission_s"] = round(meta0["plan_s"], 1)
+        row["cpu_without_mission_s"] = round(meta0["cpu_s"], 1)
+        row["run_without_mission_s"] = round(without["timings_s"]["total"], 2)
+        row["adds"] = _adds(meta["plan_s"], meta0["plan_s"])
+        row["adds_cpu"] = _adds(meta["cpu_s"], meta0["cpu_s"])
+        row["tolerance_adds"] = _adds(meta["plan_s"], meta1["plan_s"])
+        row["mission_adds"] = _adds(meta1["plan_s"], meta0["plan_s"])
     if repeat:
         again, _ = fresh(name, seed, "on", tmp / "again")
         row["deterministic"] = canonical(again) == canonical(data)
@@ -192,6 +208,10 @@ def main(argv=None) -> int:
     parser.add_argument("--cases", default=",".join(cases()))
     parser.add_argument("--seeds", default="0", help="comma-separated seeds, each case at each")
     parser.add_argument("--no-repeat", action="store_true", help="skip the determinism run")
+    parser.add_argument(
+        "--mission-only", action="store_true",
+        help="only the plan with the mission (its check and repeat), not the two to compare with",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     rows = []
     seeds = [int(s) for s in args.seeds.split(",")]
@@ -205,7 +225,9 @@ def main(argv=None) -> int:
         for seed in seeds:
             try:
                 with tempfile.TemporaryDirectory() as tmp:
-                    rows.append(run(name, not args.no_repeat, seed, Path(tmp)))
+                    rows.append(
+                        run(name, not args.no_repeat, seed, Path(tmp), not args.mission_only)
+                    )
             except FileNotFoundError as exc:  # a benchmark mesh not here
                 print(f"{name}: skipped ({exc})")
                 break

@@ -207,6 +207,18 @@ def _pan_towards(model: RobotModel, q: np.ndarray, target: np.ndarray) -> np.nda
     return model.clip(seed)
 
 
+def _seeds(model: RobotModel, ref, p_t, gen: np.random.Generator, restarts: int):
+    """The seeds of :func:`solve_ik`, each made only when it is tried: ``ref`` (if given), the
+    home pose turned towards the target ``p_t`` (base frame; a tracking solve seeded near its
+    answer rarely gets there), then ``restarts`` random configurations from ``gen``."""
+    if ref is not None:
+        yield ref
+    aimed = _pan_towards(model, model.home, p_t)
+    yield model.home if aimed is None else aimed
+    for _ in range(restarts):
+        yield model.random_configuration(gen)
+
+
 def solve_ik(
     model: RobotModel,
     base_xy,
@@ -269,23 +281,10 @@ def solve_ik(
     # converge well inside the tolerances so that the FK check below cannot fail on rounding
     tol_p_in, tol_a_in = 0.1 * tol_p, 0.1 * tol_a
 
-    # the home pose turned towards the target, made only when it is tried (a tracking solve
-    # seeded near its answer rarely gets there)
-    seeds = [] if ref is None else [ref]
-    seeds.append(None)
-
     wrap_ref = model.home if ref is None else ref
     best = None  # (q, score, accepted)
     iterations = rejected = tried = 0
-    total_seeds = len(seeds) + options.restarts
-    while tried < total_seeds:
-        if tried < len(seeds):
-            seed = seeds[tried]
-            if seed is None:
-                aimed = _pan_towards(model, model.home, p_t)
-                seed = model.home if aimed is None else aimed
-        else:
-            seed = model.random_configuration(gen)
+    for seed in _seeds(model, ref, p_t, gen, options.restarts):
         tried += 1
         q, its, score = _dls(model, seed, p_t, d_t, options, tol_p_in, tol_a_in, ref)
         iterations += its
